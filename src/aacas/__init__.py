@@ -7,19 +7,18 @@ measures the set of initial states that lead to a collision.
 Typical use::
 
     import aacas
-    sweep = aacas.experiments.position_test()      # the paper's Figs. 5-8
-    ds = aacas.run_sweep(sweep)                     # an xarray Dataset
+    ds = aacas.run_sweep(aacas.experiments.position_test())   # an xarray Dataset
     ds.aacas.success_rate("variant")
 """
 
-
-
-from aacas.errors import AacasError, ConfigError
-from aacas.game import Outcome, Outcomes, simulate
-from aacas.scenarios import Scenario, preset
-
-
 __version__ = "0.1.0"
+
+from aacas import analysis as _analysis  # noqa: E402,F401  (registers the ds.aacas accessor)
+from aacas import experiments  # noqa: E402
+from aacas.errors import AacasError, ConfigError  # noqa: E402
+from aacas.game import Outcome, Outcomes, record, simulate  # noqa: E402
+from aacas.scenarios import Scenario, build_setup, preset  # noqa: E402
+from aacas.sweep import Axis, SweepConfig, run_sweep  # noqa: E402
 
 __all__ = [
     "AacasError",
@@ -29,9 +28,11 @@ __all__ = [
     "Outcomes",
     "Scenario",
     "SweepConfig",
+    "__version__",
+    "build_setup",
     "experiments",
     "preset",
+    "record",
     "run_sweep",
     "simulate",
-    "__version__",
 ]

@@ -8,7 +8,7 @@ updated memory. Its rules are those of the original implementation
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -62,11 +62,12 @@ class AacasParams:
 
     def take(self, index: NDArray[np.intp]) -> AacasParams:
         """Rows ``index`` of the per-episode fields."""
-        values = {
-            f.name: (v[index] if isinstance(v := getattr(self, f.name), np.ndarray) else v)
+        per_episode = {
+            f.name: getattr(self, f.name)[index]
             for f in fields(self)
+            if isinstance(getattr(self, f.name), np.ndarray)
         }
-        return AacasParams(**values)
+        return replace(self, **per_episode)
 
 
 @dataclass(frozen=True)

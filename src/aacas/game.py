@@ -297,8 +297,13 @@ def _empty_outcomes(setup: GameSetup) -> dict[str, object]:
     }
 
 
-def _store(result: dict[str, object], rows: NDArray[np.intp], state: Unicycle, key: str,
-           where: NDArray[np.bool_]) -> None:
+def _store(
+    result: dict[str, object],
+    rows: NDArray[np.intp],
+    state: Unicycle,
+    key: str,
+    where: NDArray[np.bool_],
+) -> None:
     target = result[key]
     assert isinstance(target, Unicycle)
     target.x[rows] = state.x[where]
@@ -418,8 +423,14 @@ def _frame(
     ox, oy = (np.zeros((n, 0)), np.zeros((n, 0))) if paths is None else paths.position(t)
     p = pursuer if pursuer is not None else Unicycle(nan, nan, nan, nan)
     return (
-        evader.x.copy(), evader.y.copy(), evader.heading.copy(),
-        p.x.copy(), p.y.copy(), p.heading.copy(), ox, oy,
+        evader.x.copy(),
+        evader.y.copy(),
+        evader.heading.copy(),
+        p.x.copy(),
+        p.y.copy(),
+        p.heading.copy(),
+        ox,
+        oy,
     )
 
 

@@ -67,8 +67,9 @@ class EvaderConfig(BaseModel):
     ignore_behind: float = Field(-1.5, description="ignore obstacles with forward <= this (m)")
     orbit_change_wait: NonNegative = Field(0.1, description="wait before a new orbit decision (s)")
     refresh_last_close: bool = Field(
-        True, description="refresh the last-close time on every close step (original) or only "
-        "when a decision is made"
+        True,
+        description="refresh the last-close time on every close step (original) or only "
+        "when a decision is made",
     )
 
     @property
@@ -209,8 +210,19 @@ NUMERIC_FIELDS: tuple[str, ...] = (
     *(
         f"evader.{f}"
         for f in (
-            "x", "y", "heading", "speed", "goal_x", "goal_y", "gain", "u_max", "r_min",
-            "k_conv", "velocity_avoid_mod", "ignore_behind", "orbit_change_wait",
+            "x",
+            "y",
+            "heading",
+            "speed",
+            "goal_x",
+            "goal_y",
+            "gain",
+            "u_max",
+            "r_min",
+            "k_conv",
+            "velocity_avoid_mod",
+            "ignore_behind",
+            "orbit_change_wait",
         )
     ),
     *(f"pursuer.{f}" for f in ("x", "y", "heading", "speed", "lead", "gain", "u_max")),
@@ -324,9 +336,7 @@ def _paper_v1() -> Scenario:
 
 
 def _paper_v2() -> Scenario:
-    return Scenario.from_dict(
-        {"evader": {"rules": "v2", "u_max": 2.0}, "pursuer": {"lead": 0.4}}
-    )
+    return Scenario.from_dict({"evader": {"rules": "v2", "u_max": 2.0}, "pursuer": {"lead": 0.4}})
 
 
 PRESETS = {"paper-v1": _paper_v1, "paper-v2": _paper_v2}

@@ -1,0 +1,77 @@
+"""Rates with confidence intervals and comparisons of failure maps.
+
+Importing this module registers the ``ds.aacas`` accessor on xarray Datasets
+returned by :func:`aacas.run_sweep`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Hashable
+
+import numpy as np
+import xarray as xr
+
+from aacas.game import Outcome
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval for a binomial proportion (default 95 %)."""
+    if n <= 0:
+        return (math.nan, math.nan)
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def success_rate(ds: xr.Dataset, *keep: Hashable) -> xr.DataArray:
+    """Fraction of episodes without a collision, averaged over every dim not in ``keep``."""
+    over = [d for d in ds["collided"].dims if d not in keep]
+    return (~ds["collided"]).mean(dim=over)
+
+
+def outcome_counts(ds: xr.Dataset, *keep: Hashable) -> xr.Dataset:
+    """Counts of collisions, goals and time-outs, summed over every dim not in ``keep``."""
+    over = [d for d in ds["outcome"].dims if d not in keep]
+    return xr.Dataset(
+        {
+            name: (ds["outcome"] == int(code)).sum(dim=over)
+            for name, code in (
+                ("collisions", Outcome.COLLISION),
+                ("goals", Outcome.GOAL),
+                ("timeouts", Outcome.TIMEOUT),
+            )
+        }
+    )
+
+
+def map_differences(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Indices ``(i, j, ...)`` where two boolean maps differ, one row per cell."""
+    a = np.asarray(a, dtype=bool)
+    b = np.asarray(b, dtype=bool)
+    if a.shape != b.shape:
+        raise ValueError(f"maps differ in shape: {a.shape} vs {b.shape}")
+    return np.argwhere(a != b)
+
+
+@xr.register_dataset_accessor("aacas")
+class AacasAccessor:
+    """``ds.aacas``: helpers on sweep results."""
+
+    def __init__(self, ds: xr.Dataset) -> None:
+        self._ds = ds
+
+    def success_rate(self, *keep: Hashable) -> xr.DataArray:
+        """Success fraction (no collision) by the dims ``keep``."""
+        return success_rate(self._ds, *keep)
+
+    def counts(self, *keep: Hashable) -> xr.Dataset:
+        """Collision / goal / time-out counts by the dims ``keep``."""
+        return outcome_counts(self._ds, *keep)
+
+    def wilson(self, z: float = 1.96) -> tuple[float, float]:
+        """Wilson interval of the overall success fraction."""
+        collided = self._ds["collided"].values
+        return wilson_interval(int((~collided).sum()), int(collided.size), z)

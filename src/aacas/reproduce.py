@@ -1,0 +1,257 @@
+"""``aacas reproduce``: the paper's twelve sweeps, Table I, figures and data files."""
+
+from __future__ import annotations
+
+import csv
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import xarray as xr
+
+from aacas import experiments
+from aacas.analysis import map_differences
+from aacas.paper import paper_map
+from aacas.plots import failure_map, panel
+from aacas.sweep import SweepConfig, run_sweep
+
+#: Paper figure number of each (test, variant) map.
+FIGURE_NUMBERS = {
+    ("position", "original"): 5,
+    ("position", "convergence"): 6,
+    ("position", "radius"): 7,
+    ("position", "both"): 8,
+    ("velocity", "original"): 10,
+    ("velocity", "convergence"): 11,
+    ("velocity", "radius"): 12,
+    ("velocity", "both"): 13,
+}
+
+
+@dataclass
+class Row:
+    """One line of the reproduction table."""
+
+    test: str
+    case: str
+    paper: float
+    ours: float
+    collisions: int
+    goals: int
+    timeouts: int
+    differing_cells: int | None
+
+    @property
+    def difference(self) -> float:
+        """Ours minus the paper's, in percentage points."""
+        return round(self.ours - self.paper, 10)
+
+
+@dataclass
+class Reproduction:
+    """What :func:`reproduce` computed and where it wrote it."""
+
+    datasets: dict[str, xr.Dataset]
+    rows: list[Row]
+    timings: dict[str, float] = field(default_factory=dict)
+    files: list[Path] = field(default_factory=list)
+
+
+def sweeps() -> list[SweepConfig]:
+    """The three sweeps of the paper (12 maps of 2,500 cells)."""
+    return [experiments.position_test(), experiments.velocity_test(), experiments.restricted_test()]
+
+
+def _rows(name: str, ds: xr.Dataset) -> list[Row]:
+    key_dim = "variant" if name in ("position", "velocity") else "u_max"
+    counts = ds.aacas.counts(key_dim)
+    rate = ds.aacas.success_rate(key_dim)
+    rows = []
+    for key in ds[key_dim].values:
+        if name == "restricted":
+            paper = experiments.PUBLISHED_RESTRICTED[float(key)]
+            map_name = f"restricted_umax_{float(key):g}"
+            case = f"u_max={float(key):g}"
+        else:
+            paper = experiments.PUBLISHED_TABLE1[(name, str(key))]
+            map_name = f"{name}_{key}"
+            case = str(key)
+        published = paper_map(map_name)
+        ours_map = ds["collided"].sel({key_dim: key}).values
+        differing = None if published is None else len(map_differences(ours_map, published))
+        c = counts.sel({key_dim: key})
+        rows.append(
+            Row(
+                name,
+                case,
+                paper,
+                round(float(rate.sel({key_dim: key})) * 100, 10),
+                int(c["collisions"]),
+                int(c["goals"]),
+                int(c["timeouts"]),
+                differing,
+            )
+        )
+    return rows
+
+
+def write_tables(rows: list[Row], out: Path) -> list[Path]:
+    """Write ``table1.csv`` and ``table1.md``; return their paths."""
+    header = [
+        "test",
+        "case",
+        "paper_%",
+        "ours_%",
+        "difference_pp",
+        "collisions",
+        "goals",
+        "timeouts",
+        "cells_differing_from_figure",
+    ]
+    csv_path = out / "table1.csv"
+    with csv_path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for r in rows:
+            w.writerow(
+                [
+                    r.test,
+                    r.case,
+                    f"{r.paper:.2f}",
+                    f"{r.ours:.2f}",
+                    f"{r.difference:+.2f}",
+                    r.collisions,
+                    r.goals,
+                    r.timeouts,
+                    "" if r.differing_cells is None else r.differing_cells,
+                ]
+            )
+    md = [
+        "# Table I reproduced",
+        "",
+        "Success rate = episodes without a collision / 2,500 (time-outs count as success).",
+        "",
+        "## Table I (paper-v1)",
+        "",
+        "| test | original | convergence | radius | both |",
+        "|---|---|---|---|---|",
+    ]
+    for test in ("position", "velocity"):
+        cells = [
+            f"{r.ours:.2f} (paper {r.paper:.2f}, {r.difference:+.2f})"
+            for r in rows
+            if r.test == test
+        ]
+        md.append(f"| {test} | " + " | ".join(cells) + " |")
+    md += [
+        "",
+        "## Restricted control, Fig. 9 (paper-v2, variant both)",
+        "",
+        "| u_max (rad/s) | ours % | paper % | difference (pp) |",
+        "|---|---|---|---|",
+    ]
+    for r in rows:
+        if r.test == "restricted":
+            md.append(
+                f"| {r.case.split('=')[1]} | {r.ours:.2f} | {r.paper:.2f} | {r.difference:+.2f} |"
+            )
+    md += [
+        "",
+        "## Every map",
+        "",
+        "| test | case | ours % | paper % | collisions | goals | time-outs | "
+        "cells differing from the paper's figure |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        diff = "n/a" if r.differing_cells is None else str(r.differing_cells)
+        md.append(
+            f"| {r.test} | {r.case} | {r.ours:.2f} | {r.paper:.2f} | {r.collisions} | "
+            f"{r.goals} | {r.timeouts} | {diff} |"
+        )
+    md_path = out / "table1.md"
+    md_path.write_text("\n".join(md) + "\n")
+    return [csv_path, md_path]
+
+
+POSITION_MARKS = {"evader": (0.0, 0.0), "goal": (20.0, 0.0), "collision_radius": 2.0}
+RESTRICTED_MARKS = {"evader": (0.0, 0.0), "goal": (30.0, 0.0), "collision_radius": 2.0}
+
+
+def write_figures(datasets: dict[str, xr.Dataset], rows: list[Row], out: Path) -> list[Path]:
+    """Write the failure maps (Figs. 5-8, 10-13) and the Fig. 9 panel as PNGs."""
+    out.mkdir(parents=True, exist_ok=True)
+    rate = {(r.test, r.case): r.ours for r in rows}
+    paths = []
+    for test, dims, marks in (
+        ("position", ("pursuer_x", "pursuer_y"), POSITION_MARKS),
+        ("velocity", ("evader_speed", "pursuer_speed"), None),
+    ):
+        ds = datasets[test]
+        for variant in ds["variant"].values:
+            num = FIGURE_NUMBERS[(test, str(variant))]
+            title = (
+                f"Fig. {num}: {test} test, {variant}: {rate[(test, str(variant))]:.2f} % success"
+            )
+            fig = failure_map(ds.sel(variant=variant), *dims, title=title, marks=marks)
+            path = out / f"fig{num:02d}_{test}_{variant}.png"
+            fig.savefig(path, dpi=110)
+            plt.close(fig)
+            paths.append(path)
+    ds = datasets["restricted"]
+    titles = [
+        f"u_max = {u:g} rad/s: {rate[('restricted', f'u_max={u:g}')]:.2f} %"
+        for u in ds["u_max"].values
+    ]
+    fig = panel(
+        ds,
+        "u_max",
+        "pursuer_x",
+        "pursuer_y",
+        titles=titles,
+        marks=RESTRICTED_MARKS,
+        suptitle="Fig. 9: restricted control (paper-v2, variant both)",
+    )
+    path = out / "fig09_restricted.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    paths.append(path)
+    return paths
+
+
+def reproduce(
+    out: Path,
+    *,
+    progress: Callable[[int], None] | None = None,
+    figures: bool = True,
+) -> Reproduction:
+    """Run the paper's sweeps and write ``table1.*``, ``figures/`` and ``data/`` under ``out``."""
+    out = Path(out)
+    (out / "data").mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    datasets = {cfg.name: run_sweep(cfg, progress=progress) for cfg in sweeps()}
+    timings["simulation"] = time.perf_counter() - t0
+    rows = [row for name, ds in datasets.items() for row in _rows(name, ds)]
+
+    t0 = time.perf_counter()
+    files = []
+    for name, ds in datasets.items():
+        path = out / "data" / f"{name}.nc"
+        ds.to_netcdf(path, engine="h5netcdf")
+        files.append(path)
+    files += write_tables(rows, out)
+    timings["io"] = time.perf_counter() - t0
+    if figures:
+        t0 = time.perf_counter()
+        files += write_figures(datasets, rows, out / "figures")
+        timings["figures"] = time.perf_counter() - t0
+    return Reproduction(datasets, rows, timings, files)
+
+
+def episode_steps(datasets: dict[str, xr.Dataset]) -> int:
+    """Total episode-steps simulated."""
+    return int(sum(int(np.sum(ds["steps"].values)) for ds in datasets.values()))

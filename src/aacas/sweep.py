@@ -1,0 +1,300 @@
+"""Grids of scenarios: axes over any scenario fields -> batches -> an xarray Dataset.
+
+A sweep is a base :class:`~aacas.scenarios.Scenario` and a list of axes. Each axis
+names a field (a dotted path such as ``pursuer.x``) and its values; the sweep runs
+the cartesian product. Fields that may differ per episode (positions, speeds,
+gains, ...) become arrays in one batch; fields shared by a batch (variant, laws,
+``dt``, ...) run one batch per value.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import re
+import tomllib
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from aacas.errors import ConfigError
+from aacas.game import Outcome, simulate
+from aacas.scenarios import (
+    NUMERIC_FIELDS,
+    SWEEPABLE_FIELDS,
+    Scenario,
+    build_setup,
+    format_validation_error,
+    preset,
+)
+
+AxisValue = float | str | bool | None
+
+
+class Axis(BaseModel):
+    """One swept axis: a scenario field and its values.
+
+    Give the values either explicitly (``values``) or as ``linspace = [start, stop,
+    num]`` (both ends included, like ``numpy.linspace``). ``also`` lists further
+    fields set to the same value at each point (e.g. clamp both agents' ``u_max``).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    field: str
+    name: str | None = Field(None, description="dimension name (default: field with '_' for '.')")
+    values: list[AxisValue] | None = None
+    linspace: tuple[float, float, int] | None = None
+    also: list[str] = Field(default_factory=list)
+
+    @field_validator("field")
+    @classmethod
+    def _known_field(cls, value: str) -> str:
+        if value not in SWEEPABLE_FIELDS:
+            raise ValueError(f"unknown scenario field; fields are: {', '.join(SWEEPABLE_FIELDS)}")
+        return value
+
+    @field_validator("also")
+    @classmethod
+    def _known_also(cls, value: list[str]) -> list[str]:
+        for path in value:
+            if path not in SWEEPABLE_FIELDS:
+                raise ValueError(f"unknown scenario field {path!r}")
+        return value
+
+    @model_validator(mode="after")
+    def _one_source(self) -> Axis:
+        if (self.values is None) == (self.linspace is None):
+            raise ValueError("give exactly one of 'values' or 'linspace'")
+        if self.linspace is not None and self.linspace[2] < 2:
+            raise ValueError(f"linspace needs at least 2 points, got {self.linspace[2]}")
+        if self.values is not None and len(self.values) < 2:
+            raise ValueError(f"an axis needs at least 2 values, got {len(self.values)}")
+        if self.values is not None and len(set(map(repr, self.values))) != len(self.values):
+            raise ValueError("axis values repeat")
+        return self
+
+    @property
+    def dim(self) -> str:
+        """The Dataset dimension name."""
+        return self.name or self.field.replace(".", "_")
+
+    @property
+    def fields(self) -> list[str]:
+        """Every field this axis sets."""
+        return [self.field, *self.also]
+
+    @property
+    def numeric(self) -> bool:
+        """True if the axis varies within a batch."""
+        return all(f in NUMERIC_FIELDS for f in self.fields)
+
+    def points(self) -> list[AxisValue]:
+        """The axis values, in order."""
+        if self.linspace is not None:
+            start, stop, num = self.linspace
+            return [float(v) for v in np.linspace(start, stop, num)]
+        assert self.values is not None
+        return list(self.values)
+
+
+class SweepConfig(BaseModel):
+    """A named grid over a base scenario."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = "sweep"
+    scenario: Scenario = Scenario()
+    axes: list[Axis] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _distinct(self) -> SweepConfig:
+        dims = [a.dim for a in self.axes]
+        if len(set(dims)) != len(dims):
+            raise ValueError(f"axis names repeat: {dims}")
+        paths = [f for a in self.axes for f in a.fields]
+        if len(set(paths)) != len(paths):
+            raise ValueError(f"a field is swept twice: {paths}")
+        return self
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """Grid shape, one entry per axis."""
+        return tuple(len(a.points()) for a in self.axes)
+
+    @property
+    def size(self) -> int:
+        """Number of episodes."""
+        return math.prod(self.shape)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> SweepConfig:
+        """Build from a dict shaped like the TOML file (``preset``, ``scenario``, ``axes``)."""
+        data = dict(data)
+        base = preset(str(data.pop("preset", "paper-v1")))
+        scenario = Scenario.from_dict(data.pop("scenario", {}), base=base)
+        try:
+            config = cls.model_validate({**data, "scenario": scenario})
+        except ValidationError as exc:
+            raise ConfigError(format_validation_error(exc)) from None
+        config.check_values()
+        return config
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> SweepConfig:
+        """Read and validate a sweep TOML file."""
+        return cls.from_dict(load_toml(path))
+
+    def check_values(self) -> None:
+        """Validate every axis value against its field (raises :class:`ConfigError`)."""
+        for axis in self.axes:
+            for value in axis.points():
+                try:
+                    self.scenario.with_values({f: value for f in axis.fields})
+                except ConfigError as exc:
+                    raise ConfigError(f"axes[{axis.dim}]: {exc}") from None
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file; a missing or malformed file raises :class:`ConfigError`."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"config file not found: {p}")
+    try:
+        return tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: invalid TOML: {exc}") from None
+
+
+def _numeric(value: AxisValue, path: str) -> float:
+    if value is None or value == "aim":
+        return math.inf if path.endswith("u_max") else math.nan
+    return float(value)
+
+
+_UNIT = re.compile(r"\(([^()]*)\)\s*(?:;.*)?$")
+
+
+def field_units(path: str) -> str:
+    """Units of a scenario field, read from its description (``""`` if none)."""
+    model: Any = Scenario
+    info = None
+    for part in path.split("."):
+        info = model.model_fields[part]
+        model = info.annotation
+    desc = (info.description or "") if info is not None else ""
+    match = _UNIT.search(desc.split(";")[0])
+    return match.group(1) if match else ""
+
+
+def run_sweep(
+    config: SweepConfig,
+    *,
+    progress: Callable[[int], None] | None = None,
+    chunk_size: int | None = None,
+) -> xr.Dataset:
+    """Run every point of the grid and return the labelled outcomes.
+
+    Args:
+        config: the sweep.
+        progress: called with the number of episodes that just finished.
+        chunk_size: episodes simulated together (default: the engine's).
+
+    Returns:
+        A Dataset with one dimension per axis and the variables ``collided``,
+        ``outcome`` (0 collision, 1 goal, 2 time-out), ``steps``, ``end_time``,
+        ``collision_time`` and ``min_separation``; the config in ``attrs``.
+    """
+    config.check_values()
+    static = [a for a in config.axes if not a.numeric]
+    numeric = [a for a in config.axes if a.numeric]
+    static_pts = [a.points() for a in static]
+    numeric_pts = [np.array([_numeric(v, a.field) for v in a.points()]) for a in numeric]
+    grids = np.meshgrid(*numeric_pts, indexing="ij") if numeric else []
+    n = int(math.prod(len(p) for p in numeric_pts)) if numeric else 1
+    overrides: dict[str, np.ndarray] = {}
+    for axis, grid in zip(numeric, grids, strict=True):
+        for f in axis.fields:
+            overrides[f] = grid.ravel()
+
+    group_shape = tuple(len(p) for p in static_pts)
+    inner_shape = tuple(len(p) for p in numeric_pts)
+    out: dict[str, np.ndarray] = {
+        "outcome": np.zeros(group_shape + (n,), dtype=np.int8),
+        "steps": np.zeros(group_shape + (n,), dtype=np.int32),
+        "end_time": np.zeros(group_shape + (n,)),
+        "collision_time": np.zeros(group_shape + (n,)),
+        "min_separation": np.zeros(group_shape + (n,)),
+    }
+    kwargs: dict[str, int] = {} if chunk_size is None else {"chunk_size": chunk_size}
+    for idx in itertools.product(*(range(len(p)) for p in static_pts)):
+        values = {
+            f: static_pts[i][j]
+            for i, (a, j) in enumerate(zip(static, idx, strict=True))
+            for f in a.fields
+        }
+        scenario = config.scenario.with_values(values) if values else config.scenario
+        result = simulate(build_setup(scenario, overrides, n), progress=progress, **kwargs)
+        for key, arr in out.items():
+            arr[idx] = getattr(result, key)
+
+    order = [config.axes.index(a) for a in static + numeric]
+    perm = [order.index(i) for i in range(len(config.axes))]
+    dims = [a.dim for a in config.axes]
+    data_vars = {}
+    for key, arr in out.items():
+        data_vars[key] = (dims, arr.reshape(group_shape + inner_shape).transpose(perm))
+    ds = xr.Dataset(data_vars, coords={a.dim: _coord(a) for a in config.axes})
+    ds["collided"] = ds["outcome"] == int(Outcome.COLLISION)
+    _describe(ds)
+    ds.attrs.update(
+        {
+            "title": config.name,
+            "aacas_version": _version(),
+            "config": config.model_dump_json(),
+            "scenario": config.scenario.model_dump_json(),
+        }
+    )
+    return ds
+
+
+def _coord(axis: Axis) -> xr.DataArray:
+    pts = axis.points()
+    if all(isinstance(v, int | float) and not isinstance(v, bool) for v in pts):
+        values: Any = np.array(pts, dtype=float)
+    else:
+        values = np.array([str(v) for v in pts])
+    attrs = {"field": axis.field, "units": field_units(axis.field)}
+    if axis.also:
+        attrs["also"] = json.dumps(axis.also)
+    return xr.DataArray(values, dims=[axis.dim], attrs=attrs)
+
+
+def _describe(ds: xr.Dataset) -> None:
+    ds["outcome"].attrs.update(
+        {
+            "flag_values": np.array([0, 1, 2], dtype=np.int8),
+            "flag_meanings": "collision goal timeout",
+            "long_name": "how the episode ended",
+        }
+    )
+    ds["collided"].attrs["long_name"] = "episode ended in a collision"
+    ds["steps"].attrs["long_name"] = "steps taken"
+    ds["end_time"].attrs.update({"long_name": "time at the end", "units": "s"})
+    ds["collision_time"].attrs.update(
+        {"long_name": "time of collision (NaN if none)", "units": "s"}
+    )
+    ds["min_separation"].attrs.update(
+        {"long_name": "smallest evader-obstacle distance", "units": "m"}
+    )
+
+
+def _version() -> str:
+    from aacas import __version__
+
+    return __version__

@@ -1,0 +1,123 @@
+"""The batched engine agrees outcome for outcome with the scalar reference."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import aacas
+from aacas.reference import RefScenario, run_episode
+
+OUTCOME = {0: "collision", 1: "goal", 2: "timeout"}
+
+
+def _random_cases(rng: np.random.Generator, n: int) -> list[dict[str, float]]:
+    cases = []
+    for _ in range(n):
+        cases.append(
+            {
+                "evader.heading": float(rng.uniform(-math.pi, math.pi)),
+                "evader.speed": float(rng.uniform(1, 11)),
+                "evader.goal_x": float(rng.uniform(5, 40)),
+                "evader.goal_y": float(rng.uniform(-10, 10)),
+                "pursuer.x": float(rng.uniform(-5, 30)),
+                "pursuer.y": float(rng.uniform(-15, 15)),
+                "pursuer.speed": float(rng.uniform(1, 11)),
+                "pursuer.lead": float(rng.uniform(0, 1)),
+            }
+        )
+    return cases
+
+
+def _ref(sc: aacas.Scenario) -> RefScenario:
+    ev, pu = sc.evader, sc.pursuer
+    radius, convergence = ev.laws
+    return RefScenario(
+        evader_x=ev.x,
+        evader_y=ev.y,
+        evader_heading=ev.heading,
+        evader_speed=ev.speed,
+        goal_x=ev.goal_x,
+        goal_y=ev.goal_y,
+        evader_u_max=ev.u_max,
+        evader_gain=ev.gain,
+        radius_law=radius,
+        convergence_law=convergence,
+        r_min=ev.r_min,
+        k_conv=ev.k_conv,
+        velocity_avoid_mod=ev.velocity_avoid_mod,
+        ignore_behind=ev.ignore_behind,
+        orbit_change_wait=ev.orbit_change_wait,
+        refresh_last_close=ev.refresh_last_close,
+        has_pursuer=pu.enabled,
+        pursuer_x=pu.x,
+        pursuer_y=pu.y,
+        pursuer_heading=None if pu.heading == "aim" else pu.heading,
+        pursuer_speed=pu.speed,
+        lead=pu.lead,
+        pursuer_u_max=pu.u_max,
+        pursuer_gain=pu.gain,
+        obstacles=tuple(tuple(tuple(c) for c in o.path) for o in sc.obstacles),
+        dt=sc.dt,
+        t_max=sc.t_max,
+        collision_radius=sc.collision_radius,
+        goal_radius=sc.goal_radius,
+        swept_collision=sc.collision_check == "swept",
+    )
+
+
+def _check(base: aacas.Scenario, cases: list[dict[str, float]]) -> None:
+    overrides = {k: np.array([c[k] for c in cases]) for k in cases[0]}
+    out = aacas.simulate(aacas.build_setup(base, overrides))
+    mismatches = []
+    for i, case in enumerate(cases):
+        ref = run_episode(_ref(base.with_values(case)))
+        if OUTCOME[int(out.outcome[i])] != ref.outcome or int(out.steps[i]) != ref.steps:
+            mismatches.append((case, OUTCOME[int(out.outcome[i])], ref.outcome))
+            continue
+        assert abs(out.evader.x[i] - ref.evader[0]) < 1e-8
+        assert abs(out.evader.y[i] - ref.evader[1]) < 1e-8
+        if base.collision_check == "endpoint":
+            assert abs(out.min_separation[i] - ref.min_separation) < 1e-8
+    assert not mismatches, mismatches[:3]
+
+
+@pytest.mark.parametrize(
+    ("preset", "variant"),
+    [("paper-v1", v) for v in aacas.scenarios.VARIANTS] + [("paper-v2", "both")],
+)
+def test_random_episodes_agree_with_reference(preset: str, variant: str) -> None:
+    rng = np.random.default_rng(abs(hash((preset, variant))) % 2**32)
+    _check(aacas.preset(preset, evader__variant=variant), _random_cases(rng, 60))
+
+
+def test_bounded_pursuer_swept_check_and_no_refresh_agree() -> None:
+    rng = np.random.default_rng(7)
+    base = aacas.preset(
+        "paper-v2",
+        evader__variant="radius",
+        evader__u_max=1.0,
+        pursuer__u_max=1.5,
+        collision_check="swept",
+        evader__refresh_last_close=False,
+    )
+    _check(base, _random_cases(rng, 40))
+
+
+def test_scripted_obstacles_agree() -> None:
+    rng = np.random.default_rng(11)
+    base = aacas.Scenario.from_dict(
+        {
+            "evader": {"variant": "both"},
+            "obstacles": [
+                {"path": [[10.0, 3.0], [-0.5, -0.4]]},
+                {"path": [[6.0, -8.0], [0.0, 1.5], [0.05, -0.02]]},
+                {"path": [[15.0, 0.5]]},
+            ],
+        },
+        base=aacas.preset("paper-v1"),
+    )
+    _check(base, _random_cases(rng, 30))
+    _check(base.with_values({"pursuer.enabled": False}), _random_cases(rng, 30))
