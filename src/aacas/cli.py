@@ -13,6 +13,7 @@ from typing import Annotated, Any, TypeVar
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
@@ -38,7 +39,9 @@ def _guarded(fn: F) -> F:
         try:
             return fn(*args, **kwargs)
         except AacasError as exc:
-            err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+            err_console.print(
+                f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True
+            )
             raise typer.Exit(2) from None
         except KeyboardInterrupt:
             err_console.print("[bold red]interrupted[/]")
@@ -217,7 +220,8 @@ def sweep(
     table.add_column(first)
     table.add_column("success %", justify="right")
     for value in rates[first].values:
-        table.add_row(str(value), f"{float(rates.sel({first: value})) * 100:.2f}")
+        label = f"{value:g}" if isinstance(value, float) else str(value)
+        table.add_row(label, f"{float(rates.sel({first: value})) * 100:.2f}")
     console.print(table)
     lo, hi = ds.aacas.wilson()
     console.print(

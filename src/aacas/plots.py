@@ -84,7 +84,7 @@ def failure_map(
     assert isinstance(fig, Figure)
     xs = np.asarray(ds[x].values, dtype=float)
     ys = np.asarray(ds[y].values, dtype=float)
-    ax.pcolormesh(
+    mesh = ax.pcolormesh(
         _edges(xs),
         _edges(ys),
         frac.values,
@@ -94,6 +94,8 @@ def failure_map(
         shading="flat",
         rasterized=True,
     )
+    if rest:
+        fig.colorbar(mesh, ax=ax, label=f"collision fraction over {', '.join(map(str, rest))}")
     if marks:
         if "collision_radius" in marks and "evader" in marks:
             ax.add_patch(

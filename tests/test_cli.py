@@ -1,0 +1,150 @@
+"""The command line: outputs, and one-line errors with exit status 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import xarray as xr
+from typer.testing import CliRunner
+
+from aacas.cli import app
+
+runner = CliRunner()
+
+SWEEP = """
+preset = "paper-v1"
+name = "demo"
+[scenario.evader]
+variant = "both"
+[[axes]]
+field = "pursuer.x"
+linspace = [0, 20, 6]
+[[axes]]
+field = "pursuer.y"
+linspace = [-10, 10, 5]
+"""
+
+
+def _write(tmp_path: Path, text: str, name: str = "sweep.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["simulate", "--set", "evader.speed=-1"], "evader.speed = -1"),
+        (["simulate", "--set", "pursuer.speed=nan"], "pursuer.speed = nan"),
+        (["simulate", "--set", "evader.variant=fancy"], "evader.variant = 'fancy'"),
+        (["simulate", "--set", "evader.convergence_law=fast"], "evader.convergence_law"),
+        (["simulate", "--set", "evader.speeed=3"], "unknown scenario field 'evader.speeed'"),
+        (["simulate", "--set", "pursuer.x"], "FIELD=VALUE"),
+        (["simulate", "--preset", "paper-v9"], "unknown preset 'paper-v9'"),
+        (["simulate", "does-not-exist.toml"], "config file not found"),
+        (["sweep", "does-not-exist.toml"], "config file not found"),
+        (
+            [
+                "simulate",
+                "--set",
+                "evader.variant=radius",
+                "--set",
+                "evader.rules=v2",
+                "--set",
+                "evader.u_max=null",
+            ],
+            "evader.u_max",
+        ),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(args: list[str], needle: str) -> None:
+    r = runner.invoke(app, args)
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0], r.stderr
+    assert "Traceback" not in r.output
+
+
+@pytest.mark.parametrize(
+    ("edit", "needle"),
+    [
+        (("linspace = [0, 20, 6]", "linspace = [0, 20, 1]"), "at least 2 points"),
+        (("linspace = [0, 20, 6]", "values = []"), "at least 2 values"),
+        (("linspace = [0, 20, 6]", "values = [3.0]"), "at least 2 values"),
+        (('field = "pursuer.x"', 'field = "pursuer.z"'), "unknown scenario field"),
+        (('variant = "both"', 'variant = "best"'), "evader.variant = 'best'"),
+        (('variant = "both"', "speed = -4"), "evader.speed = -4"),
+        (
+            (
+                'field = "pursuer.x"\nlinspace = [0, 20, 6]',
+                'field = "pursuer.speed"\nvalues = [1, -2]',
+            ),
+            "[pursuer_speed]: pursuer.speed = -2.0",
+        ),
+        (('name = "demo"', 'name = "demo"\ncolour = "red"'), "colour: unknown key"),
+        (("[[axes]]", "axes = 3\n[[axxes]]"), "axes"),
+    ],
+)
+def test_bad_sweep_configs(tmp_path: Path, edit: tuple[str, str], needle: str) -> None:
+    text = SWEEP.replace(*edit, 1)
+    r = runner.invoke(app, ["sweep", str(_write(tmp_path, text))])
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], r.stderr
+
+
+def test_invalid_toml(tmp_path: Path) -> None:
+    r = runner.invoke(app, ["simulate", str(_write(tmp_path, "x = [", "bad.toml"))])
+    assert r.exit_code == 2 and "invalid TOML" in r.stderr
+
+
+def test_real_process_exit_status_and_no_traceback(tmp_path: Path) -> None:
+    p = subprocess.run(
+        [sys.executable, "-m", "aacas.cli", "simulate", "--set", "evader.speed=-1"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert p.returncode == 2
+    assert p.stderr.strip() == "error: evader.speed = -1: Input should be greater than 0"
+
+
+def test_sweep_writes_dataset_and_figure(tmp_path: Path) -> None:
+    out = tmp_path / "demo.nc"
+    png = tmp_path / "demo.png"
+    r = runner.invoke(
+        app,
+        [
+            "sweep",
+            str(_write(tmp_path, SWEEP)),
+            "--out",
+            str(out),
+            "--figure",
+            str(png),
+            "--set",
+            "pursuer.speed=3.5",
+        ],
+    )
+    assert r.exit_code == 0, r.output
+    ds = xr.open_dataset(out, engine="h5netcdf")
+    assert ds["collided"].shape == (6, 5) and ds["collided"].dtype == bool
+    assert '"speed":3.5' in ds.attrs["scenario"]
+    assert png.stat().st_size > 1000
+
+
+def test_simulate_writes_trajectory(tmp_path: Path) -> None:
+    cfg = _write(tmp_path, 'preset = "paper-v2"\n[pursuer]\nx = 8.0\ny = 4.0\n', "ep.toml")
+    r = runner.invoke(app, ["simulate", str(cfg), "--out", str(tmp_path / "ep")])
+    assert r.exit_code == 0, r.output
+    header = (tmp_path / "ep" / "trajectory.csv").read_text().splitlines()[0]
+    assert header.startswith("t,evader_x,evader_y,evader_heading,pursuer_x")
+    assert (tmp_path / "ep" / "trajectory.png").exists()
+    assert '"lead": 0.4' in (tmp_path / "ep" / "scenario.json").read_text()
+
+
+def test_fields_lists_units() -> None:
+    r = runner.invoke(app, ["fields"])
+    assert r.exit_code == 0 and "pursuer.lead" in r.stdout and "m/s" in r.stdout
