@@ -7,7 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from aacas.fields import CONVERGENCE_LAWS, RADIUS_LAWS, orbit_field
+from aacas.fields import (
+    CONVERGENCE_LAWS,
+    RADIUS_LAWS,
+    convergence_gain,
+    orbit_field,
+    safety_radius,
+)
 from aacas.kinematics import Unicycle
 from aacas.pursuers import lead_point, lead_point_heading
 
@@ -36,35 +42,43 @@ def test_orbit_direction_sign() -> None:
     assert orbit_field(8.0, 0.0, 5.0, 0.01, 1.0)[0] < 0
 
 
+def _radius(law: str, va: np.ndarray, vo: np.ndarray, rmin: float, u: float) -> list[float]:
+    floor, mult = RADIUS_LAWS[law](np.full(len(va), rmin), np.full(len(va), u))
+    return list(safety_radius(floor, mult, va, vo))
+
+
 def test_radius_laws() -> None:
-    va, vo, rmin, u = np.array([1.0, 4.0]), np.array([1.0, 4.0]), np.array([5.0, 5.0]), 2.0
-    assert list(RADIUS_LAWS["constant"](va, vo, rmin, u)) == [5.0, 5.0]
-    assert list(RADIUS_LAWS["v1"](va, vo, rmin, u)) == [5.0, 8.0]
-    assert list(RADIUS_LAWS["v2"](va, vo, rmin, u)) == [5.0, 10.0]
-    assert list(RADIUS_LAWS["eqn7"](va, vo, rmin, u)) == [2.0, 8.0]
-    assert list(RADIUS_LAWS["eqn8"](va, vo, rmin, u)) == [0.5, 2.0]
+    va, vo = np.array([1.0, 4.0]), np.array([1.0, 4.0])
+    assert _radius("constant", va, vo, 5.0, 2.0) == [5.0, 5.0]
+    assert _radius("v1", va, vo, 5.0, 2.0) == [5.0, 8.0]
+    assert _radius("v2", va, vo, 5.0, 2.0) == [5.0, 10.0]
+    assert _radius("eqn7", va, vo, 5.0, 2.0) == [2.0, 8.0]
+    assert _radius("eqn8", va, vo, 5.0, 2.0) == [0.5, 2.0]
+    # The coefficient forms give the formulas' floating-point values exactly.
+    s = np.array([3.3, 7.1]) + np.array([2.9, 0.4])
+    floor, mult = RADIUS_LAWS["v2"](np.full(2, 5.0), np.full(2, 0.7))
+    assert list(safety_radius(floor, mult, np.array([3.3, 7.1]), np.array([2.9, 0.4]))) == [
+        max(5.0, x * (1 + 1 / 0.7**2)) for x in s
+    ]
 
 
 def test_convergence_laws() -> None:
-    d = np.array([0.0, 1.0])
-    assert np.allclose(CONVERGENCE_LAWS["v1"](d, 0.01), 0.0001 + 2 * np.exp(-d))
-    assert np.allclose(CONVERGENCE_LAWS["v2"](d, 0.01), 0.01 + 2 * np.exp(-d))
-    assert np.allclose(CONVERGENCE_LAWS["eqn9"](d, 0.01), 0.001 + 2 * np.exp(-d))
-    assert list(CONVERGENCE_LAWS["constant"](d, np.array([0.01]))) == [0.01, 0.01]
+    d = np.array([0.0, 1.0, 7.5])
+    k = np.full(3, 0.01)
+    for law, floor in (("v1", 0.0001), ("v2", 0.01), ("eqn9", 0.001)):
+        k0, k1 = CONVERGENCE_LAWS[law](k)
+        assert list(convergence_gain(k0, k1, d)) == list(floor + 2 * np.exp(-d))
+    k0, k1 = CONVERGENCE_LAWS["constant"](k)
+    assert list(convergence_gain(k0, k1, d)) == [0.01] * 3
+    assert convergence_gain(k0, k1, None) is k0
 
 
 def test_lead_point_geometry() -> None:
     # Evader at the origin heading +y; pursuer 10 m away: the aim is 5 m ahead.
-    ax, ay = lead_point(
-        np.array([0.0]),
-        np.array([0.0]),
-        np.array([math.pi / 2]),
-        np.array([6.0]),
-        np.array([8.0]),
-        np.array([0.5]),
-    )
+    north = Unicycle.at(np.array([0.0]), np.array([0.0]), np.array([math.pi / 2]), np.ones(1))
+    ax, ay = lead_point(north, np.array([6.0]), np.array([8.0]), np.array([0.5]))
     assert abs(ax[0]) < 1e-12 and ay[0] == 5.0
-    evader = Unicycle(np.array([0.0]), np.array([0.0]), np.array([0.0]), np.array([4.0]))
+    evader = Unicycle.at(np.array([0.0]), np.array([0.0]), np.array([0.0]), np.array([4.0]))
     th = lead_point_heading(evader, np.array([20.0]), np.array([0.0]), np.array([0.5]))
     assert th[0] == math.pi  # head-on: aim at (10, 0) from (20, 0)
     th = lead_point_heading(evader, np.array([0.0]), np.array([-4.0]), np.array([0.4]))

@@ -116,3 +116,18 @@ def test_chunking_does_not_change_results() -> None:
     for f in ("outcome", "steps", "end_time", "min_separation"):
         assert np.array_equal(getattr(a, f), getattr(b, f)), f
     assert np.array_equal(a.evader.x, b.evader.x)
+
+
+def test_workers_do_not_change_results() -> None:
+    xs, ys = grid(np.linspace(0, 20, 15), np.linspace(-10, 10, 15))
+    setup = aacas.build_setup(
+        aacas.preset("paper-v2", evader__variant="both"), {"pursuer.x": xs, "pursuer.y": ys}
+    )
+    a = aacas.simulate(setup)
+    seen: list[int] = []
+    b = aacas.simulate(setup, workers=2, chunk_size=64, progress=seen.append)
+    assert sum(seen) == setup.n
+    for f in ("outcome", "steps", "end_time", "min_separation", "collision_time"):
+        assert np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True), f
+    assert np.array_equal(a.evader.heading, b.evader.heading)
+    assert np.array_equal(a.pursuer.x, b.pursuer.x)

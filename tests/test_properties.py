@@ -68,6 +68,6 @@ def test_trajectories_are_finite_wrapped_and_move_at_constant_speed(
     if u_max is not None:
         turn = np.diff(np.unwrap(traj.evader.heading[: n + 1, 0]))
         assert np.all(np.abs(turn) <= u_max * sc.dt * (1 + 1e-9))
-    assert out.min_separation[0] <= np.hypot(
+    assert out.min_separation[0] <= 1e-12 + np.hypot(
         traj.evader.x[n, 0] - traj.pursuer.x[n, 0], traj.evader.y[n, 0] - traj.pursuer.y[n, 0]
     )

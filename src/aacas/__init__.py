@@ -18,7 +18,7 @@ from aacas import experiments  # noqa: E402
 from aacas.errors import AacasError, ConfigError  # noqa: E402
 from aacas.game import Outcome, Outcomes, record, simulate  # noqa: E402
 from aacas.scenarios import Scenario, build_setup, preset  # noqa: E402
-from aacas.sweep import Axis, SweepConfig, run_sweep  # noqa: E402
+from aacas.sweep import Axis, SweepConfig, run_sweep, run_sweeps  # noqa: E402
 
 __all__ = [
     "AacasError",
@@ -34,5 +34,6 @@ __all__ = [
     "preset",
     "record",
     "run_sweep",
+    "run_sweeps",
     "simulate",
 ]

@@ -59,9 +59,16 @@ def _progress(total: int, label: str) -> Iterator[Callable[[int], None]]:
         TextColumn("episodes"),
         TimeRemainingColumn(),
     )
-    with Progress(*columns, console=err_console, transient=False) as bar:
+    # No refresh thread: the simulation forks worker processes, and forking a
+    # threaded process is unsafe. The bar redraws when it advances.
+    with Progress(*columns, console=err_console, auto_refresh=False) as bar:
         task = bar.add_task(label, total=total)
-        yield lambda k: bar.advance(task, k)
+
+        def advance(k: int) -> None:
+            bar.advance(task, k)
+            bar.refresh()
+
+        yield advance
 
 
 def _parse_sets(sets: list[str] | None) -> dict[str, Any]:
@@ -78,6 +85,9 @@ def _parse_sets(sets: list[str] | None) -> dict[str, Any]:
     return values
 
 
+WorkersOption = Annotated[
+    int | None, typer.Option(min=1, help="Processes (default: one per CPU).")
+]
 SetOption = Annotated[
     list[str] | None,
     typer.Option("--set", "-s", help="FIELD=VALUE, e.g. pursuer.x=5 (repeatable)."),
@@ -89,6 +99,7 @@ SetOption = Annotated[
 def reproduce(
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("results"),
     figures: Annotated[bool, typer.Option(help="Draw the figures.")] = True,
+    workers: WorkersOption = None,
 ) -> None:
     """Run the paper's 12 sweeps; write Table I, the figures and the Datasets under OUT."""
     from aacas.reproduce import episode_steps, reproduce, sweeps
@@ -96,7 +107,7 @@ def reproduce(
     total = sum(cfg.size for cfg in sweeps())
     t0 = time.perf_counter()
     with _progress(total, "paper sweeps") as advance:
-        result = reproduce(out, progress=advance, figures=figures)
+        result = reproduce(out, progress=advance, figures=figures, workers=workers)
     wall = time.perf_counter() - t0
 
     table = Table(title="Table I: success rate (%), ours vs the paper")
@@ -193,8 +204,10 @@ def sweep(
     out: Annotated[Path, typer.Option(help="NetCDF file to write.")] = Path("sweep.nc"),
     sets: SetOption = None,
     figure: Annotated[Path | None, typer.Option(help="Also draw a failure map PNG.")] = None,
+    workers: WorkersOption = None,
 ) -> None:
     """Run a grid over any scenario fields; write an xarray Dataset (NetCDF)."""
+    from aacas.game import default_workers
     from aacas.plots import failure_map
     from aacas.sweep import SweepConfig, load_toml, run_sweep
 
@@ -211,7 +224,7 @@ def sweep(
         data["scenario"] = scenario
     cfg = SweepConfig.from_dict(data)
     with _progress(cfg.size, cfg.name) as advance:
-        ds = run_sweep(cfg, progress=advance)
+        ds = run_sweep(cfg, progress=advance, workers=workers or default_workers())
     out.parent.mkdir(parents=True, exist_ok=True)
     ds.to_netcdf(out, engine="h5netcdf")
     first = cfg.axes[0].dim
@@ -240,7 +253,7 @@ def sweep(
 @_guarded
 def fields() -> None:
     """List the scenario fields a config or an axis can set, with units and defaults."""
-    from aacas.scenarios import NUMERIC_FIELDS, SWEEPABLE_FIELDS, preset
+    from aacas.scenarios import PER_EPISODE_FIELDS, SWEEPABLE_FIELDS, preset
     from aacas.sweep import field_units
 
     base = preset("paper-v1")
@@ -252,7 +265,7 @@ def fields() -> None:
             path,
             field_units(path),
             json.dumps(base.get(path)),
-            "yes" if path in NUMERIC_FIELDS else "no (one batch per value)",
+            "yes" if path in PER_EPISODE_FIELDS else "no (one batch per value)",
         )
     console.print(table)
 

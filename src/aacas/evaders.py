@@ -1,7 +1,7 @@
 """The AACAS evader: a hybrid go-to-goal / orbit vector-field planner, batched.
 
 The planner is a pure function of the agent's state, what it observes of the
-obstacles, its orbit memory and the clock; it returns a desired heading and the
+obstacles, its orbit memory and its clock; it returns a desired heading and the
 updated memory. Its rules are those of the original implementation
 (``../shared/REFERENCE.md``, mirrored in ``docs/reproduction.md``).
 """
@@ -13,7 +13,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from aacas.fields import CONVERGENCE_LAWS, RADIUS_LAWS, orbit_field
+from aacas.fields import convergence_gain, orbit_field, safety_radius
 from aacas.kinematics import Array, Unicycle
 
 
@@ -21,53 +21,48 @@ from aacas.kinematics import Array, Unicycle
 class Obstacles:
     """What the evader observes of ``K`` obstacles in each of ``B`` episodes.
 
-    Arrays have shape ``(B, K)``: position (m) and velocity (m/s).
+    Arrays have shape ``(B, K)``: position (m), velocity (m/s), speed (m/s) and the
+    distance from the evader (m).
     """
 
     x: Array
     y: Array
     vx: Array
     vy: Array
+    speed: Array
+    distance: Array
 
 
 @dataclass(frozen=True)
 class AacasParams:
-    """Planner parameters. Numeric fields are ``(B,)`` arrays (one value per episode).
+    """Planner parameters, ``(B,)`` arrays (one value per episode).
 
     Attributes:
-        radius_law: name in :data:`aacas.fields.RADIUS_LAWS` (static).
-        convergence_law: name in :data:`aacas.fields.CONVERGENCE_LAWS` (static).
-        refresh_last_close: refresh the last-close time on every close step (the
-            original) rather than only when an orbit direction is decided (static).
-        r_min: minimum / constant safety radius (m).
-        k_conv: constant convergence gain.
+        radius_floor: ``floor`` of the radius law (m), see :mod:`aacas.fields`.
+        radius_mult: ``mult`` of the radius law.
+        conv_k0: ``k0`` of the convergence law.
+        conv_k1: ``k1`` of the convergence law.
         velocity_avoid_mod: weight of the obstacle's lateral velocity in the orbit
             direction prediction (s/s).
         ignore_behind: obstacles with goal-frame forward coordinate <= this (m) are ignored.
         orbit_change_wait: time (s) an obstacle must have been not close before a new
             orbit direction is decided for it.
-        u_max: the evader's turn-rate bound (rad/s) as read by the radius laws ``v2`` and
-            ``eqn8`` (``inf`` when unbounded).
+        refresh_last_close: refresh the last-close time on every close step (the
+            original) rather than only when an orbit direction is decided (bool).
     """
 
-    radius_law: str
-    convergence_law: str
-    refresh_last_close: bool
-    r_min: Array
-    k_conv: Array
+    radius_floor: Array
+    radius_mult: Array
+    conv_k0: Array
+    conv_k1: Array
     velocity_avoid_mod: Array
     ignore_behind: Array
     orbit_change_wait: Array
-    u_max: Array
+    refresh_last_close: NDArray[np.bool_]
 
     def take(self, index: NDArray[np.intp]) -> AacasParams:
-        """Rows ``index`` of the per-episode fields."""
-        per_episode = {
-            f.name: getattr(self, f.name)[index]
-            for f in fields(self)
-            if isinstance(getattr(self, f.name), np.ndarray)
-        }
-        return replace(self, **per_episode)
+        """Rows ``index``."""
+        return replace(self, **{f.name: getattr(self, f.name)[index] for f in fields(self)})
 
 
 @dataclass(frozen=True)
@@ -78,7 +73,7 @@ class OrbitMemory:
         direction: the orbit direction ``w`` last decided (+1 clockwise, -1
             counter-clockwise, 0 never decided).
         last_close: the evader clock (s) at the last step the obstacle was close,
-            NaN if never.
+            ``-inf`` if never (so that ``clock - last > wait`` holds).
     """
 
     direction: Array
@@ -87,7 +82,7 @@ class OrbitMemory:
     @staticmethod
     def empty(n: int, k: int) -> OrbitMemory:
         """Memory for ``n`` episodes and ``k`` obstacles, nothing seen yet."""
-        return OrbitMemory(np.zeros((n, k)), np.full((n, k), np.nan))
+        return OrbitMemory(np.zeros((n, k)), np.full((n, k), -np.inf))
 
     def take(self, index: NDArray[np.intp]) -> OrbitMemory:
         """Rows ``index``."""
@@ -98,10 +93,14 @@ def aacas_heading(
     agent: Unicycle,
     goal_x: Array,
     goal_y: Array,
+    goal_distance: Array,
     obstacles: Obstacles,
     memory: OrbitMemory,
-    clock: float,
+    clock: Array,
     params: AacasParams,
+    *,
+    adaptive_convergence: bool = True,
+    any_refresh_off: bool = True,
 ) -> tuple[Array, OrbitMemory]:
     """Desired heading (rad) of the AACAS planner for a batch, and the new memory.
 
@@ -109,60 +108,66 @@ def aacas_heading(
         agent: the evaders (``(B,)`` arrays); ``agent.speed`` is also its ``vmax``.
         goal_x: goal x (m), ``(B,)``.
         goal_y: goal y (m), ``(B,)``.
-        obstacles: observed obstacle positions and velocities, ``(B, K)``.
+        goal_distance: ``|goal - p_agent|`` (m), ``(B,)``.
+        obstacles: observed obstacles, ``(B, K)``.
         memory: orbit memory, ``(B, K)``.
-        clock: the evader's clock (s) before it advances this step.
+        clock: each evader's clock (s) before it advances this step, ``(B,)``.
         params: planner parameters.
+        adaptive_convergence: False promises every ``conv_k1`` is 0 (skips the exp).
+        any_refresh_off: False promises ``refresh_last_close`` is True everywhere.
     """
-    px = agent.x[:, None]
-    py = agent.y[:, None]
     vmax = agent.speed[:, None]
-    # Goal frame: +y along the unit vector (ux, uy) to the goal, lateral = +x = right.
+    # Goal frame: +y along the unit vector (ux, uy) to the goal; lateral (+x) = right.
     gx = goal_x - agent.x
     gy = goal_y - agent.y
-    dg = np.hypot(gx, gy)
-    ux = (gx / dg)[:, None]
-    uy = (gy / dg)[:, None]
+    ux = (gx / goal_distance)[:, None]
+    uy = (gy / goal_distance)[:, None]
 
-    rx = obstacles.x - px
-    ry = obstacles.y - py
+    rx = obstacles.x - agent.x[:, None]
+    ry = obstacles.y - agent.y[:, None]
     forward = rx * ux + ry * uy
-    lateral = rx * uy - ry * ux
-    distance = np.hypot(rx, ry)
+    distance = obstacles.distance
 
-    v_obstacle = np.hypot(obstacles.vx, obstacles.vy)
-    r_safe = RADIUS_LAWS[params.radius_law](
-        vmax, v_obstacle, params.r_min[:, None], params.u_max[:, None]
+    r_safe = safety_radius(
+        params.radius_floor[:, None], params.radius_mult[:, None], vmax, obstacles.speed
     )
-    k_conv = CONVERGENCE_LAWS[params.convergence_law](distance, params.k_conv[:, None])
-
     close = (forward > params.ignore_behind[:, None]) & (distance < r_safe)
     last = memory.last_close
-    decide = close & (np.isnan(last) | (clock - last > params.orbit_change_wait[:, None]))
+    wait = params.orbit_change_wait[:, None]
+    decide = close & (clock[:, None] - last > wait)
 
     direction = memory.direction
     if decide.any():
+        lateral = rx * uy - ry * ux
         v_forward = obstacles.vx * ux + obstacles.vy * uy
         v_lateral = obstacles.vx * uy - obstacles.vy * ux
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_y = forward / (vmax - v_forward)
-            lateral_pred = lateral + params.velocity_avoid_mod[:, None] * v_lateral * t_y
+        t_y = forward / (vmax - v_forward)
+        lateral_pred = lateral + params.velocity_avoid_mod[:, None] * v_lateral * t_y
         # NaN >= 0 is False: an undefined prediction orbits counter-clockwise, as coded.
         direction = np.where(decide, np.where(lateral_pred >= 0.0, 1.0, -1.0), direction)
-    stamp = close if params.refresh_last_close else decide
-    new_memory = OrbitMemory(direction, np.where(stamp, clock, last))
+    if any_refresh_off:
+        stamp = np.where(params.refresh_last_close[:, None], close, decide)
+    else:
+        stamp = close
+    new_memory = OrbitMemory(direction, np.where(stamp, clock[:, None], last))
 
-    any_close = close.any(axis=1)
-    dx = gx
-    dy = gy
-    if any_close.any():
-        ox, oy = orbit_field(-rx, -ry, r_safe, k_conv, direction)
+    if not close.any():
+        return np.arctan2(gy, gx), new_memory
+    k_conv = convergence_gain(
+        params.conv_k0[:, None],
+        params.conv_k1[:, None],
+        distance if adaptive_convergence else None,
+    )
+    ox, oy = orbit_field(-rx, -ry, r_safe, k_conv, direction)
+    if ox.shape[1] == 1:
+        # One obstacle: the field's direction is all that matters.
+        dx, dy = ox[:, 0], oy[:, 0]
+        any_close: NDArray[np.bool_] = close[:, 0]
+    else:
         # Each close obstacle's field scaled to unit length (vmax drops out of the
         # direction), weighted by 1 / distance, summed.
-        with np.errstate(divide="ignore", invalid="ignore"):
-            weight = np.where(close, 1.0 / (np.hypot(ox, oy) * distance), 0.0)
-        sx = (ox * weight).sum(axis=1)
-        sy = (oy * weight).sum(axis=1)
-        dx = np.where(any_close, sx, gx)
-        dy = np.where(any_close, sy, gy)
-    return np.arctan2(dy, dx), new_memory
+        weight = np.where(close, 1.0 / (np.sqrt(ox * ox + oy * oy) * distance), 0.0)
+        dx = (ox * weight).sum(axis=1)
+        dy = (oy * weight).sum(axis=1)
+        any_close = np.asarray(close.any(axis=1))
+    return np.arctan2(np.where(any_close, dy, gy), np.where(any_close, dx, gx)), new_memory

@@ -2,29 +2,37 @@
 
 The planner blends a go-to-goal attraction and orbit fields around obstacles. Two
 parameters set the orbit: the safety radius ``r_safe`` (m) and the convergence gain
-``k_conv`` (1/m^2 scale). Each is chosen by a *law*, a plain function picked by name
-from a registry, so a user can add their own with the same signature.
+``k_conv``. Each is chosen by a named *law*. Every law of the paper and its code
+belongs to one of two small families, so a law is given by per-episode coefficients
+and one batch can mix variants:
 
-Laws (see ``docs/reproduction.md`` for where each comes from):
+- radius: ``r_safe = max(floor, mult * (v_a + v_o))``;
+- convergence: ``k_conv = k0 + k1 * exp(-d_o)``.
 
-========================  ====================================================
-radius law                ``r_safe``
-========================  ====================================================
-``constant``              ``r_min``
-``v1``                    ``max(r_min, v_a + v_o)`` (Eqn 7 floored, original V1 code)
-``v2``                    ``max(r_min, (v_a + v_o)(1 + 1/u_max^2))`` (original V2 code)
-``eqn7``                  ``v_a + v_o`` (Eqn 7 as printed)
-``eqn8``                  ``(v_a + v_o) / u_max^2`` (Eqn 8 as printed)
-========================  ====================================================
+The registries map a law's name to a function that returns its coefficients; a
+user can register another law of the same family.
 
-========================  ====================================================
-convergence law           ``k_conv``
-========================  ====================================================
-``constant``              ``k_conv``
-``v1``                    ``0.0001 + 2 exp(-d_o)`` (original V1 code)
-``v2``                    ``0.01 + 2 exp(-d_o)`` (original V2 code)
-``eqn9``                  ``0.001 + 2 exp(-d_o)`` (Eqn 9 as printed)
-========================  ====================================================
+============  ===========================================  =================================
+radius law    ``r_safe``                                   (floor, mult)
+============  ===========================================  =================================
+``constant``  ``r_min``                                    (r_min, 0)
+``v1``        ``max(r_min, v_a + v_o)`` (V1 code)          (r_min, 1)
+``v2``        ``max(r_min, (v_a + v_o)(1 + 1/u_max^2))``   (r_min, 1 + 1/u_max^2) (V2 code)
+``eqn7``      ``v_a + v_o`` (Eqn 7 as printed)             (-inf, 1)
+``eqn8``      ``(v_a + v_o) / u_max^2`` (Eqn 8 as printed)  (-inf, 1/u_max^2)
+============  ===========================================  =================================
+
+===============  ============================================  ============
+convergence law  ``k_conv``                                    (k0, k1)
+===============  ============================================  ============
+``constant``     ``k_conv``                                    (k_conv, 0)
+``v1``           ``0.0001 + 2 exp(-d_o)`` (V1 code)            (0.0001, 2)
+``v2``           ``0.01 + 2 exp(-d_o)`` (V2 code)              (0.01, 2)
+``eqn9``         ``0.001 + 2 exp(-d_o)`` (Eqn 9 as printed)    (0.001, 2)
+===============  ============================================  ============
+
+The coefficient forms give the same floating-point values as the formulas for the
+preset laws (``0 * s = 0``, ``1 * s = s``, ``k + 0 * e = k``).
 """
 
 from __future__ import annotations
@@ -35,70 +43,38 @@ import numpy as np
 
 from aacas.kinematics import Array
 
-#: ``(v_agent, v_obstacle, r_min, u_max) -> r_safe``; speeds in m/s, radii in m, u_max in rad/s.
-RadiusLaw = Callable[[Array, Array, Array, Array], Array]
-#: ``(d_obstacle, k_conv) -> k``; distance in m.
-ConvergenceLaw = Callable[[Array, Array], Array]
-
-
-def radius_constant(v_agent: Array, v_obstacle: Array, r_min: Array, u_max: Array) -> Array:
-    """Constant safety radius ``r_min`` (the original AACAS)."""
-    return np.broadcast_to(r_min, np.broadcast_shapes(np.shape(v_obstacle), np.shape(r_min)))
-
-
-def radius_v1(v_agent: Array, v_obstacle: Array, r_min: Array, u_max: Array) -> Array:
-    """Sum of speeds floored at ``r_min``: the V1 code's reading of Eqn 7."""
-    return np.maximum(r_min, v_agent + v_obstacle)
-
-
-def radius_v2(v_agent: Array, v_obstacle: Array, r_min: Array, u_max: Array) -> Array:
-    """``max(r_min, (v_a + v_o)(1 + 1/u_max^2))``: the V2 code's maneuverability rule."""
-    return np.maximum(r_min, (v_agent + v_obstacle) * (1.0 + 1.0 / (u_max * u_max)))
-
-
-def radius_eqn7(v_agent: Array, v_obstacle: Array, r_min: Array, u_max: Array) -> Array:
-    """Eqn 7 as printed: ``v_a + v_o`` with no floor."""
-    return v_agent + v_obstacle
-
-
-def radius_eqn8(v_agent: Array, v_obstacle: Array, r_min: Array, u_max: Array) -> Array:
-    """Eqn 8 as printed: ``(v_a + v_o) / u_max^2``."""
-    return (v_agent + v_obstacle) / (u_max * u_max)
-
-
-def convergence_constant(distance: Array, k_conv: Array) -> Array:
-    """Constant convergence gain ``k_conv`` (the original AACAS)."""
-    return np.broadcast_to(k_conv, np.broadcast_shapes(np.shape(distance), np.shape(k_conv)))
-
-
-def _exponential(floor: float) -> ConvergenceLaw:
-    def law(distance: Array, k_conv: Array) -> Array:
-        return floor + 2.0 * np.exp(-distance)
-
-    law.__doc__ = f"Adaptive convergence ``{floor:g} + 2 exp(-d_o)``."
-    return law
-
+#: ``(r_min, u_max) -> (floor, mult)``, arrays (m, -); ``u_max`` in rad/s (inf if unbounded).
+RadiusLaw = Callable[[Array, Array], tuple[Array, Array]]
+#: ``k_conv -> (k0, k1)``, arrays.
+ConvergenceLaw = Callable[[Array], tuple[Array, Array]]
 
 RADIUS_LAWS: dict[str, RadiusLaw] = {
-    "constant": radius_constant,
-    "v1": radius_v1,
-    "v2": radius_v2,
-    "eqn7": radius_eqn7,
-    "eqn8": radius_eqn8,
+    "constant": lambda r_min, u_max: (r_min, np.zeros_like(r_min)),
+    "v1": lambda r_min, u_max: (r_min, np.ones_like(r_min)),
+    "v2": lambda r_min, u_max: (r_min, 1.0 + 1.0 / (u_max * u_max)),
+    "eqn7": lambda r_min, u_max: (np.full_like(r_min, -np.inf), np.ones_like(r_min)),
+    "eqn8": lambda r_min, u_max: (np.full_like(r_min, -np.inf), 1.0 / (u_max * u_max)),
 }
 CONVERGENCE_LAWS: dict[str, ConvergenceLaw] = {
-    "constant": convergence_constant,
-    "v1": _exponential(0.0001),
-    "v2": _exponential(0.01),
-    "eqn9": _exponential(0.001),
+    "constant": lambda k_conv: (k_conv, np.zeros_like(k_conv)),
+    "v1": lambda k_conv: (np.full_like(k_conv, 0.0001), np.full_like(k_conv, 2.0)),
+    "v2": lambda k_conv: (np.full_like(k_conv, 0.01), np.full_like(k_conv, 2.0)),
+    "eqn9": lambda k_conv: (np.full_like(k_conv, 0.001), np.full_like(k_conv, 2.0)),
 }
 #: Radius laws that read the evader's turn-rate bound ``u_max``.
 RADIUS_LAWS_NEEDING_U_MAX = frozenset({"v2", "eqn8"})
 
 
-def go_to_goal(x: Array, y: Array, goal_x: Array, goal_y: Array) -> tuple[Array, Array]:
-    """Attraction field ``goal - p`` (m); only its direction is used by the planner."""
-    return goal_x - x, goal_y - y
+def safety_radius(floor: Array, mult: Array, v_agent: Array, v_obstacle: Array) -> Array:
+    """``r_safe = max(floor, mult * (v_agent + v_obstacle))`` (m; speeds in m/s)."""
+    return np.maximum(floor, mult * (v_agent + v_obstacle))
+
+
+def convergence_gain(k0: Array, k1: Array, distance: Array | None) -> Array:
+    """``k_conv = k0 + k1 * exp(-distance)``; ``distance=None`` means every ``k1`` is 0."""
+    if distance is None:
+        return k0
+    return k0 + k1 * np.exp(-distance)
 
 
 def orbit_field(

@@ -3,23 +3,33 @@
 One step, for every live episode at once (the original's order):
 
 1. the evader observes the obstacles' current states (the pursuer, then any
-   scripted obstacles at the current time) and moves;
+   scripted obstacles at its current time) and moves;
 2. the pursuer observes the evader's *new* state and moves;
-3. ``t += dt``;
+3. ``t += dt`` (each episode's clock is the running floating-point sum of ``dt``
+   over its own steps, read from a table);
 4. end checks with the new ``t``, in order: collision (separation strictly below the
    collision radius) -> failure; goal (distance below the goal radius) -> success;
    ``t > t_max`` -> time-out, counted as a success but reported on its own.
 
-Episodes are simulated in chunks (cache-sized batches); finished episodes are
-compacted out of a chunk so that they stop costing work.
+Episodes run in a working batch of ``chunk_size`` rows. When enough of them have
+finished, their rows are refilled with episodes not yet started (each episode has its
+own step counter, so rows need not be in step); once none are left, finished rows are
+compacted away. Work per episode-step is therefore the same whatever the batch
+composition, and finished episodes stop costing work. ``workers > 1`` splits the
+episodes over processes.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, fields
 from enum import IntEnum
+from multiprocessing import get_context
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,8 +39,10 @@ from aacas.kinematics import Array, Unicycle, euler_step, heading_rate
 from aacas.obstacles import PolynomialPaths
 from aacas.pursuers import lead_point_heading
 
-#: Default number of episodes simulated together (fits the working set in cache).
-DEFAULT_CHUNK = 4096
+Mask = NDArray[np.bool_]
+
+#: Default number of episodes simulated together (keeps the working set in cache).
+DEFAULT_CHUNK = 8192
 
 
 class Outcome(IntEnum):
@@ -59,8 +71,8 @@ class GameSetup:
         paths: scripted obstacles, or ``None``.
         collision_radius: collision when the separation is strictly below this (m).
         goal_radius: goal reached when the distance is strictly below this (m).
+        t_max: time limit (s).
         dt: step (s), shared by the batch.
-        t_max: time limit (s), shared by the batch.
         swept: also test the closest approach within each step for collision.
     """
 
@@ -77,8 +89,8 @@ class GameSetup:
     paths: PolynomialPaths | None
     collision_radius: Array
     goal_radius: Array
+    t_max: Array
     dt: float
-    t_max: float
     swept: bool = False
 
     @property
@@ -91,6 +103,13 @@ class GameSetup:
         """Number of obstacles the evader sees (pursuer included)."""
         return (self.pursuer is not None) + (self.paths.count if self.paths is not None else 0)
 
+    @staticmethod
+    def concat(setups: list[GameSetup]) -> GameSetup:
+        """One batch of the episodes of ``setups`` (their static fields must agree)."""
+        if len(setups) == 1:
+            return setups[0]
+        return _concat(setups)
+
     def take(self, index: NDArray[np.intp]) -> GameSetup:
         """The episodes ``index`` of this batch."""
         values = {}
@@ -102,6 +121,23 @@ class GameSetup:
                 v = v.take(index)
             values[f.name] = v
         return GameSetup(**values)
+
+
+def _concat(items: list[Any]) -> Any:
+    first = items[0]
+    values: dict[str, Any] = {}
+    for f in fields(first):
+        parts = [getattr(item, f.name) for item in items]
+        v = parts[0]
+        if isinstance(v, np.ndarray):
+            values[f.name] = np.concatenate(parts)
+        elif v is None or isinstance(v, float | bool | int):
+            if any(p != v for p in parts):
+                raise ValueError(f"cannot merge batches that differ in {f.name}")
+            values[f.name] = v
+        else:
+            values[f.name] = _concat(parts)
+    return type(first)(**values)
 
 
 @dataclass(frozen=True)
@@ -152,58 +188,30 @@ class Trajectories:
     obstacles_y: Array
 
 
+def clock_table(dt: float, t_max: float) -> Array:
+    """Times after 0, 1, 2, ... steps: the running sum of ``dt``, past ``t_max``."""
+    n = int(math.ceil(t_max / dt)) + 3
+    return np.concatenate([[0.0], np.add.accumulate(np.full(n, dt))])
+
+
+def step_count_limit(dt: float, t_max: float) -> int:
+    """Steps until the running sum of ``dt`` first exceeds ``t_max`` (1501 for 0.01, 15)."""
+    return int(np.searchsorted(clock_table(dt, t_max), t_max, side="right"))
+
+
 def initial_pursuer_heading(setup: GameSetup) -> Array:
     """Heading (rad) that points each pursuer at its initial aim point."""
     assert setup.pursuer is not None
     return lead_point_heading(setup.evader, setup.pursuer.x, setup.pursuer.y, setup.pursuer_lead)
 
 
-def _observe(
-    pursuer: Unicycle | None, paths: PolynomialPaths | None, t: float, n: int
-) -> Obstacles:
-    """Obstacle positions and velocities the evader sees at time ``t``, ``(B, K)``."""
-    parts: list[tuple[Array, Array, Array, Array]] = []
-    if pursuer is not None:
-        parts.append(
-            (
-                pursuer.x[:, None],
-                pursuer.y[:, None],
-                (pursuer.speed * np.cos(pursuer.heading))[:, None],
-                (pursuer.speed * np.sin(pursuer.heading))[:, None],
-            )
-        )
-    if paths is not None:
-        parts.append((*paths.position(t), *paths.velocity(t)))
-    if not parts:
-        empty = np.zeros((n, 0))
-        return Obstacles(empty, empty, empty, empty)
-    if len(parts) == 1:
-        return Obstacles(*parts[0])
-    return Obstacles(*(np.concatenate(cols, axis=1) for cols in zip(*parts, strict=True)))
+# ---- the rollout --------------------------------------------------------------------------
 
 
-def _positions(
-    pursuer: Unicycle | None, paths: PolynomialPaths | None, t: float, n: int
-) -> tuple[Array, Array]:
-    """Obstacle positions (m) at time ``t``, ``(B, K)``."""
-    xs: list[Array] = []
-    ys: list[Array] = []
-    if pursuer is not None:
-        xs.append(pursuer.x[:, None])
-        ys.append(pursuer.y[:, None])
-    if paths is not None:
-        px, py = paths.position(t)
-        xs.append(px)
-        ys.append(py)
-    if not xs:
-        return np.zeros((n, 0)), np.zeros((n, 0))
-    if len(xs) == 1:
-        return xs[0], ys[0]
-    return np.concatenate(xs, axis=1), np.concatenate(ys, axis=1)
-
-
-def _min_over_obstacles(d: Array) -> Array:
-    return d.min(axis=1) if d.shape[1] else np.full(d.shape[0], np.inf)
+def _distances(ex: Array, ey: Array, ox: Array, oy: Array) -> Array:
+    dx = ex[:, None] - ox
+    dy = ey[:, None] - oy
+    return np.sqrt(dx * dx + dy * dy)
 
 
 def _closest_approach(
@@ -215,223 +223,436 @@ def _closest_approach(
     drx = (x1[:, None] - ox1) - rx0
     dry = (y1[:, None] - oy1) - ry0
     dd = drx * drx + dry * dry
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tau = np.clip(np.where(dd > 0.0, -(rx0 * drx + ry0 * dry) / dd, 0.0), 0.0, 1.0)
+    tau = np.clip(np.where(dd > 0.0, -(rx0 * drx + ry0 * dry) / dd, 0.0), 0.0, 1.0)
     return np.hypot(rx0 + tau * drx, ry0 + tau * dry)
 
 
-def step_count_limit(dt: float, t_max: float) -> int:
-    """Steps until the running sum of ``dt`` first exceeds ``t_max`` (1501 for 0.01, 15)."""
-    t = 0.0
-    n = 0
-    guess = math.floor(t_max / dt) - 2
-    # Sum exactly like the rollout does: a running floating-point sum.
-    while n < guess:
-        t += dt
-        n += 1
-    while not t > t_max:
-        t += dt
-        n += 1
-    return n
+class _Batch:
+    """The working rows of a rollout: episode ids, their state and parameters."""
+
+    def __init__(self, setup: GameSetup, rows: NDArray[np.intp], clock: Array) -> None:
+        self.setup = setup
+        self.ids = rows.copy()
+        self.s = setup.take(rows)
+        self.evader = self.s.evader
+        self.pursuer = self.s.pursuer
+        self.memory = OrbitMemory.empty(len(rows), setup.n_obstacles)
+        self.steps = np.zeros(len(rows), dtype=np.int64)
+        self.limit = np.searchsorted(clock, self.s.t_max, side="right")
+        self.finished = np.zeros(len(rows), dtype=bool)
+        self.sep, self.goal_distance = self._geometry(self.evader, self.pursuer, self.s, clock[0])
+        self.min_sep = _nearest(self.sep).copy()
+
+    @staticmethod
+    def _geometry(
+        evader: Unicycle, pursuer: Unicycle | None, s: GameSetup, t: Array | float
+    ) -> tuple[Array, Array]:
+        ox, oy = _positions(pursuer, s.paths, np.broadcast_to(t, evader.x.shape))
+        gx = s.goal_x - evader.x
+        gy = s.goal_y - evader.y
+        return _distances(evader.x, evader.y, ox, oy), np.sqrt(gx * gx + gy * gy)
+
+    def refill(self, rows: NDArray[np.intp], ids: NDArray[np.intp], clock: Array) -> None:
+        """Start the episodes ``ids`` in the working rows ``rows``."""
+        new = self.setup.take(ids)
+        _put(self.s, rows, new)
+        _put(self.evader, rows, new.evader)
+        if self.pursuer is not None and new.pursuer is not None:
+            _put(self.pursuer, rows, new.pursuer)
+        self.ids[rows] = ids
+        self.memory.direction[rows] = 0.0
+        self.memory.last_close[rows] = -np.inf
+        self.steps[rows] = 0
+        self.limit[rows] = np.searchsorted(clock, new.t_max, side="right")
+        self.finished[rows] = False
+        sep, goal_distance = self._geometry(new.evader, new.pursuer, new, clock[0])
+        self.sep[rows] = sep
+        self.goal_distance[rows] = goal_distance
+        self.min_sep[rows] = _nearest(sep)
+
+    def keep(self, rows: NDArray[np.intp]) -> None:
+        """Drop every working row not in ``rows``."""
+        self.ids = self.ids[rows]
+        self.s = self.s.take(rows)
+        self.evader = self.evader.take(rows)
+        self.pursuer = None if self.pursuer is None else self.pursuer.take(rows)
+        self.memory = self.memory.take(rows)
+        self.steps = self.steps[rows]
+        self.limit = self.limit[rows]
+        self.finished = self.finished[rows]
+        self.sep = self.sep[rows]
+        self.goal_distance = self.goal_distance[rows]
+        self.min_sep = self.min_sep[rows]
+
+
+def _put(target: Any, rows: NDArray[np.intp], source: Any) -> None:
+    """Write ``source``'s rows into ``target[rows]``, field by field (in place)."""
+    for f in fields(target):
+        a = getattr(target, f.name)
+        b = getattr(source, f.name)
+        if isinstance(a, np.ndarray):
+            a[rows] = b
+        elif a is not None and hasattr(a, "take"):
+            _put(a, rows, b)
+
+
+def _nearest(sep: Array) -> Array:
+    if sep.shape[1] == 1:
+        return sep[:, 0]
+    return sep.min(axis=1) if sep.shape[1] else np.full(sep.shape[0], np.inf)
+
+
+def _positions(
+    pursuer: Unicycle | None, paths: PolynomialPaths | None, t: Array
+) -> tuple[Array, Array]:
+    """Obstacle positions (m) at each episode's time ``t``, ``(B, K)``."""
+    xs: list[Array] = []
+    ys: list[Array] = []
+    if pursuer is not None:
+        xs.append(pursuer.x[:, None])
+        ys.append(pursuer.y[:, None])
+    if paths is not None:
+        px, py = paths.position(t)
+        xs.append(px)
+        ys.append(py)
+    if not xs:
+        return np.zeros((len(t), 0)), np.zeros((len(t), 0))
+    if len(xs) == 1:
+        return xs[0], ys[0]
+    return np.concatenate(xs, axis=1), np.concatenate(ys, axis=1)
+
+
+def _observe(b: _Batch, t: Array) -> Obstacles:
+    """What the evader sees at the start of the step, ``(B, K)``."""
+    parts: list[tuple[Array, ...]] = []
+    p = b.pursuer
+    if p is not None:
+        parts.append(
+            (
+                p.x[:, None],
+                p.y[:, None],
+                (p.speed * p.cos)[:, None],
+                (p.speed * p.sin)[:, None],
+                p.speed[:, None],
+            )
+        )
+    if b.s.paths is not None:
+        x, y = b.s.paths.position(t)
+        vx, vy = b.s.paths.velocity(t)
+        parts.append((x, y, vx, vy, np.sqrt(vx * vx + vy * vy)))
+    if not parts:
+        empty = np.zeros((len(t), 0))
+        return Obstacles(empty, empty, empty, empty, empty, empty)
+    if len(parts) > 1:
+        parts = [tuple(np.concatenate(c, axis=1) for c in zip(*parts, strict=True))]
+    x, y, vx, vy, speed = parts[0]
+    return Obstacles(x, y, vx, vy, speed, b.sep)
+
+
+@dataclass(frozen=True)
+class _Flags:
+    """What holds for a whole setup and lets a step skip work."""
+
+    evader_clip: bool
+    pursuer_clip: bool
+    adaptive_convergence: bool
+    any_refresh_off: bool
+    small_turn: bool
+
+    @staticmethod
+    def of(s: GameSetup) -> _Flags:
+        gains = [s.evader_gain] + ([s.pursuer_gain] if s.pursuer is not None else [])
+        max_turn = max(float(np.max(g, initial=0.0)) for g in gains) * math.pi * s.dt
+        return _Flags(
+            evader_clip=bool(np.isfinite(s.evader_u_max).any()),
+            pursuer_clip=bool(np.isfinite(s.pursuer_u_max).any()),
+            adaptive_convergence=bool(np.any(s.planner.conv_k1 != 0.0)),
+            any_refresh_off=not bool(np.all(s.planner.refresh_last_close)),
+            small_turn=max_turn < math.pi,
+        )
+
+
+def _step(b: _Batch, clock: Array, dt: float, flags: _Flags) -> tuple[Mask, Mask, Mask]:
+    """Advance every working row one step; return (collided, reached, timed out)."""
+    s = b.s
+    t = clock.take(b.steps, mode="clip")
+    evader, pursuer = b.evader, b.pursuer
+    desired, b.memory = aacas_heading(
+        evader,
+        s.goal_x,
+        s.goal_y,
+        b.goal_distance,
+        _observe(b, t),
+        b.memory,
+        t,
+        s.planner,
+        adaptive_convergence=flags.adaptive_convergence,
+        any_refresh_off=flags.any_refresh_off,
+    )
+    u = heading_rate(
+        desired, evader.heading, s.evader_gain, s.evader_u_max if flags.evader_clip else None
+    )
+    new_evader = euler_step(evader, u, dt, small_turn=flags.small_turn)
+    new_pursuer = pursuer
+    if pursuer is not None:
+        aim = lead_point_heading(new_evader, pursuer.x, pursuer.y, s.pursuer_lead)
+        up = heading_rate(
+            aim, pursuer.heading, s.pursuer_gain, s.pursuer_u_max if flags.pursuer_clip else None
+        )
+        new_pursuer = euler_step(pursuer, up, dt, small_turn=flags.small_turn)
+    b.steps += 1
+    t_new = clock.take(b.steps, mode="clip")
+
+    ox, oy = _positions(new_pursuer, s.paths, t_new)
+    sep = _distances(new_evader.x, new_evader.y, ox, oy)
+    nearest = _nearest(sep)
+    if s.swept:
+        ox0, oy0 = _positions(pursuer, s.paths, t)
+        within = _closest_approach(evader.x, evader.y, new_evader.x, new_evader.y, ox0, oy0, ox, oy)
+        nearest = np.minimum(nearest, _nearest(within))
+    gx = s.goal_x - new_evader.x
+    gy = s.goal_y - new_evader.y
+    goal_distance = np.sqrt(gx * gx + gy * gy)
+    b.evader, b.pursuer, b.sep, b.goal_distance = new_evader, new_pursuer, sep, goal_distance
+    np.minimum(b.min_sep, nearest, out=b.min_sep)
+    collided = nearest < s.collision_radius
+    reached = goal_distance < s.goal_radius
+    return collided, reached, b.steps >= b.limit
+
+
+class _Results:
+    """Full-size result arrays, filled as episodes finish."""
+
+    def __init__(self, setup: GameSetup) -> None:
+        n = setup.n
+        self.outcome = np.full(n, -1, dtype=np.int8)
+        self.steps = np.zeros(n, dtype=np.int32)
+        self.end_time = np.full(n, np.nan)
+        self.collision_time = np.full(n, np.nan)
+        self.min_separation = np.full(n, np.nan)
+        self.evader = _final_states(setup.evader)
+        self.pursuer = None if setup.pursuer is None else _final_states(setup.pursuer)
+
+    def store(
+        self, b: _Batch, done: NDArray[np.bool_], code: NDArray[np.int8], clock: Array
+    ) -> None:
+        ids = b.ids[done]
+        steps = b.steps[done]
+        code = code[done]
+        end = clock[steps]
+        self.outcome[ids] = code
+        self.steps[ids] = steps
+        self.end_time[ids] = end
+        self.collision_time[ids] = np.where(code == Outcome.COLLISION, end, np.nan)
+        self.min_separation[ids] = b.min_sep[done]
+        _store_state(self.evader, ids, b.evader, done)
+        if self.pursuer is not None and b.pursuer is not None:
+            _store_state(self.pursuer, ids, b.pursuer, done)
+
+    def outcomes(self) -> Outcomes:
+        def done(u: Unicycle) -> Unicycle:
+            return Unicycle.at(u.x, u.y, u.heading, u.speed)
+
+        return Outcomes(
+            self.outcome,
+            self.steps,
+            self.end_time,
+            self.collision_time,
+            self.min_separation,
+            done(self.evader),
+            None if self.pursuer is None else done(self.pursuer),
+        )
+
+
+def _final_states(initial: Unicycle) -> Unicycle:
+    nan = np.full(initial.x.shape, np.nan)
+    return Unicycle(
+        nan.copy(), nan.copy(), nan.copy(), initial.speed.copy(), nan.copy(), nan.copy()
+    )
+
+
+def _store_state(
+    target: Unicycle, ids: NDArray[np.intp], state: Unicycle, where: NDArray[np.bool_]
+) -> None:
+    for name in ("x", "y", "heading"):
+        getattr(target, name)[ids] = getattr(state, name)[where]
+
+
+def _rollout(
+    setup: GameSetup,
+    chunk_size: int,
+    progress: Callable[[int], None] | None,
+    frames: list[tuple[Array, ...]] | None = None,
+) -> Outcomes:
+    """Run every episode of ``setup`` in one working batch of at most ``chunk_size`` rows."""
+    clock = clock_table(setup.dt, float(np.max(setup.t_max)))
+    flags = _Flags.of(setup)
+    results = _Results(setup)
+    n = setup.n
+    if n == 0:
+        return results.outcomes()
+    first = min(n, chunk_size) if frames is None else n
+    b = _Batch(setup, np.arange(first), clock)
+    pending = first
+    refill_at = max(1, len(b.ids) // 16)
+    if frames is not None:
+        frames.append(_frame(b, clock))
+    with np.errstate(all="ignore"):
+        while len(b.ids):
+            collided, reached, timeout = _step(b, clock, setup.dt, flags)
+            if frames is not None:
+                frames.append(_frame(b, clock))
+            done = (collided | reached | timeout) & ~b.finished
+            if not done.any():
+                continue
+            code = np.full(len(done), Outcome.TIMEOUT, dtype=np.int8)
+            code[reached] = Outcome.GOAL
+            code[collided] = Outcome.COLLISION
+            results.store(b, done, code, clock)
+            b.finished |= done
+            if progress is not None:
+                progress(int(done.sum()))
+            n_finished = int(b.finished.sum())
+            if frames is not None:
+                if n_finished == len(b.ids):
+                    break
+                continue
+            if pending < n and n_finished >= refill_at:
+                rows = np.flatnonzero(b.finished)[: n - pending]
+                b.refill(rows, np.arange(pending, pending + len(rows)), clock)
+                pending += len(rows)
+            elif pending >= n and (n_finished * 8 >= len(b.ids) or n_finished == len(b.ids)):
+                b.keep(np.flatnonzero(~b.finished))
+    return results.outcomes()
+
+
+def _frame(b: _Batch, clock: Array) -> tuple[Array, ...]:
+    n = len(b.ids)
+    nan = np.full(n, np.nan)
+    ox, oy = (
+        (np.zeros((n, 0)), np.zeros((n, 0)))
+        if b.s.paths is None
+        else b.s.paths.position(clock[b.steps])
+    )
+    p = b.pursuer
+    return (
+        b.evader.x.copy(),
+        b.evader.y.copy(),
+        b.evader.heading.copy(),
+        nan if p is None else p.x.copy(),
+        nan if p is None else p.y.copy(),
+        nan if p is None else p.heading.copy(),
+        ox,
+        oy,
+    )
+
+
+# ---- public entry points ------------------------------------------------------------------
 
 
 def simulate(
     setup: GameSetup,
     *,
     chunk_size: int = DEFAULT_CHUNK,
+    workers: int = 1,
     progress: Callable[[int], None] | None = None,
 ) -> Outcomes:
     """Roll out every episode of ``setup`` to its end and return the outcomes.
 
     Args:
         setup: the batch.
-        chunk_size: episodes simulated together.
+        chunk_size: rows of the working batch (episodes simulated together).
+        workers: processes to split the episodes over (results do not depend on it).
         progress: called with the number of episodes that just finished.
     """
-    n = setup.n
-    result = _empty_outcomes(setup)
-    for start in range(0, n, chunk_size):
-        index = np.arange(start, min(n, start + chunk_size))
-        _run_chunk(setup.take(index), result, index, progress)
-    return Outcomes(**result)  # type: ignore[arg-type]
+    if workers <= 1 or setup.n < 2 * workers:
+        return _rollout(setup, chunk_size, progress)
+    return _parallel(setup, chunk_size, workers, progress)
 
 
 def record(setup: GameSetup) -> tuple[Outcomes, Trajectories]:
     """Roll out a (small) batch and keep every state; for plots and single episodes."""
-    result = _empty_outcomes(setup)
     frames: list[tuple[Array, ...]] = []
-    _run_chunk(setup, result, np.arange(setup.n), None, frames=frames)
-    out = Outcomes(**result)  # type: ignore[arg-type]
+    out = _rollout(setup, max(1, setup.n), None, frames=frames)
     stacked = [np.stack(col) for col in zip(*frames, strict=True)]
     steps = np.arange(len(frames))[:, None]
     ended = steps > out.steps[None, :]
     for a in stacked:
         a[ended if a.ndim == 2 else np.broadcast_to(ended[..., None], a.shape)] = np.nan
     ex, ey, eth, px, py, pth, ox, oy = stacked
-    t = np.zeros(len(frames))
-    for i in range(1, len(frames)):
-        t[i] = t[i - 1] + setup.dt
-    speed_e = np.broadcast_to(setup.evader.speed, ex.shape)
-    evader = Unicycle(ex, ey, eth, speed_e)
+    t = clock_table(setup.dt, float(np.max(setup.t_max)))[: len(frames)]
+    evader = Unicycle(
+        ex, ey, eth, np.broadcast_to(setup.evader.speed, ex.shape), np.cos(eth), np.sin(eth)
+    )
     pursuer = None
     if setup.pursuer is not None:
-        pursuer = Unicycle(px, py, pth, np.broadcast_to(setup.pursuer.speed, px.shape))
+        pursuer = Unicycle(
+            px, py, pth, np.broadcast_to(setup.pursuer.speed, px.shape), np.cos(pth), np.sin(pth)
+        )
     return out, Trajectories(t, evader, pursuer, ox, oy)
 
 
-def _empty_outcomes(setup: GameSetup) -> dict[str, object]:
-    n = setup.n
-    nan = np.full(n, np.nan)
-    return {
-        "outcome": np.full(n, -1, dtype=np.int8),
-        "steps": np.zeros(n, dtype=np.int32),
-        "end_time": nan.copy(),
-        "collision_time": nan.copy(),
-        "min_separation": nan.copy(),
-        "evader": Unicycle(nan.copy(), nan.copy(), nan.copy(), setup.evader.speed.copy()),
-        "pursuer": (
-            None
-            if setup.pursuer is None
-            else Unicycle(nan.copy(), nan.copy(), nan.copy(), setup.pursuer.speed.copy())
-        ),
-    }
+# ---- processes ----------------------------------------------------------------------------
+
+_COUNTER: Any = None
 
 
-def _store(
-    result: dict[str, object],
-    rows: NDArray[np.intp],
-    state: Unicycle,
-    key: str,
-    where: NDArray[np.bool_],
-) -> None:
-    target = result[key]
-    assert isinstance(target, Unicycle)
-    target.x[rows] = state.x[where]
-    target.y[rows] = state.y[where]
-    target.heading[rows] = state.heading[where]
+def _init_worker(counter: Any) -> None:
+    global _COUNTER
+    _COUNTER = counter
 
 
-def _run_chunk(
-    s: GameSetup,
-    result: dict[str, object],
-    index: NDArray[np.intp],
-    progress: Callable[[int], None] | None,
-    frames: list[tuple[Array, ...]] | None = None,
-) -> None:
-    """Simulate the chunk ``s`` (rows ``index`` of the result) until every episode ends."""
-    dt = s.dt
-    n = s.n
-    k = s.n_obstacles
-    evader = s.evader
-    pursuer = s.pursuer
-    memory = OrbitMemory.empty(n, k)
-    evader_clip = s.evader_u_max if np.isfinite(s.evader_u_max).any() else None
-    pursuer_clip = s.pursuer_u_max if np.isfinite(s.pursuer_u_max).any() else None
-    alive = index.copy()  # result rows of the working batch
-    finished = np.zeros(n, dtype=bool)  # ended, not yet compacted away
-    ox, oy = _positions(pursuer, s.paths, 0.0, n)
-    sep = np.hypot(evader.x[:, None] - ox, evader.y[:, None] - oy)
-    min_sep = _min_over_obstacles(sep)
-    outcome = result["outcome"]
-    steps = result["steps"]
-    end_time = result["end_time"]
-    collision_time = result["collision_time"]
-    min_separation = result["min_separation"]
-    assert isinstance(outcome, np.ndarray) and isinstance(steps, np.ndarray)
-    assert isinstance(end_time, np.ndarray) and isinstance(collision_time, np.ndarray)
-    assert isinstance(min_separation, np.ndarray)
-
-    if frames is not None:
-        frames.append(_frame(evader, pursuer, s.paths, 0.0, n))
-
-    t = 0.0
-    step = 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        while alive.size:
-            step += 1
-            observed = _observe(pursuer, s.paths, t, evader.x.shape[0])
-            desired, memory = aacas_heading(
-                evader, s.goal_x, s.goal_y, observed, memory, t, s.planner
-            )
-            u = heading_rate(desired, evader.heading, s.evader_gain, evader_clip)
-            new_evader = euler_step(evader, u, dt)
-            new_pursuer = pursuer
-            if pursuer is not None:
-                aim = lead_point_heading(new_evader, pursuer.x, pursuer.y, s.pursuer_lead)
-                up = heading_rate(aim, pursuer.heading, s.pursuer_gain, pursuer_clip)
-                new_pursuer = euler_step(pursuer, up, dt)
-            t_new = t + dt
-
-            ox1, oy1 = _positions(new_pursuer, s.paths, t_new, new_evader.x.shape[0])
-            sep = np.hypot(new_evader.x[:, None] - ox1, new_evader.y[:, None] - oy1)
-            if s.swept:
-                ox0, oy0 = _positions(pursuer, s.paths, t, evader.x.shape[0])
-                sep = np.minimum(
-                    sep,
-                    _closest_approach(
-                        evader.x, evader.y, new_evader.x, new_evader.y, ox0, oy0, ox1, oy1
-                    ),
-                )
-            nearest = _min_over_obstacles(sep)
-            min_sep = np.minimum(min_sep, nearest)
-            collided = nearest < s.collision_radius
-            reached = ~collided & (
-                np.hypot(new_evader.x - s.goal_x, new_evader.y - s.goal_y) < s.goal_radius
-            )
-            if t_new > s.t_max:
-                code = np.where(collided, 0, np.where(reached, 1, 2)).astype(np.int8)
-                done = ~finished
-            else:
-                code = np.where(collided, 0, 1).astype(np.int8)
-                done = (collided | reached) & ~finished
-            evader, pursuer, t = new_evader, new_pursuer, t_new
-            if frames is not None:
-                frames.append(_frame(evader, pursuer, s.paths, t, n))
-
-            if done.any():
-                rows = alive[done]
-                outcome[rows] = code[done]
-                steps[rows] = step
-                end_time[rows] = t
-                collision_time[rows] = np.where(collided[done], t, np.nan)
-                min_separation[rows] = min_sep[done]
-                _store(result, rows, evader, "evader", done)
-                if pursuer is not None:
-                    _store(result, rows, pursuer, "pursuer", done)
-                finished |= done
-                if progress is not None:
-                    progress(int(done.sum()))
-                if frames is None and finished.sum() * 8 >= finished.size or finished.all():
-                    keep = np.flatnonzero(~finished)
-                    alive = alive[keep]
-                    finished = finished[keep]
-                    evader = evader.take(keep)
-                    pursuer = None if pursuer is None else pursuer.take(keep)
-                    memory = memory.take(keep)
-                    min_sep = min_sep[keep]
-                    s = s.take(keep)
-                    if evader_clip is not None:
-                        evader_clip = s.evader_u_max
-                    if pursuer_clip is not None:
-                        pursuer_clip = s.pursuer_u_max
+def _count(k: int) -> None:
+    with _COUNTER.get_lock():
+        _COUNTER.value += k
 
 
-def _frame(
-    evader: Unicycle, pursuer: Unicycle | None, paths: PolynomialPaths | None, t: float, n: int
-) -> tuple[Array, ...]:
-    nan = np.full(n, np.nan)
-    ox, oy = (np.zeros((n, 0)), np.zeros((n, 0))) if paths is None else paths.position(t)
-    p = pursuer if pursuer is not None else Unicycle(nan, nan, nan, nan)
-    return (
-        evader.x.copy(),
-        evader.y.copy(),
-        evader.heading.copy(),
-        p.x.copy(),
-        p.y.copy(),
-        p.heading.copy(),
-        ox,
-        oy,
-    )
+def _work(setup: GameSetup, chunk_size: int) -> Outcomes:
+    return _rollout(setup, chunk_size, _count if _COUNTER is not None else None)
+
+
+def default_workers() -> int:
+    """Processes to use by default: the CPUs this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _parallel(
+    setup: GameSetup, chunk_size: int, workers: int, progress: Callable[[int], None] | None
+) -> Outcomes:
+    """Split the episodes over ``workers`` forked processes (interleaved, for balance)."""
+    ctx = get_context("fork")
+    counter = ctx.Value("q", 0)
+    parts = [np.arange(w, setup.n, workers) for w in range(workers)]
+    results = _Results(setup)
+    with ProcessPoolExecutor(
+        workers, mp_context=ctx, initializer=_init_worker, initargs=(counter,)
+    ) as pool:
+        futures = [pool.submit(_work, setup.take(idx), chunk_size) for idx in parts]
+        reported = 0
+        while not all(f.done() for f in futures):
+            time.sleep(0.02)
+            if progress is not None and counter.value > reported:
+                value = counter.value
+                progress(value - reported)
+                reported = value
+        for idx, future in zip(parts, futures, strict=True):
+            part = future.result()
+            for name in ("outcome", "steps", "end_time", "collision_time", "min_separation"):
+                getattr(results, name)[idx] = getattr(part, name)
+            _put_rows(results.evader, idx, part.evader)
+            if results.pursuer is not None and part.pursuer is not None:
+                _put_rows(results.pursuer, idx, part.pursuer)
+        if progress is not None and setup.n > reported:
+            progress(setup.n - reported)
+    return results.outcomes()
+
+
+def _put_rows(target: Unicycle, idx: NDArray[np.intp], source: Unicycle) -> None:
+    for name in ("x", "y", "heading"):
+        getattr(target, name)[idx] = getattr(source, name)
 
 
 __all__ = [
@@ -440,6 +661,8 @@ __all__ = [
     "Outcome",
     "Outcomes",
     "Trajectories",
+    "clock_table",
+    "default_workers",
     "initial_pursuer_heading",
     "record",
     "simulate",

@@ -30,21 +30,21 @@ class PolynomialPaths:
         """Number of obstacles ``K``."""
         return int(self.coeffs.shape[1])
 
-    def position(self, t: float) -> tuple[Array, Array]:
-        """Positions (m) at time ``t`` (s), each ``(B, K)``."""
-        powers = t ** np.arange(self.coeffs.shape[2])
-        p = np.einsum("bkdc,d->bkc", self.coeffs, powers)
+    def position(self, t: Array) -> tuple[Array, Array]:
+        """Positions (m) at each episode's time ``t`` (s, ``(B,)``), each ``(B, K)``."""
+        powers = np.asarray(t, dtype=float)[:, None] ** np.arange(self.coeffs.shape[2])
+        p = np.einsum("bkdc,bd->bkc", self.coeffs, powers)
         return p[..., 0], p[..., 1]
 
-    def velocity(self, t: float) -> tuple[Array, Array]:
-        """Velocities (m/s) at time ``t`` (s), each ``(B, K)``."""
+    def velocity(self, t: Array) -> tuple[Array, Array]:
+        """Velocities (m/s) at each episode's time ``t`` (s, ``(B,)``), each ``(B, K)``."""
         degree = self.coeffs.shape[2] - 1
         if degree == 0:
             zeros = np.zeros(self.coeffs.shape[:2])
             return zeros, zeros.copy()
         i = np.arange(1, degree + 1)
-        factors = i * t ** (i - 1)
-        v = np.einsum("bkdc,d->bkc", self.coeffs[:, :, 1:, :], factors)
+        factors = i * np.asarray(t, dtype=float)[:, None] ** (i - 1)
+        v = np.einsum("bkdc,bd->bkc", self.coeffs[:, :, 1:, :], factors)
         return v[..., 0], v[..., 1]
 
     def take(self, index: NDArray[np.intp]) -> PolynomialPaths:

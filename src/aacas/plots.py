@@ -79,7 +79,9 @@ def failure_map(
     rest = [d for d in da.dims if d not in (x, y)]
     frac = da.astype(float).mean(dim=rest).transpose(y, x)
     if ax is None:
-        _, ax = plt.subplots(figsize=(5.6, 5.0), layout="constrained")
+        # Fixed margins: a layout engine would cost more than drawing the map.
+        new_fig, ax = plt.subplots(figsize=(5.6, 5.0))
+        new_fig.subplots_adjust(left=0.14, right=0.97, bottom=0.11, top=0.92)
     fig = ax.get_figure()
     assert isinstance(fig, Figure)
     xs = np.asarray(ds[x].values, dtype=float)
@@ -137,9 +139,8 @@ def panel(
     """One failure map per value of dim ``by`` (the paper's Fig. 9 layout)."""
     values = list(ds[by].values)
     nrows = -(-len(values) // ncols)
-    fig, axes = plt.subplots(
-        nrows, ncols, figsize=(5.0 * ncols, 4.6 * nrows), layout="constrained", squeeze=False
-    )
+    fig, axes = plt.subplots(nrows, ncols, figsize=(5.0 * ncols, 4.6 * nrows), squeeze=False)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.07, top=0.92, wspace=0.25, hspace=0.3)
     for i, value in enumerate(values):
         title = titles[i] if titles else f"{by} = {value}"
         failure_map(ds.sel({by: value}), x, y, ax=axes.flat[i], title=title, marks=marks)

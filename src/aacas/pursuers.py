@@ -13,19 +13,16 @@ from aacas.kinematics import Array, Unicycle
 
 
 def lead_point(
-    evader_x: Array,
-    evader_y: Array,
-    evader_heading: Array,
-    pursuer_x: Array,
-    pursuer_y: Array,
-    lead: Array,
+    evader: Unicycle, pursuer_x: Array, pursuer_y: Array, lead: Array
 ) -> tuple[Array, Array]:
     """Aim point (m) ``p_e + lead |p_e - p_p| [cos th_e, sin th_e]``."""
-    reach = lead * np.hypot(evader_x - pursuer_x, evader_y - pursuer_y)
-    return evader_x + reach * np.cos(evader_heading), evader_y + reach * np.sin(evader_heading)
+    dx = evader.x - pursuer_x
+    dy = evader.y - pursuer_y
+    reach = lead * np.sqrt(dx * dx + dy * dy)
+    return evader.x + reach * evader.cos, evader.y + reach * evader.sin
 
 
 def lead_point_heading(evader: Unicycle, pursuer_x: Array, pursuer_y: Array, lead: Array) -> Array:
     """Desired pursuer heading (rad): the direction from the pursuer to the lead point."""
-    ax, ay = lead_point(evader.x, evader.y, evader.heading, pursuer_x, pursuer_y, lead)
+    ax, ay = lead_point(evader, pursuer_x, pursuer_y, lead)
     return np.arctan2(ay - pursuer_y, ax - pursuer_x)

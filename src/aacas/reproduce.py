@@ -5,7 +5,9 @@ from __future__ import annotations
 import csv
 import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from multiprocessing import get_context
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -14,9 +16,10 @@ import xarray as xr
 
 from aacas import experiments
 from aacas.analysis import map_differences
+from aacas.game import default_workers
 from aacas.paper import paper_map
 from aacas.plots import failure_map, panel
-from aacas.sweep import SweepConfig, run_sweep
+from aacas.sweep import SweepConfig, run_sweeps
 
 #: Paper figure number of each (test, variant) map.
 FIGURE_NUMBERS = {
@@ -181,45 +184,84 @@ POSITION_MARKS = {"evader": (0.0, 0.0), "goal": (20.0, 0.0), "collision_radius":
 RESTRICTED_MARKS = {"evader": (0.0, 0.0), "goal": (30.0, 0.0), "collision_radius": 2.0}
 
 
-def write_figures(datasets: dict[str, xr.Dataset], rows: list[Row], out: Path) -> list[Path]:
-    """Write the failure maps (Figs. 5-8, 10-13) and the Fig. 9 panel as PNGs."""
-    out.mkdir(parents=True, exist_ok=True)
+@dataclass(frozen=True)
+class _Figure:
+    """One PNG to draw: a map (``by is None``) or a panel over ``by``."""
+
+    path: Path
+    data: xr.Dataset
+    dims: tuple[str, str]
+    title: str
+    marks: dict[str, object] | None
+    by: str | None = None
+    titles: tuple[str, ...] = ()
+    dpi: int = 110
+
+
+def _figure_jobs(datasets: dict[str, xr.Dataset], rows: list[Row], out: Path) -> list[_Figure]:
     rate = {(r.test, r.case): r.ours for r in rows}
-    paths = []
+    jobs = []
     for test, dims, marks in (
         ("position", ("pursuer_x", "pursuer_y"), POSITION_MARKS),
         ("velocity", ("evader_speed", "pursuer_speed"), None),
     ):
-        ds = datasets[test]
+        ds = datasets[test][["collided"]]
         for variant in ds["variant"].values:
             num = FIGURE_NUMBERS[(test, str(variant))]
-            title = (
-                f"Fig. {num}: {test} test, {variant}: {rate[(test, str(variant))]:.2f} % success"
+            ours = rate[(test, str(variant))]
+            jobs.append(
+                _Figure(
+                    out / f"fig{num:02d}_{test}_{variant}.png",
+                    ds.sel(variant=variant),
+                    dims,
+                    f"Fig. {num}: {test} test, {variant}: {ours:.2f} % success",
+                    dict(marks) if marks else None,
+                )
             )
-            fig = failure_map(ds.sel(variant=variant), *dims, title=title, marks=marks)
-            path = out / f"fig{num:02d}_{test}_{variant}.png"
-            fig.savefig(path, dpi=110)
-            plt.close(fig)
-            paths.append(path)
-    ds = datasets["restricted"]
-    titles = [
+    ds = datasets["restricted"][["collided"]]
+    titles = tuple(
         f"u_max = {u:g} rad/s: {rate[('restricted', f'u_max={u:g}')]:.2f} %"
         for u in ds["u_max"].values
-    ]
-    fig = panel(
-        ds,
-        "u_max",
-        "pursuer_x",
-        "pursuer_y",
-        titles=titles,
-        marks=RESTRICTED_MARKS,
-        suptitle="Fig. 9: restricted control (paper-v2, variant both)",
     )
-    path = out / "fig09_restricted.png"
-    fig.savefig(path, dpi=90)
+    jobs.append(
+        _Figure(
+            out / "fig09_restricted.png",
+            ds,
+            ("pursuer_x", "pursuer_y"),
+            "Fig. 9: restricted control (paper-v2, variant both)",
+            dict(RESTRICTED_MARKS),
+            by="u_max",
+            titles=titles,
+            dpi=90,
+        )
+    )
+    return jobs
+
+
+def _draw(job: _Figure) -> Path:
+    if job.by is None:
+        fig = failure_map(job.data, *job.dims, title=job.title, marks=job.marks)
+    else:
+        fig = panel(
+            job.data, job.by, *job.dims, titles=job.titles, marks=job.marks, suptitle=job.title
+        )
+    fig.savefig(job.path, dpi=job.dpi)
     plt.close(fig)
-    paths.append(path)
-    return paths
+    return job.path
+
+
+def write_figures(
+    datasets: dict[str, xr.Dataset], rows: list[Row], out: Path, workers: int = 1
+) -> list[Path]:
+    """Write the failure maps (Figs. 5-8, 10-13) and the Fig. 9 panel as PNGs."""
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = _figure_jobs(datasets, rows, out)
+    if workers <= 1:
+        return [_draw(job) for job in jobs]
+    # The panel is the slowest figure: start it first.
+    jobs.sort(key=lambda j: j.by is None)
+    with ProcessPoolExecutor(workers, mp_context=get_context("fork")) as pool:
+        return list(pool.map(_draw, jobs))
 
 
 def reproduce(
@@ -227,13 +269,24 @@ def reproduce(
     *,
     progress: Callable[[int], None] | None = None,
     figures: bool = True,
+    workers: int | None = None,
 ) -> Reproduction:
-    """Run the paper's sweeps and write ``table1.*``, ``figures/`` and ``data/`` under ``out``."""
+    """Run the paper's sweeps and write ``table1.*``, ``figures/`` and ``data/`` under ``out``.
+
+    Args:
+        out: output folder.
+        progress: called with the number of episodes that just finished.
+        figures: draw the figures.
+        workers: processes (default: one per CPU).
+    """
     out = Path(out)
     (out / "data").mkdir(parents=True, exist_ok=True)
+    workers = default_workers() if workers is None else workers
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    datasets = {cfg.name: run_sweep(cfg, progress=progress) for cfg in sweeps()}
+    configs = sweeps()
+    results = run_sweeps(configs, workers=workers, progress=progress)
+    datasets = {cfg.name: ds for cfg, ds in zip(configs, results, strict=True)}
     timings["simulation"] = time.perf_counter() - t0
     rows = [row for name, ds in datasets.items() for row in _rows(name, ds)]
 
@@ -247,7 +300,7 @@ def reproduce(
     timings["io"] = time.perf_counter() - t0
     if figures:
         t0 = time.perf_counter()
-        files += write_figures(datasets, rows, out / "figures")
+        files += write_figures(datasets, rows, out / "figures", workers=workers)
         timings["figures"] = time.perf_counter() - t0
     return Reproduction(datasets, rows, timings, files)
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Mapping
+from dataclasses import replace
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -25,7 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from aacas.errors import ConfigError
 from aacas.evaders import AacasParams
-from aacas.fields import RADIUS_LAWS_NEEDING_U_MAX
+from aacas.fields import CONVERGENCE_LAWS, RADIUS_LAWS, RADIUS_LAWS_NEEDING_U_MAX
 from aacas.game import GameSetup, initial_pursuer_heading
 from aacas.kinematics import Unicycle
 from aacas.obstacles import PolynomialPaths
@@ -40,6 +41,19 @@ ConvergenceLawName = Literal["constant", "v1", "v2", "eqn9"]
 VARIANTS: tuple[str, ...] = ("original", "convergence", "radius", "both")
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+def variant_laws(
+    variant: str, rules: str, radius_law: str | None = None, convergence_law: str | None = None
+) -> tuple[str, str]:
+    """(radius law, convergence law) of a variant under a code version's rules.
+
+    ``original`` uses constant laws, ``convergence`` the rules' convergence law,
+    ``radius`` the rules' radius law, ``both`` both; explicit laws override.
+    """
+    radius = rules if variant in ("radius", "both") else "constant"
+    convergence = rules if variant in ("convergence", "both") else "constant"
+    return radius_law or radius, convergence_law or convergence
 
 
 class EvaderConfig(BaseModel):
@@ -75,12 +89,7 @@ class EvaderConfig(BaseModel):
     @property
     def laws(self) -> tuple[str, str]:
         """The (radius law, convergence law) in effect."""
-        radius, convergence = "constant", "constant"
-        if self.variant in ("radius", "both"):
-            radius = self.rules
-        if self.variant in ("convergence", "both"):
-            convergence = self.rules
-        return self.radius_law or radius, self.convergence_law or convergence
+        return variant_laws(self.variant, self.rules, self.radius_law, self.convergence_law)
 
     @model_validator(mode="after")
     def _u_max_for_law(self) -> EvaderConfig:
@@ -204,7 +213,8 @@ def format_validation_error(exc: ValidationError) -> str:
 
 # ---- fields: which can vary per episode ------------------------------------------------
 #: Scalar fields that may differ between the episodes of one batch (swept as arrays).
-NUMERIC_FIELDS: tuple[str, ...] = (
+PER_EPISODE_FIELDS: tuple[str, ...] = (
+    "t_max",
     "collision_radius",
     "goal_radius",
     *(
@@ -218,28 +228,33 @@ NUMERIC_FIELDS: tuple[str, ...] = (
             "goal_y",
             "gain",
             "u_max",
+            "variant",
+            "rules",
+            "radius_law",
+            "convergence_law",
             "r_min",
             "k_conv",
             "velocity_avoid_mod",
             "ignore_behind",
             "orbit_change_wait",
+            "refresh_last_close",
         )
     ),
     *(f"pursuer.{f}" for f in ("x", "y", "heading", "speed", "lead", "gain", "u_max")),
 )
 #: Fields shared by a whole batch; sweeping them runs one batch per value.
-STATIC_FIELDS: tuple[str, ...] = (
-    "dt",
-    "t_max",
-    "collision_check",
-    "evader.variant",
-    "evader.rules",
-    "evader.radius_law",
-    "evader.convergence_law",
-    "evader.refresh_last_close",
-    "pursuer.enabled",
+STATIC_FIELDS: tuple[str, ...] = ("dt", "collision_check", "pursuer.enabled")
+SWEEPABLE_FIELDS: tuple[str, ...] = STATIC_FIELDS + PER_EPISODE_FIELDS
+#: Per-episode fields whose values are names or flags rather than numbers.
+CATEGORICAL_FIELDS = frozenset(
+    {
+        "evader.variant",
+        "evader.rules",
+        "evader.radius_law",
+        "evader.convergence_law",
+        "evader.refresh_last_close",
+    }
 )
-SWEEPABLE_FIELDS: tuple[str, ...] = STATIC_FIELDS + NUMERIC_FIELDS
 
 
 def check_field(path: str) -> None:
@@ -254,21 +269,56 @@ def _optional(value: Any, none: float) -> float:
     return none if value is None or value == "aim" else float(value)
 
 
+def _laws(
+    variant: np.ndarray, rules: np.ndarray, radius: np.ndarray, convergence: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-episode (radius law, convergence law) names from the variant and overrides."""
+    factors = [
+        np.unique(c.astype(str), return_inverse=True) for c in (variant, rules, radius, convergence)
+    ]
+    shape = tuple(len(u) for u, _ in factors)
+    combined = np.ravel_multi_index(tuple(i for _, i in factors), shape)
+    keys, inverse = np.unique(combined, return_inverse=True)
+    out_r = np.empty(len(keys), dtype=object)
+    out_c = np.empty(len(keys), dtype=object)
+    for i, key in enumerate(keys):
+        v, ru, r, c = (
+            str(u[j]) for (u, _), j in zip(factors, np.unravel_index(key, shape), strict=True)
+        )
+        out_r[i], out_c[i] = variant_laws(
+            v, ru, None if r == "None" else r, None if c == "None" else c
+        )
+    return out_r[inverse], out_c[inverse]
+
+
+def _coefficients(
+    names: np.ndarray, registry: Mapping[str, Any], *args: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    a = np.empty(len(names))
+    b = np.empty(len(names))
+    for name in np.unique(names.astype(str)):
+        rows = names == name
+        ca, cb = registry[str(name)](*(x[rows] for x in args))
+        a[rows] = ca
+        b[rows] = cb
+    return a, b
+
+
 def build_setup(
     scenario: Scenario, overrides: Mapping[str, np.ndarray] | None = None, n: int | None = None
 ) -> GameSetup:
-    """Arrays for a batch of ``n`` episodes of ``scenario``, numeric fields overridden per episode.
+    """Arrays for a batch of ``n`` episodes of ``scenario``, fields overridden per episode.
 
     Args:
         scenario: the base scenario (its static fields apply to the whole batch).
         overrides: per-episode values, ``(n,)`` arrays keyed by fields of
-            :data:`NUMERIC_FIELDS`; NaN in ``pursuer.heading`` means 'aim',
-            ``inf`` in a ``u_max`` means unbounded.
+            :data:`PER_EPISODE_FIELDS`; NaN in ``pursuer.heading`` means 'aim',
+            ``inf`` in a ``u_max`` means unbounded; names and flags as object arrays.
         n: batch size (default: the overrides' length, else 1).
     """
     overrides = dict(overrides or {})
     for path in overrides:
-        if path not in NUMERIC_FIELDS:
+        if path not in PER_EPISODE_FIELDS:
             raise ConfigError(f"{path!r} cannot vary within a batch")
     if n is None:
         n = len(next(iter(overrides.values()))) if overrides else 1
@@ -278,25 +328,44 @@ def build_setup(
             return np.array(np.broadcast_to(np.asarray(overrides[path], dtype=float), (n,)))
         return np.full(n, _optional(scenario.get(path), none))
 
-    ev = scenario.evader
-    radius_law, convergence_law = ev.laws
-    evader = Unicycle(col("evader.x"), col("evader.y"), col("evader.heading"), col("evader.speed"))
+    def names(path: str) -> np.ndarray:
+        if path in overrides:
+            return np.array(np.broadcast_to(np.asarray(overrides[path], dtype=object), (n,)))
+        return np.full(n, scenario.get(path), dtype=object)
+
+    evader = Unicycle.at(
+        col("evader.x"), col("evader.y"), col("evader.heading"), col("evader.speed")
+    )
     evader_u_max = col("evader.u_max", math.inf)
+    radius_law, convergence_law = _laws(
+        names("evader.variant"),
+        names("evader.rules"),
+        names("evader.radius_law"),
+        names("evader.convergence_law"),
+    )
+    missing = np.isin(radius_law.astype(str), list(RADIUS_LAWS_NEEDING_U_MAX)) & ~np.isfinite(
+        evader_u_max
+    )
+    if missing.any():
+        law = radius_law[np.argmax(missing)]
+        raise ConfigError(f"radius law {law!r} needs evader.u_max to be set")
+    floor, mult = _coefficients(radius_law, RADIUS_LAWS, col("evader.r_min"), evader_u_max)
+    k0, k1 = _coefficients(convergence_law, CONVERGENCE_LAWS, col("evader.k_conv"))
     planner = AacasParams(
-        radius_law=radius_law,
-        convergence_law=convergence_law,
-        refresh_last_close=ev.refresh_last_close,
-        r_min=col("evader.r_min"),
-        k_conv=col("evader.k_conv"),
+        radius_floor=floor,
+        radius_mult=mult,
+        conv_k0=k0,
+        conv_k1=k1,
         velocity_avoid_mod=col("evader.velocity_avoid_mod"),
         ignore_behind=col("evader.ignore_behind"),
         orbit_change_wait=col("evader.orbit_change_wait"),
-        u_max=evader_u_max,
+        refresh_last_close=names("evader.refresh_last_close").astype(bool),
     )
     pursuer = None
     if scenario.pursuer.enabled:
-        pursuer = Unicycle(
-            col("pursuer.x"), col("pursuer.y"), col("pursuer.heading"), col("pursuer.speed")
+        heading = col("pursuer.heading")
+        pursuer = Unicycle.at(
+            col("pursuer.x"), col("pursuer.y"), np.nan_to_num(heading), col("pursuer.speed")
         )
     paths = None
     if scenario.obstacles:
@@ -319,14 +388,17 @@ def build_setup(
         paths=paths,
         collision_radius=col("collision_radius"),
         goal_radius=col("goal_radius"),
+        t_max=col("t_max"),
         dt=scenario.dt,
-        t_max=scenario.t_max,
         swept=scenario.collision_check == "swept",
     )
     if pursuer is not None:
-        aim = np.isnan(pursuer.heading)
+        aim = np.isnan(heading)
         if aim.any():
-            pursuer.heading[aim] = initial_pursuer_heading(setup)[aim]
+            heading[aim] = initial_pursuer_heading(setup)[aim]
+            setup = replace(
+                setup, pursuer=Unicycle.at(pursuer.x, pursuer.y, heading, pursuer.speed)
+            )
     return setup
 
 

@@ -9,12 +9,12 @@ gains, ...) become arrays in one batch; fields shared by a batch (variant, laws,
 
 from __future__ import annotations
 
-import itertools
 import json
 import math
 import re
 import tomllib
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,9 +23,10 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from aacas.errors import ConfigError
-from aacas.game import Outcome, simulate
+from aacas.game import GameSetup, Outcome, simulate
 from aacas.scenarios import (
-    NUMERIC_FIELDS,
+    CATEGORICAL_FIELDS,
+    PER_EPISODE_FIELDS,
     SWEEPABLE_FIELDS,
     Scenario,
     build_setup,
@@ -90,9 +91,9 @@ class Axis(BaseModel):
         return [self.field, *self.also]
 
     @property
-    def numeric(self) -> bool:
+    def per_episode(self) -> bool:
         """True if the axis varies within a batch."""
-        return all(f in NUMERIC_FIELDS for f in self.fields)
+        return all(f in PER_EPISODE_FIELDS for f in self.fields)
 
     def points(self) -> list[AxisValue]:
         """The axis values, in order."""
@@ -171,10 +172,12 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{p}: invalid TOML: {exc}") from None
 
 
-def _numeric(value: AxisValue, path: str) -> float:
-    if value is None or value == "aim":
-        return math.inf if path.endswith("u_max") else math.nan
-    return float(value)
+def _column(values: list[AxisValue], path: str) -> np.ndarray:
+    """Axis values as an engine column: floats, or objects for names and flags."""
+    if path in CATEGORICAL_FIELDS:
+        return np.array(values, dtype=object)
+    none = math.inf if path.endswith("u_max") else math.nan
+    return np.array([none if v is None or v == "aim" else float(v) for v in values])
 
 
 _UNIT = re.compile(r"\(([^()]*)\)\s*(?:;.*)?$")
@@ -192,63 +195,127 @@ def field_units(path: str) -> str:
     return match.group(1) if match else ""
 
 
-def run_sweep(
-    config: SweepConfig,
+RESULT_VARIABLES: dict[str, type] = {
+    "outcome": np.int8,
+    "steps": np.int32,
+    "end_time": np.float64,
+    "collision_time": np.float64,
+    "min_separation": np.float64,
+}
+
+
+@dataclass(frozen=True)
+class CellGroup:
+    """Cells of a sweep that share every static field: one scenario, per-episode arrays.
+
+    Attributes:
+        scenario: the scenario with the group's static values set.
+        overrides: per-episode values of the swept per-episode fields.
+        cells: flat (C-order) indices of the cells in the sweep's grid.
+    """
+
+    scenario: Scenario
+    overrides: dict[str, np.ndarray]
+    cells: np.ndarray
+
+
+def cell_groups(config: SweepConfig, cells: np.ndarray | None = None) -> list[CellGroup]:
+    """Split the grid cells ``cells`` (flat indices, default all) into static groups."""
+    shape = config.shape
+    flat = np.arange(config.size) if cells is None else np.asarray(cells, dtype=np.intp)
+    index = np.unravel_index(flat, shape)
+    static = [i for i, a in enumerate(config.axes) if not a.per_episode]
+    groups: list[CellGroup] = []
+    if static:
+        keys = np.ravel_multi_index(
+            tuple(index[i] for i in static), tuple(shape[i] for i in static)
+        )
+        uniq = np.unique(keys)
+    else:
+        keys = np.zeros(len(flat), dtype=np.intp)
+        uniq = np.zeros(1, dtype=np.intp)
+    for key in uniq:
+        rows = np.flatnonzero(keys == key)
+        if not len(rows):
+            continue
+        values: dict[str, Any] = {}
+        if static:
+            combo = np.unravel_index(key, tuple(shape[i] for i in static))
+            for i, j in zip(static, combo, strict=True):
+                axis = config.axes[i]
+                for f in axis.fields:
+                    values[f] = axis.points()[int(j)]
+        scenario = config.scenario.with_values(values) if values else config.scenario
+        overrides = {}
+        for i, axis in enumerate(config.axes):
+            if axis.per_episode:
+                for f in axis.fields:
+                    overrides[f] = _column(axis.points(), f)[index[i][rows]]
+        groups.append(CellGroup(scenario, overrides, flat[rows]))
+    return groups
+
+
+def _static_key(setup: GameSetup) -> tuple[Any, ...]:
+    paths = setup.paths
+    return (
+        setup.dt,
+        setup.swept,
+        setup.pursuer is None,
+        None if paths is None else paths.coeffs.shape[1:],
+    )
+
+
+def simulate_groups(
+    jobs: list[list[CellGroup]],
     *,
+    workers: int = 1,
     progress: Callable[[int], None] | None = None,
     chunk_size: int | None = None,
-) -> xr.Dataset:
-    """Run every point of the grid and return the labelled outcomes.
+) -> list[dict[str, np.ndarray]]:
+    """Simulate the cell groups of several sweeps, merging compatible batches.
 
-    Args:
-        config: the sweep.
-        progress: called with the number of episodes that just finished.
-        chunk_size: episodes simulated together (default: the engine's).
+    Groups whose static settings agree (``dt``, collision check, pursuer, obstacle
+    count) run as one batch, whichever sweep they come from, so that small sweeps
+    share the working batch and the processes.
 
     Returns:
-        A Dataset with one dimension per axis and the variables ``collided``,
-        ``outcome`` (0 collision, 1 goal, 2 time-out), ``steps``, ``end_time``,
-        ``collision_time`` and ``min_separation``; the config in ``attrs``.
+        For each job, the result variables (:data:`RESULT_VARIABLES`) aligned with the
+        concatenation of its groups' cells.
     """
-    config.check_values()
-    static = [a for a in config.axes if not a.numeric]
-    numeric = [a for a in config.axes if a.numeric]
-    static_pts = [a.points() for a in static]
-    numeric_pts = [np.array([_numeric(v, a.field) for v in a.points()]) for a in numeric]
-    grids = np.meshgrid(*numeric_pts, indexing="ij") if numeric else []
-    n = int(math.prod(len(p) for p in numeric_pts)) if numeric else 1
-    overrides: dict[str, np.ndarray] = {}
-    for axis, grid in zip(numeric, grids, strict=True):
-        for f in axis.fields:
-            overrides[f] = grid.ravel()
-
-    group_shape = tuple(len(p) for p in static_pts)
-    inner_shape = tuple(len(p) for p in numeric_pts)
-    out: dict[str, np.ndarray] = {
-        "outcome": np.zeros(group_shape + (n,), dtype=np.int8),
-        "steps": np.zeros(group_shape + (n,), dtype=np.int32),
-        "end_time": np.zeros(group_shape + (n,)),
-        "collision_time": np.zeros(group_shape + (n,)),
-        "min_separation": np.zeros(group_shape + (n,)),
-    }
     kwargs: dict[str, int] = {} if chunk_size is None else {"chunk_size": chunk_size}
-    for idx in itertools.product(*(range(len(p)) for p in static_pts)):
-        values = {
-            f: static_pts[i][j]
-            for i, (a, j) in enumerate(zip(static, idx, strict=True))
-            for f in a.fields
-        }
-        scenario = config.scenario.with_values(values) if values else config.scenario
-        result = simulate(build_setup(scenario, overrides, n), progress=progress, **kwargs)
-        for key, arr in out.items():
-            arr[idx] = getattr(result, key)
+    setups = [[build_setup(g.scenario, g.overrides, len(g.cells)) for g in job] for job in jobs]
+    sizes = [[s.n for s in job] for job in setups]
+    results: list[dict[str, np.ndarray]] = [
+        {k: np.zeros(sum(sz), dtype=dt) for k, dt in RESULT_VARIABLES.items()} for sz in sizes
+    ]
+    batches: dict[tuple[Any, ...], list[tuple[int, int, GameSetup]]] = {}
+    for j, job in enumerate(setups):
+        for g, setup in enumerate(job):
+            batches.setdefault(_static_key(setup), []).append((j, g, setup))
+    for members in batches.values():
+        merged = GameSetup.concat([m[2] for m in members])
+        out = simulate(merged, workers=workers, progress=progress, **kwargs)
+        start = 0
+        for j, g, setup in members:
+            offset = sum(sizes[j][:g])
+            for key in RESULT_VARIABLES:
+                results[j][key][offset : offset + setup.n] = getattr(out, key)[
+                    start : start + setup.n
+                ]
+            start += setup.n
+    return results
 
-    order = [config.axes.index(a) for a in static + numeric]
-    perm = [order.index(i) for i in range(len(config.axes))]
+
+def _dataset(
+    config: SweepConfig, groups: list[CellGroup], values: dict[str, np.ndarray]
+) -> xr.Dataset:
+    cells = np.concatenate([g.cells for g in groups])
     dims = [a.dim for a in config.axes]
     data_vars = {}
-    for key, arr in out.items():
-        data_vars[key] = (dims, arr.reshape(group_shape + inner_shape).transpose(perm))
+    for key, dtype in RESULT_VARIABLES.items():
+        grid: np.ndarray = np.zeros(config.size, dtype=dtype)
+        grid[cells] = values[key]
+        data_vars[key] = (dims, grid.reshape(config.shape))
     ds = xr.Dataset(data_vars, coords={a.dim: _coord(a) for a in config.axes})
     ds["collided"] = ds["outcome"] == int(Outcome.COLLISION)
     _describe(ds)
@@ -261,6 +328,44 @@ def run_sweep(
         }
     )
     return ds
+
+
+def run_sweeps(
+    configs: list[SweepConfig],
+    *,
+    workers: int = 1,
+    progress: Callable[[int], None] | None = None,
+    chunk_size: int | None = None,
+) -> list[xr.Dataset]:
+    """Run several sweeps together (compatible batches merged); one Dataset each."""
+    for config in configs:
+        config.check_values()
+    jobs = [cell_groups(c) for c in configs]
+    values = simulate_groups(jobs, workers=workers, progress=progress, chunk_size=chunk_size)
+    return [_dataset(c, g, v) for c, g, v in zip(configs, jobs, values, strict=True)]
+
+
+def run_sweep(
+    config: SweepConfig,
+    *,
+    workers: int = 1,
+    progress: Callable[[int], None] | None = None,
+    chunk_size: int | None = None,
+) -> xr.Dataset:
+    """Run every point of the grid and return the labelled outcomes.
+
+    Args:
+        config: the sweep.
+        workers: processes to use (results do not depend on it).
+        progress: called with the number of episodes that just finished.
+        chunk_size: episodes simulated together (default: the engine's).
+
+    Returns:
+        A Dataset with one dimension per axis and the variables ``collided``,
+        ``outcome`` (0 collision, 1 goal, 2 time-out), ``steps``, ``end_time``,
+        ``collision_time`` and ``min_separation``; the config in ``attrs``.
+    """
+    return run_sweeps([config], workers=workers, progress=progress, chunk_size=chunk_size)[0]
 
 
 def _coord(axis: Axis) -> xr.DataArray:
