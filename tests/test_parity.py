@@ -31,49 +31,12 @@ def _random_cases(rng: np.random.Generator, n: int) -> list[dict[str, float]]:
     return cases
 
 
-def _ref(sc: aacas.Scenario) -> RefScenario:
-    ev, pu = sc.evader, sc.pursuer
-    radius, convergence = ev.laws
-    return RefScenario(
-        evader_x=ev.x,
-        evader_y=ev.y,
-        evader_heading=ev.heading,
-        evader_speed=ev.speed,
-        goal_x=ev.goal_x,
-        goal_y=ev.goal_y,
-        evader_u_max=ev.u_max,
-        evader_gain=ev.gain,
-        radius_law=radius,
-        convergence_law=convergence,
-        r_min=ev.r_min,
-        k_conv=ev.k_conv,
-        velocity_avoid_mod=ev.velocity_avoid_mod,
-        ignore_behind=ev.ignore_behind,
-        orbit_change_wait=ev.orbit_change_wait,
-        refresh_last_close=ev.refresh_last_close,
-        has_pursuer=pu.enabled,
-        pursuer_x=pu.x,
-        pursuer_y=pu.y,
-        pursuer_heading=None if pu.heading == "aim" else pu.heading,
-        pursuer_speed=pu.speed,
-        lead=pu.lead,
-        pursuer_u_max=pu.u_max,
-        pursuer_gain=pu.gain,
-        obstacles=tuple(tuple(tuple(c) for c in o.path) for o in sc.obstacles),
-        dt=sc.dt,
-        t_max=sc.t_max,
-        collision_radius=sc.collision_radius,
-        goal_radius=sc.goal_radius,
-        swept_collision=sc.collision_check == "swept",
-    )
-
-
 def _check(base: aacas.Scenario, cases: list[dict[str, float]]) -> None:
     overrides = {k: np.array([c[k] for c in cases]) for k in cases[0]}
     out = aacas.simulate(aacas.build_setup(base, overrides))
     mismatches = []
     for i, case in enumerate(cases):
-        ref = run_episode(_ref(base.with_values(case)))
+        ref = run_episode(RefScenario.from_config(base.with_values(case)))
         if OUTCOME[int(out.outcome[i])] != ref.outcome or int(out.steps[i]) != ref.steps:
             mismatches.append((case, OUTCOME[int(out.outcome[i])], ref.outcome))
             continue

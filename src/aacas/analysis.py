@@ -27,9 +27,13 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
 
 
 def success_rate(ds: xr.Dataset, *keep: Hashable) -> xr.DataArray:
-    """Fraction of episodes without a collision, averaged over every dim not in ``keep``."""
+    """Fraction of episodes without a collision, over every dim not in ``keep``.
+
+    Cells not computed yet (``outcome == -1`` in a partial store) are left out.
+    """
     over = [d for d in ds["collided"].dims if d not in keep]
-    return (~ds["collided"]).mean(dim=over)
+    done = ds["outcome"] >= 0
+    return (done & ~ds["collided"]).sum(dim=over) / done.sum(dim=over)
 
 
 def outcome_counts(ds: xr.Dataset, *keep: Hashable) -> xr.Dataset:
@@ -75,3 +79,61 @@ class AacasAccessor:
         """Wilson interval of the overall success fraction."""
         collided = self._ds["collided"].values
         return wilson_interval(int((~collided).sum()), int(collided.size), z)
+
+
+def rate_table(
+    ds: xr.Dataset, by: Hashable | None = None, bins: int = 10
+) -> list[dict[str, object]]:
+    """Success rates with 95 % Wilson intervals, overall or by one axis.
+
+    ``by`` may be a dim (one row per coordinate value) or a sampled coordinate along
+    ``sample`` (one row per equal-width bin of its range). Cells not yet computed
+    (``outcome == -1``) are left out.
+
+    Returns:
+        Rows with ``label``, ``episodes``, ``successes``, ``rate``, ``low``, ``high``,
+        ``collisions``, ``goals``, ``timeouts``.
+    """
+    outcome = ds["outcome"].values
+    done = outcome >= 0
+    if by is None:
+        return [_row("all", outcome[done])]
+    if by in ds["outcome"].dims:
+        axis = ds["outcome"].dims.index(by)
+        rows = []
+        for i, value in enumerate(ds[by].values):
+            sel = np.take(outcome, i, axis=axis)
+            rows.append(_row(_fmt(value), sel[sel >= 0]))
+        return rows
+    if by in ds.coords and ds[by].dims == ("sample",):
+        values = ds[by].values
+        axis = ds["outcome"].dims.index("sample")
+        edges = np.linspace(values.min(), values.max(), bins + 1)
+        which = np.clip(np.digitize(values, edges) - 1, 0, bins - 1)
+        rows = []
+        for b in range(bins):
+            sel = np.compress(which == b, outcome, axis=axis)
+            rows.append(_row(f"[{edges[b]:.4g}, {edges[b + 1]:.4g})", sel[sel >= 0]))
+        return rows
+    raise ValueError(f"{by!r} is neither a dim nor a sampled coordinate of the result")
+
+
+def _fmt(value: object) -> str:
+    return f"{value:g}" if isinstance(value, float | np.floating) else str(value)
+
+
+def _row(label: str, outcome: np.ndarray) -> dict[str, object]:
+    n = int(outcome.size)
+    collisions = int((outcome == Outcome.COLLISION).sum())
+    low, high = wilson_interval(n - collisions, n)
+    return {
+        "label": label,
+        "episodes": n,
+        "successes": n - collisions,
+        "rate": (n - collisions) / n if n else math.nan,
+        "low": low,
+        "high": high,
+        "collisions": collisions,
+        "goals": int((outcome == Outcome.GOAL).sum()),
+        "timeouts": int((outcome == Outcome.TIMEOUT).sum()),
+    }

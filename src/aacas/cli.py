@@ -85,9 +85,7 @@ def _parse_sets(sets: list[str] | None) -> dict[str, Any]:
     return values
 
 
-WorkersOption = Annotated[
-    int | None, typer.Option(min=1, help="Processes (default: one per CPU).")
-]
+WorkersOption = Annotated[int | None, typer.Option(min=1, help="Processes (default: one per CPU).")]
 SetOption = Annotated[
     list[str] | None,
     typer.Option("--set", "-s", help="FIELD=VALUE, e.g. pursuer.x=5 (repeatable)."),
@@ -197,56 +195,217 @@ def simulate(
     )
 
 
+def _load_sweep(config: Path, sets: list[str] | None) -> Any:
+    from aacas.sweep import SweepConfig, load_toml
+
+    data = load_toml(config)
+    scenario = dict(data.get("scenario", {}))
+    for path, value in _parse_sets(sets).items():
+        node = scenario
+        *parents, leaf = path.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = value
+    if scenario:
+        data["scenario"] = scenario
+    return SweepConfig.from_dict(data)
+
+
+def _executor(workers: int | None, dask: str | None, dask_local: int | None) -> Any:
+    from aacas.executors import DaskExecutor, InProcess, LocalProcesses
+
+    if dask is not None and dask_local is not None:
+        raise ConfigError("give --dask or --dask-local, not both")
+    if dask is not None or dask_local is not None:
+        return DaskExecutor(address=dask, local_workers=dask_local)
+    if workers is not None and workers > 1:
+        return LocalProcesses(workers)
+    return InProcess()
+
+
+def _print_rates(ds: Any, by: list[str] | None, title: str) -> None:
+    from aacas.analysis import rate_table
+
+    groups: list[str | None] = [None, *(by or [])]
+    for group in groups:
+        try:
+            rows = rate_table(ds, group)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        table = Table(title=title if group is None else f"by {group}")
+        for col in (
+            group or "episodes",
+            "n",
+            "success %",
+            "95 % Wilson",
+            "collisions",
+            "goals",
+            "time-outs",
+        ):
+            table.add_column(col, justify="left" if col == group else "right")
+        for r in rows:
+            rate = float(r["rate"]) * 100  # type: ignore[arg-type]
+            low, high = float(r["low"]) * 100, float(r["high"]) * 100  # type: ignore[arg-type]
+            table.add_row(
+                str(r["label"]),
+                f"{r['episodes']:,}",
+                f"{rate:.2f}",
+                f"{low:.2f}-{high:.2f}",
+                str(r["collisions"]),
+                str(r["goals"]),
+                str(r["timeouts"]),
+            )
+        console.print(table)
+
+
 @app.command()
 @_guarded
 def sweep(
     config: Annotated[Path, typer.Argument(help="Sweep TOML: preset, [scenario], [[axes]].")],
-    out: Annotated[Path, typer.Option(help="NetCDF file to write.")] = Path("sweep.nc"),
+    out: Annotated[
+        Path, typer.Option(help="Zarr store (a folder; resumable), or a .nc file (in memory).")
+    ] = Path("sweep.zarr"),
     sets: SetOption = None,
+    workers: Annotated[
+        int | None, typer.Option(min=1, help="Local processes (default: this process only).")
+    ] = None,
+    dask: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
+    dask_local: Annotated[
+        int | None, typer.Option(min=1, help="Start a Dask LocalCluster of N workers.")
+    ] = None,
+    tile_size: Annotated[int, typer.Option(min=1, help="Episodes per stored tile.")] = 65_536,
     figure: Annotated[Path | None, typer.Option(help="Also draw a failure map PNG.")] = None,
-    workers: WorkersOption = None,
 ) -> None:
-    """Run a grid over any scenario fields; write an xarray Dataset (NetCDF)."""
-    from aacas.game import default_workers
-    from aacas.plots import failure_map
-    from aacas.sweep import SweepConfig, load_toml, run_sweep
+    """Run a sweep over any scenario fields; stream it to a Zarr store tile by tile.
 
-    data = load_toml(config)
-    overrides = _parse_sets(sets)
-    if overrides:
-        scenario = dict(data.get("scenario", {}))
-        for path, value in overrides.items():
-            node = scenario
-            *parents, leaf = path.split(".")
-            for p in parents:
-                node = node.setdefault(p, {})
-            node[leaf] = value
-        data["scenario"] = scenario
-    cfg = SweepConfig.from_dict(data)
-    with _progress(cfg.size, cfg.name) as advance:
-        ds = run_sweep(cfg, progress=advance, workers=workers or default_workers())
-    out.parent.mkdir(parents=True, exist_ok=True)
-    ds.to_netcdf(out, engine="h5netcdf")
-    first = cfg.axes[0].dim
-    rates = ds.aacas.success_rate(first)
-    table = Table(title=f"{cfg.name}: success rate by {first}")
-    table.add_column(first)
-    table.add_column("success %", justify="right")
-    for value in rates[first].values:
-        label = f"{value:g}" if isinstance(value, float) else str(value)
-        table.add_row(label, f"{float(rates.sel({first: value})) * 100:.2f}")
-    console.print(table)
-    lo, hi = ds.aacas.wilson()
-    console.print(
-        f"overall {float(ds.aacas.success_rate()) * 100:.2f} % "
-        f"(95 % Wilson {lo * 100:.2f}-{hi * 100:.2f}) over {cfg.size:,} episodes; "
-        f"wrote {out}"
-    )
+    Interrupted, the same command resumes: only missing tiles are computed.
+    """
+    from aacas.plots import failure_map
+    from aacas.store import SweepStore
+    from aacas.sweep import run_sweep
+
+    cfg = _load_sweep(config, sets)
+    if out.suffix == ".nc":
+        with _progress(cfg.size, cfg.name) as advance:
+            ds = run_sweep(cfg, progress=advance, workers=workers or 1)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        ds.to_netcdf(out, engine="h5netcdf")
+    else:
+        store = SweepStore.create_or_resume(out, cfg, tile_size)
+        missing = store.missing()
+        todo = sum(store.tile_cells(t) for t in missing)
+        done_before = cfg.size - todo
+        if done_before:
+            console.print(
+                f"resuming {out}: {store.tiling.count - len(missing)} of "
+                f"{store.tiling.count} tiles already written"
+            )
+        executor = _executor(workers, dask, dask_local) if todo else None
+        try:
+            with _progress(todo, cfg.name) as advance:
+                try:
+                    if executor is not None:
+                        store.run(executor, progress=advance)
+                except KeyboardInterrupt:
+                    left = len(store.missing())
+                    err_console.print(
+                        f"interrupted: {store.tiling.count - left} of {store.tiling.count} "
+                        f"tiles are written to {out}; run the same command to resume",
+                        soft_wrap=True,
+                    )
+                    raise typer.Exit(130) from None
+        finally:
+            if executor is not None and hasattr(executor, "close"):
+                executor.close()
+        ds = store.dataset()
+    first = cfg.grid_axes[0].dim if cfg.grid_axes else None
+    _print_rates(ds, [first] if first else None, f"{cfg.name}: {cfg.size:,} episodes")
+    console.print(f"wrote {out}")
     if figure is not None:
-        dims = [a.dim for a in cfg.axes][-2:]
+        dims = [a.dim for a in cfg.grid_axes][-2:]
+        if len(dims) < 2:
+            raise ConfigError("--figure needs two grid axes; use 'aacas plot' for samples")
         fig = failure_map(ds, dims[0], dims[1], title=cfg.name)
         fig.savefig(figure, dpi=110)
         console.print(f"wrote {figure}")
+
+
+def _open_result(store: Path) -> Any:
+    import xarray as xr
+
+    if not store.exists():
+        raise ConfigError(f"no such store or file: {store}")
+    if store.suffix == ".nc":
+        return xr.open_dataset(store, engine="h5netcdf")
+    from aacas.store import SweepStore
+
+    return SweepStore.open(store).dataset().load()
+
+
+@app.command()
+@_guarded
+def summary(
+    store: Annotated[Path, typer.Argument(help="Zarr store (or .nc) written by 'aacas sweep'.")],
+    by: Annotated[
+        list[str] | None, typer.Option("--by", help="Axis to break the rates down by.")
+    ] = None,
+) -> None:
+    """Success rates with Wilson intervals, overall and by any axis."""
+    import json as _json
+
+    ds = _open_result(store)
+    cfg = _json.loads(ds.attrs.get("config", "{}"))
+    done = int((ds["outcome"] >= 0).sum())
+    total = int(ds["outcome"].size)
+    title = f"{cfg.get('name', store.name)}: {done:,} of {total:,} episodes computed"
+    _print_rates(ds, by, title)
+
+
+def _parse_where(items: list[str] | None) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ConfigError(f"--where expects AXIS=VALUE, got {item!r}")
+        key, raw = item.split("=", 1)
+        try:
+            out[key] = float(raw)
+        except ValueError:
+            out[key] = raw
+    return out
+
+
+@app.command()
+@_guarded
+def plot(
+    store: Annotated[Path, typer.Argument(help="Zarr store (or .nc) written by 'aacas sweep'.")],
+    x: Annotated[str, typer.Option("--x", help="Axis along the horizontal.")],
+    y: Annotated[str, typer.Option("--y", help="Axis along the vertical.")],
+    where: Annotated[
+        list[str] | None, typer.Option("--where", help="AXIS=VALUE selection (repeatable).")
+    ] = None,
+    out: Annotated[Path, typer.Option(help="PNG to write.")] = Path("map.png"),
+    bins: Annotated[int, typer.Option(min=2, help="Bins per sampled axis.")] = 40,
+) -> None:
+    """Draw a failure-set map slice: collision fraction over two axes.
+
+    Other grid axes are selected with --where (nearest value) or averaged over.
+    """
+    from aacas.plots import failure_map, sample_map
+
+    ds = _open_result(store)
+    sel = _parse_where(where)
+    for key in sel:
+        if key not in ds.dims or key == "sample":
+            raise ConfigError(f"--where {key}: not a grid axis; axes: {list(ds['outcome'].dims)}")
+    try:
+        if x in ds["outcome"].dims and y in ds["outcome"].dims:
+            fig = failure_map(ds, x, y, where=sel, title=ds.attrs.get("title"))
+        else:
+            fig = sample_map(ds, x, y, bins=bins, where=sel, title=ds.attrs.get("title"))
+    except (ValueError, KeyError) as exc:
+        raise ConfigError(f"cannot draw that map: {exc}") from None
+    fig.savefig(out, dpi=110)
+    console.print(f"wrote {out}")
 
 
 @app.command()

@@ -43,6 +43,14 @@ def _label(ds: xr.Dataset, dim: str) -> str:
     return f"{name} ({units})" if units else name
 
 
+def select(data: Any, where: Mapping[str, Any] | None) -> Any:
+    """``data.sel(where)``: nearest value on numeric coords, exact on names."""
+    for key, value in (where or {}).items():
+        numeric = np.issubdtype(data[key].dtype, np.number)
+        data = data.sel({key: value}, method="nearest") if numeric else data.sel({key: value})
+    return data
+
+
 def failure_map(
     ds: xr.Dataset,
     x: str,
@@ -73,11 +81,10 @@ def failure_map(
     for dim in (x, y):
         if dim not in ds["collided"].dims:
             raise ValueError(f"{dim!r} is not a dim of the result; dims: {list(ds.dims)}")
-    da = ds["collided"]
-    if where:
-        da = da.sel({k: v for k, v in where.items()}, method="nearest")
+    da = ds["collided"].where(ds["outcome"] >= 0)  # NaN where not computed yet
+    da = select(da, where)
     rest = [d for d in da.dims if d not in (x, y)]
-    frac = da.astype(float).mean(dim=rest).transpose(y, x)
+    frac = da.mean(dim=rest).transpose(y, x)
     if ax is None:
         # Fixed margins: a layout engine would cost more than drawing the map.
         new_fig, ax = plt.subplots(figsize=(5.6, 5.0))
@@ -118,6 +125,47 @@ def failure_map(
         ax.autoscale()
     if not ax.yaxis_inverted():
         ax.invert_yaxis()
+    ax.set_xlabel(_label(ds, x))
+    ax.set_ylabel(_label(ds, y))
+    if title:
+        ax.set_title(title)
+    return fig
+
+
+def sample_map(
+    ds: xr.Dataset,
+    x: str,
+    y: str,
+    *,
+    bins: int = 40,
+    where: Mapping[str, Any] | None = None,
+    title: str | None = None,
+) -> Figure:
+    """Collision fraction of a sampled sweep, binned over two sampled coordinates.
+
+    Grid dims are selected by ``where`` (nearest value) or pooled.
+    """
+    for name in (x, y):
+        if name not in ds.coords or ds[name].dims != ("sample",):
+            raise ValueError(f"{name!r} is not a sampled coordinate of the result")
+    sel = select(ds, where)
+    outcome = sel["outcome"].transpose(..., "sample").values.reshape(-1, sel.sizes["sample"])
+    xs = np.broadcast_to(sel[x].values, outcome.shape)
+    ys = np.broadcast_to(sel[y].values, outcome.shape)
+    done = outcome >= 0
+    edges_x = np.linspace(ds[x].values.min(), ds[x].values.max(), bins + 1)
+    edges_y = np.linspace(ds[y].values.min(), ds[y].values.max(), bins + 1)
+    hit, _, _ = np.histogram2d(
+        xs[done], ys[done], [edges_x, edges_y], weights=(outcome[done] == 0).astype(float)
+    )
+    count, _, _ = np.histogram2d(xs[done], ys[done], [edges_x, edges_y])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = hit / count
+    fig, ax = plt.subplots(figsize=(5.8, 5.0))
+    fig.subplots_adjust(left=0.14, right=0.95, bottom=0.11, top=0.92)
+    mesh = ax.pcolormesh(edges_x, edges_y, frac.T, cmap="gray_r", vmin=0, vmax=1)
+    fig.colorbar(mesh, ax=ax, label="collision fraction (samples per bin pooled)")
+    ax.invert_yaxis()
     ax.set_xlabel(_label(ds, x))
     ax.set_ylabel(_label(ds, y))
     if title:

@@ -30,8 +30,11 @@ Example:
     True
 """
 
+from __future__ import annotations
+
 import math
 from dataclasses import dataclass
+from typing import Any
 
 __all__ = ["RefResult", "RefScenario", "run_episode"]
 
@@ -134,6 +137,44 @@ class RefScenario:
     collision_radius: float = 2.0
     goal_radius: float = 1.0
     swept_collision: bool = False
+
+    @classmethod
+    def from_config(cls, scenario: Any) -> RefScenario:
+        """The episode an ``aacas.Scenario`` describes (read by attribute, no import)."""
+        ev, pu = scenario.evader, scenario.pursuer
+        radius, convergence = ev.laws
+        return cls(
+            evader_x=ev.x,
+            evader_y=ev.y,
+            evader_heading=ev.heading,
+            evader_speed=ev.speed,
+            goal_x=ev.goal_x,
+            goal_y=ev.goal_y,
+            evader_u_max=ev.u_max,
+            evader_gain=ev.gain,
+            radius_law=radius,
+            convergence_law=convergence,
+            r_min=ev.r_min,
+            k_conv=ev.k_conv,
+            velocity_avoid_mod=ev.velocity_avoid_mod,
+            ignore_behind=ev.ignore_behind,
+            orbit_change_wait=ev.orbit_change_wait,
+            refresh_last_close=ev.refresh_last_close,
+            has_pursuer=pu.enabled,
+            pursuer_x=pu.x,
+            pursuer_y=pu.y,
+            pursuer_heading=None if pu.heading == "aim" else pu.heading,
+            pursuer_speed=pu.speed,
+            lead=pu.lead,
+            pursuer_u_max=pu.u_max,
+            pursuer_gain=pu.gain,
+            obstacles=tuple(tuple(tuple(c) for c in o.path) for o in scenario.obstacles),
+            dt=scenario.dt,
+            t_max=scenario.t_max,
+            collision_radius=scenario.collision_radius,
+            goal_radius=scenario.goal_radius,
+            swept_collision=scenario.collision_check == "swept",
+        )
 
     def __post_init__(self) -> None:
         """Reject unknown law names and laws that need a missing turn-rate bound.

@@ -24,6 +24,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from aacas.errors import ConfigError
 from aacas.game import GameSetup, Outcome, simulate
+from aacas.sampling import Method, unit_points
 from aacas.scenarios import (
     CATEGORICAL_FIELDS,
     PER_EPISODE_FIELDS,
@@ -35,14 +36,18 @@ from aacas.scenarios import (
 )
 
 AxisValue = float | str | bool | None
+#: The dimension along which a sampled sweep's samples lie.
+SAMPLE_DIM = "sample"
 
 
 class Axis(BaseModel):
     """One swept axis: a scenario field and its values.
 
-    Give the values either explicitly (``values``) or as ``linspace = [start, stop,
-    num]`` (both ends included, like ``numpy.linspace``). ``also`` lists further
-    fields set to the same value at each point (e.g. clamp both agents' ``u_max``).
+    Give the values either explicitly (``values``), as ``linspace = [start, stop,
+    num]`` (both ends included, like ``numpy.linspace``), or, in a sampled sweep, as
+    ``range = [low, high]`` to draw the field's values by the sweep's ``sampling``.
+    ``also`` lists further fields set to the same value at each point (e.g. clamp
+    both agents' ``u_max``).
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
@@ -51,6 +56,7 @@ class Axis(BaseModel):
     name: str | None = Field(None, description="dimension name (default: field with '_' for '.')")
     values: list[AxisValue] | None = None
     linspace: tuple[float, float, int] | None = None
+    range: tuple[float, float] | None = None
     also: list[str] = Field(default_factory=list)
 
     @field_validator("field")
@@ -70,8 +76,14 @@ class Axis(BaseModel):
 
     @model_validator(mode="after")
     def _one_source(self) -> Axis:
-        if (self.values is None) == (self.linspace is None):
-            raise ValueError("give exactly one of 'values' or 'linspace'")
+        given = [k for k in ("values", "linspace", "range") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError("give exactly one of 'values', 'linspace' or 'range'")
+        if self.range is not None:
+            if not self.range[0] < self.range[1]:
+                raise ValueError(f"range needs low < high, got {list(self.range)}")
+            if self.field in CATEGORICAL_FIELDS or not self.per_episode:
+                raise ValueError(f"{self.field} cannot be sampled from a range")
         if self.linspace is not None and self.linspace[2] < 2:
             raise ValueError(f"linspace needs at least 2 points, got {self.linspace[2]}")
         if self.values is not None and len(self.values) < 2:
@@ -95,8 +107,15 @@ class Axis(BaseModel):
         """True if the axis varies within a batch."""
         return all(f in PER_EPISODE_FIELDS for f in self.fields)
 
+    @property
+    def sampled(self) -> bool:
+        """True for a ``range`` axis (values drawn by the sweep's sampling)."""
+        return self.range is not None
+
     def points(self) -> list[AxisValue]:
-        """The axis values, in order."""
+        """The grid values, in order (a sampled axis has none: see ``SweepConfig``)."""
+        if self.range is not None:
+            return list(self.range)
         if self.linspace is not None:
             start, stop, num = self.linspace
             return [float(v) for v in np.linspace(start, stop, num)]
@@ -104,14 +123,30 @@ class Axis(BaseModel):
         return list(self.values)
 
 
+class Sampling(BaseModel):
+    """How a sampled sweep draws its ``range`` axes: ``n`` points by ``method``."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    method: Method = "sobol"
+    n: int = Field(gt=0, description="number of sample points")
+    seed: int = Field(0, ge=0)
+
+
 class SweepConfig(BaseModel):
-    """A named grid over a base scenario."""
+    """A named sweep over a base scenario: a grid, optionally times a set of samples.
+
+    Grid axes (``values``, ``linspace``) become dims; ``range`` axes are sampled
+    jointly by ``sampling`` along one more dim, ``sample``, and the same samples are
+    used for every grid point.
+    """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     name: str = "sweep"
     scenario: Scenario = Scenario()
     axes: list[Axis] = Field(min_length=1)
+    sampling: Sampling | None = None
 
     @model_validator(mode="after")
     def _distinct(self) -> SweepConfig:
@@ -121,12 +156,50 @@ class SweepConfig(BaseModel):
         paths = [f for a in self.axes for f in a.fields]
         if len(set(paths)) != len(paths):
             raise ValueError(f"a field is swept twice: {paths}")
+        sampled = [a for a in self.axes if a.sampled]
+        if sampled and self.sampling is None:
+            raise ValueError("range axes need a [sampling] table (method, n, seed)")
+        if self.sampling is not None and not sampled:
+            raise ValueError("[sampling] needs at least one axis with a range")
+        if SAMPLE_DIM in dims:
+            raise ValueError(f"{SAMPLE_DIM!r} is reserved for the sample dimension")
         return self
 
     @property
+    def grid_axes(self) -> list[Axis]:
+        """The axes that are dims of the result."""
+        return [a for a in self.axes if not a.sampled]
+
+    @property
+    def sampled_axes(self) -> list[Axis]:
+        """The axes drawn by ``sampling``."""
+        return [a for a in self.axes if a.sampled]
+
+    @property
+    def dims(self) -> tuple[str, ...]:
+        """Dims of the result: the grid axes, then ``sample`` for a sampled sweep."""
+        grid = tuple(a.dim for a in self.grid_axes)
+        return grid + ((SAMPLE_DIM,) if self.sampling is not None else ())
+
+    @property
     def shape(self) -> tuple[int, ...]:
-        """Grid shape, one entry per axis."""
-        return tuple(len(a.points()) for a in self.axes)
+        """Shape of the result, one entry per dim."""
+        grid = tuple(len(a.points()) for a in self.grid_axes)
+        return grid + ((self.sampling.n,) if self.sampling is not None else ())
+
+    def samples(self) -> dict[str, np.ndarray]:
+        """Values of the sampled axes, ``(n,)`` per axis name (empty for a grid)."""
+        if self.sampling is None:
+            return {}
+        axes = self.sampled_axes
+        s = self.sampling
+        unit = unit_points(s.method, s.n, len(axes), s.seed)
+        out = {}
+        for j, axis in enumerate(axes):
+            assert axis.range is not None
+            low, high = axis.range
+            out[axis.dim] = low + (high - low) * unit[:, j]
+        return out
 
     @property
     def size(self) -> int:
@@ -152,7 +225,10 @@ class SweepConfig(BaseModel):
         return cls.from_dict(load_toml(path))
 
     def check_values(self) -> None:
-        """Validate every axis value against its field (raises :class:`ConfigError`)."""
+        """Validate every axis value against its field (raises :class:`ConfigError`).
+
+        A sampled axis is checked at both ends of its range.
+        """
         for axis in self.axes:
             for value in axis.points():
                 try:
@@ -220,37 +296,41 @@ class CellGroup:
 
 
 def cell_groups(config: SweepConfig, cells: np.ndarray | None = None) -> list[CellGroup]:
-    """Split the grid cells ``cells`` (flat indices, default all) into static groups."""
+    """Split result cells (flat C-order indices, default all) into static groups.
+
+    The cells of a group share every static field, so they run as one batch.
+    """
     shape = config.shape
     flat = np.arange(config.size) if cells is None else np.asarray(cells, dtype=np.intp)
-    index = np.unravel_index(flat, shape)
-    static = [i for i, a in enumerate(config.axes) if not a.per_episode]
-    groups: list[CellGroup] = []
+    index = dict(zip(config.dims, np.unravel_index(flat, shape), strict=True))
+    grid = config.grid_axes
+    static = [a for a in grid if not a.per_episode]
     if static:
         keys = np.ravel_multi_index(
-            tuple(index[i] for i in static), tuple(shape[i] for i in static)
+            tuple(index[a.dim] for a in static), tuple(len(a.points()) for a in static)
         )
-        uniq = np.unique(keys)
     else:
         keys = np.zeros(len(flat), dtype=np.intp)
-        uniq = np.zeros(1, dtype=np.intp)
-    for key in uniq:
+    samples = config.samples()
+    groups: list[CellGroup] = []
+    for key in np.unique(keys):
         rows = np.flatnonzero(keys == key)
-        if not len(rows):
-            continue
         values: dict[str, Any] = {}
         if static:
-            combo = np.unravel_index(key, tuple(shape[i] for i in static))
-            for i, j in zip(static, combo, strict=True):
-                axis = config.axes[i]
+            combo = np.unravel_index(key, tuple(len(a.points()) for a in static))
+            for axis, j in zip(static, combo, strict=True):
                 for f in axis.fields:
                     values[f] = axis.points()[int(j)]
         scenario = config.scenario.with_values(values) if values else config.scenario
         overrides = {}
-        for i, axis in enumerate(config.axes):
-            if axis.per_episode:
+        for axis in config.axes:
+            if axis.sampled:
+                picked = samples[axis.dim][index[SAMPLE_DIM][rows]]
                 for f in axis.fields:
-                    overrides[f] = _column(axis.points(), f)[index[i][rows]]
+                    overrides[f] = picked
+            elif axis.per_episode:
+                for f in axis.fields:
+                    overrides[f] = _column(axis.points(), f)[index[axis.dim][rows]]
         groups.append(CellGroup(scenario, overrides, flat[rows]))
     return groups
 
@@ -306,19 +386,13 @@ def simulate_groups(
     return results
 
 
-def _dataset(
-    config: SweepConfig, groups: list[CellGroup], values: dict[str, np.ndarray]
-) -> xr.Dataset:
-    cells = np.concatenate([g.cells for g in groups])
-    dims = [a.dim for a in config.axes]
-    data_vars = {}
-    for key, dtype in RESULT_VARIABLES.items():
-        grid: np.ndarray = np.zeros(config.size, dtype=dtype)
-        grid[cells] = values[key]
-        data_vars[key] = (dims, grid.reshape(config.shape))
-    ds = xr.Dataset(data_vars, coords={a.dim: _coord(a) for a in config.axes})
-    ds["collided"] = ds["outcome"] == int(Outcome.COLLISION)
-    _describe(ds)
+def empty_dataset(config: SweepConfig) -> xr.Dataset:
+    """The labelled coordinates and attributes of a sweep's result, without data."""
+    coords: dict[str, Any] = {a.dim: _coord(a) for a in config.grid_axes}
+    for name, values in config.samples().items():
+        axis = next(a for a in config.sampled_axes if a.dim == name)
+        coords[name] = xr.DataArray(values, dims=[SAMPLE_DIM], attrs=_coord_attrs(axis))
+    ds = xr.Dataset(coords=coords)
     ds.attrs.update(
         {
             "title": config.name,
@@ -327,6 +401,20 @@ def _dataset(
             "scenario": config.scenario.model_dump_json(),
         }
     )
+    return ds
+
+
+def _dataset(
+    config: SweepConfig, groups: list[CellGroup], values: dict[str, np.ndarray]
+) -> xr.Dataset:
+    cells = np.concatenate([g.cells for g in groups])
+    ds = empty_dataset(config)
+    for key, dtype in RESULT_VARIABLES.items():
+        grid: np.ndarray = np.zeros(config.size, dtype=dtype)
+        grid[cells] = values[key]
+        ds[key] = (config.dims, grid.reshape(config.shape))
+    ds["collided"] = ds["outcome"] == int(Outcome.COLLISION)
+    describe(ds)
     return ds
 
 
@@ -368,19 +456,25 @@ def run_sweep(
     return run_sweeps([config], workers=workers, progress=progress, chunk_size=chunk_size)[0]
 
 
+def _coord_attrs(axis: Axis) -> dict[str, str]:
+    attrs = {"field": axis.field, "units": field_units(axis.field)}
+    if axis.also:
+        attrs["also"] = json.dumps(axis.also)
+    return attrs
+
+
 def _coord(axis: Axis) -> xr.DataArray:
     pts = axis.points()
     if all(isinstance(v, int | float) and not isinstance(v, bool) for v in pts):
         values: Any = np.array(pts, dtype=float)
     else:
-        values = np.array([str(v) for v in pts])
-    attrs = {"field": axis.field, "units": field_units(axis.field)}
-    if axis.also:
-        attrs["also"] = json.dumps(axis.also)
-    return xr.DataArray(values, dims=[axis.dim], attrs=attrs)
+        # Object strings: stored as variable-length UTF-8 (a stable Zarr v3 type).
+        values = np.array([str(v) for v in pts], dtype=object)
+    return xr.DataArray(values, dims=[axis.dim], attrs=_coord_attrs(axis))
 
 
-def _describe(ds: xr.Dataset) -> None:
+def describe(ds: xr.Dataset) -> None:
+    """Set the result variables' CF attributes (long names, units, flags)."""
     ds["outcome"].attrs.update(
         {
             "flag_values": np.array([0, 1, 2], dtype=np.int8),

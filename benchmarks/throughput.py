@@ -1,0 +1,221 @@
+"""Engine throughput on the paper's sweeps, against the scalar reference and the machine.
+
+Run: ``.venv/bin/python benchmarks/throughput.py [--quick] [--max-episodes N]``
+
+Prints, side by side:
+
+1. episode-steps per second of the batched engine on each paper sweep and on the
+   whole paper as one merged batch, with 1 process and with every core;
+2. the scalar reference (``aacas.reference``) on a sample of the same episodes;
+3. the *limit kernel*: numpy doing only the transcendental and square-root work one
+   episode-step needs (2 sin, 2 cos, 2 atan2, 1 exp, 3 sqrt per episode-step, on a
+   batch of the engine's size), and the engine as a fraction of it;
+4. scaling: throughput and peak memory from 2,500 to 1,000,000 episodes in one sweep
+   (position x heading grids), each size in a fresh process.
+
+Timings are the best of ``--repeat`` runs. Not part of the test suite.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import resource
+import subprocess
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+
+import numpy as np
+
+import aacas
+from aacas.game import DEFAULT_CHUNK, GameSetup, default_workers, simulate
+from aacas.reference import RefScenario, run_episode
+from aacas.reproduce import sweeps
+from aacas.scenarios import build_setup
+from aacas.sweep import cell_groups
+
+ORIGINAL_US_PER_STEP = (669 + 829) / (11.8e6 + 12.7e6) * 1e6  # REFERENCE.md: 61 us
+
+
+def _setup(config: aacas.SweepConfig) -> GameSetup:
+    groups = cell_groups(config)
+    return GameSetup.concat([build_setup(g.scenario, g.overrides, len(g.cells)) for g in groups])
+
+
+def _best(fn, repeat: int) -> tuple[float, object]:
+    best, out = math.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def engine(repeat: int, workers: int) -> dict[str, dict[str, float]]:
+    setups = {cfg.name: _setup(cfg) for cfg in sweeps()}
+    setups["paper (merged)"] = GameSetup.concat(list(setups.values()))
+    rows = {}
+    for name, setup in setups.items():
+        row = {}
+        for w in (1, workers):
+            t, out = _best(lambda w=w, s=setup: simulate(s, workers=w), repeat)
+            steps = int(out.steps.sum())  # type: ignore[union-attr]
+            row[f"w{w}"] = steps / t
+            row["steps"] = steps
+            row[f"t{w}"] = t
+        rows[name] = row
+    return rows
+
+
+def reference(sample: int) -> float:
+    """Scalar reference episode-steps per second on a sample of the paper's cells."""
+    rng = np.random.default_rng(0)
+    scenarios = []
+    for cfg in sweeps():
+        for flat in rng.choice(cfg.size, size=sample // 3, replace=False):
+            idx = np.unravel_index(flat, cfg.shape)
+            values = {f: a.points()[int(i)] for a, i in zip(cfg.axes, idx) for f in a.fields}
+            scenarios.append(RefScenario.from_config(cfg.scenario.with_values(values)))
+    t0 = time.perf_counter()
+    steps = sum(run_episode(s).steps for s in scenarios)
+    return steps / (time.perf_counter() - t0)
+
+
+def _limit_kernel(n: int, steps: int) -> float:
+    rng = np.random.default_rng(1)
+    a = rng.uniform(-3, 3, n)
+    b = rng.uniform(-3, 3, n)
+    c = rng.uniform(0.5, 9, n)
+    out = np.empty(n)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        for _k in range(2):
+            np.sin(a, out=out)
+            np.cos(a, out=out)
+            np.arctan2(a, b, out=out)
+        np.exp(b, out=out)
+        for _k in range(3):
+            np.sqrt(c, out=out)
+    return n * steps / (time.perf_counter() - t0)
+
+
+def limit(workers: int, repeat: int, steps: int = 300) -> dict[str, float]:
+    """Episode-steps per second of the limit kernel, 1 process and ``workers``."""
+    one = max(_limit_kernel(DEFAULT_CHUNK, steps) for _ in range(repeat))
+    with ProcessPoolExecutor(workers, mp_context=get_context("fork")) as pool:
+        best = 0.0
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            list(pool.map(_limit_kernel, [DEFAULT_CHUNK] * workers, [steps] * workers))
+            best = max(best, DEFAULT_CHUNK * steps * workers / (time.perf_counter() - t0))
+    return {"w1": one, f"w{workers}": best}
+
+
+def _scaling_point(n_side: int, headings: int, workers: int) -> dict[str, float]:
+    """Run in a fresh process: one sweep of n_side^2 * headings episodes."""
+    axes = [
+        aacas.Axis(field="pursuer.x", linspace=(0.0, 20.0, n_side)),
+        aacas.Axis(field="pursuer.y", linspace=(-10.0, 10.0, n_side)),
+    ]
+    if headings > 1:
+        axes.append(aacas.Axis(field="pursuer.heading", linspace=(-math.pi, math.pi, headings)))
+    cfg = aacas.SweepConfig(scenario=aacas.preset("paper-v1", evader__variant="both"), axes=axes)
+    t0 = time.perf_counter()
+    ds = aacas.run_sweep(cfg, workers=workers)
+    t = time.perf_counter() - t0
+    steps = int(ds["steps"].sum())
+    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return {
+        "episodes": cfg.size,
+        "steps": steps,
+        "seconds": t,
+        "rate": steps / t,
+        "peak_mb": max(own, children) / 1024,
+        "parent_mb": own / 1024,
+    }
+
+
+def scaling(max_episodes: int, workers: int) -> list[dict[str, float]]:
+    points = [(50, 1), (100, 1), (100, 10), (100, 100)]
+    rows = []
+    for side, headings in points:
+        if side * side * headings > max_episodes:
+            continue
+        code = (
+            "import json, sys; sys.path.insert(0, 'benchmarks'); import throughput as t; "
+            f"print(json.dumps(t._scaling_point({side}, {headings}, {workers})))"
+        )
+        out = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True
+        )
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    return rows
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--quick", action="store_true", help="skip the 1 M-episode point")
+    p.add_argument("--max-episodes", type=int, default=1_000_000)
+    p.add_argument("--reference-sample", type=int, default=60)
+    args = p.parse_args()
+    workers = default_workers()
+    print(
+        f"aacas {aacas.__version__}, numpy {np.__version__}, Python {platform.python_version()},"
+        f" {platform.machine()}, {workers} CPUs, chunk {DEFAULT_CHUNK}"
+    )
+
+    eng = engine(args.repeat, workers)
+    ref = reference(args.reference_sample)
+    lim = limit(workers, args.repeat)
+    print(f"\n## Engine throughput (episode-steps per second, best of {args.repeat})\n")
+    print(
+        f"| sweep | episode-steps | 1 process | {workers} processes | x original | "
+        f"x scalar reference | fraction of limit kernel ({workers} proc.) |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    original = 1e6 / ORIGINAL_US_PER_STEP
+    for name, row in eng.items():
+        r = row[f"w{workers}"]
+        print(
+            f"| {name} | {row['steps']:,} | {row['w1'] / 1e6:.2f} M | {r / 1e6:.2f} M | "
+            f"{r / original:,.0f} | {r / ref:.0f} | {r / lim[f'w{workers}']:.0%} |"
+        )
+    print(
+        f"\nscalar reference (pure Python, 1 process): {ref / 1e6:.3f} M episode-steps/s "
+        f"({1e6 / ref:.2f} us per episode-step; sample of {args.reference_sample} episodes)"
+    )
+    print(
+        f"original implementation (REFERENCE.md): {original / 1e6:.4f} M/s "
+        f"({ORIGINAL_US_PER_STEP:.0f} us per episode-step)"
+    )
+    print(
+        f"limit kernel: {lim['w1'] / 1e6:.1f} M/s in 1 process, "
+        f"{lim[f'w{workers}'] / 1e6:.1f} M/s in {workers}"
+    )
+
+    max_eps = 10_000 * 10 if args.quick else args.max_episodes
+    print(
+        "\n## Scaling (position x heading grids, variant both, "
+        f"{workers} processes, one sweep each)\n"
+    )
+    print(
+        "| episodes | episode-steps | seconds | M episode-steps/s | peak MB (any process) |"
+        " MB per 1,000 episodes |"
+    )
+    print("|---|---|---|---|---|---|")
+    for row in scaling(max_eps, workers):
+        print(
+            f"| {row['episodes']:,} | {row['steps']:,} | {row['seconds']:.2f} | "
+            f"{row['rate'] / 1e6:.2f} | {row['peak_mb']:.0f} | "
+            f"{row['peak_mb'] / row['episodes'] * 1000:.1f} |"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,129 @@
+"""Where tiles are computed: in this process, in local processes, or on a Dask cluster.
+
+Every executor takes the tiles to compute and yields ``(tile, values)`` as tiles
+finish, in any order; the caller (the store) writes each at once. At most a few
+tiles per worker are in flight, so memory stays bounded whatever the sweep size.
+"""
+
+from __future__ import annotations
+
+import signal
+from collections.abc import Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from multiprocessing import get_context
+from typing import Any, Protocol
+
+import numpy as np
+
+from aacas.errors import AacasError
+from aacas.sweep import SweepConfig
+from aacas.tiles import Tiling, compute_tile
+
+TileResult = tuple[int, dict[str, np.ndarray]]
+
+
+class Executor(Protocol):
+    """Computes tiles of a sweep."""
+
+    def run(self, config: SweepConfig, tiling: Tiling, tiles: list[int]) -> Iterator[TileResult]:
+        """Yield ``(tile, values)`` for every tile in ``tiles`` as each finishes."""
+        ...
+
+
+class InProcess:
+    """Tiles one after another in this process (the default)."""
+
+    def run(self, config: SweepConfig, tiling: Tiling, tiles: list[int]) -> Iterator[TileResult]:
+        """Compute each tile in turn."""
+        for tile in tiles:
+            yield tile, compute_tile(config, tiling, tile)
+
+
+def _ignore_sigint() -> None:
+    # Ctrl-C is the parent's to handle: it stops submitting and keeps what is written.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class LocalProcesses:
+    """Tiles spread over ``workers`` forked local processes."""
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+
+    def run(self, config: SweepConfig, tiling: Tiling, tiles: list[int]) -> Iterator[TileResult]:
+        """Keep ``2 * workers`` tiles in flight; yield them as they finish."""
+        pool = ProcessPoolExecutor(
+            self.workers, mp_context=get_context("fork"), initializer=_ignore_sigint
+        )
+        todo = list(reversed(tiles))
+        running: dict[Future[dict[str, np.ndarray]], int] = {}
+        try:
+            while todo or running:
+                while todo and len(running) < 2 * self.workers:
+                    tile = todo.pop()
+                    running[pool.submit(compute_tile, config, tiling, tile)] = tile
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    yield running.pop(future), future.result()
+        finally:
+            pool.shutdown(wait=not running, cancel_futures=True)
+
+
+class DaskExecutor:
+    """Tiles as tasks on a Dask distributed cluster (``pip install 'aacas[dask]'``)."""
+
+    def __init__(self, address: str | None = None, local_workers: int | None = None) -> None:
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise AacasError(
+                "Dask is not installed: pip install 'aacas[dask]' (dask and distributed)"
+            ) from None
+        self._cluster: Any = None
+        if address is not None:
+            self.client = Client(address)
+        else:
+            self._cluster = LocalCluster(
+                n_workers=local_workers or 1,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+            )
+            self.client = Client(self._cluster)
+
+    @property
+    def workers(self) -> int:
+        """Threads across the cluster's workers."""
+        return max(1, sum(self.client.nthreads().values()))
+
+    def run(self, config: SweepConfig, tiling: Tiling, tiles: list[int]) -> Iterator[TileResult]:
+        """Keep ``2 * workers`` tasks in flight; yield results as they finish."""
+        from distributed import as_completed
+
+        todo = list(reversed(tiles))
+        running: dict[str, tuple[Any, int]] = {}
+        queue = as_completed()
+
+        def submit() -> None:
+            tile = todo.pop()
+            future = self.client.submit(compute_tile, config, tiling, tile, pure=False)
+            running[str(future.key)] = (future, tile)
+            queue.add(future)
+
+        try:
+            while todo and len(running) < 2 * self.workers:
+                submit()
+            for future in queue:
+                _, tile = running.pop(str(future.key))
+                yield tile, future.result()
+                if todo:
+                    submit()
+        finally:
+            if running:
+                self.client.cancel([f for f, _ in running.values()])
+
+    def close(self) -> None:
+        """Close the client (and the local cluster it started)."""
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
