@@ -78,7 +78,9 @@ def reference(sample: int) -> float:
     for cfg in sweeps():
         for flat in rng.choice(cfg.size, size=sample // 3, replace=False):
             idx = np.unravel_index(flat, cfg.shape)
-            values = {f: a.points()[int(i)] for a, i in zip(cfg.axes, idx) for f in a.fields}
+            values = {
+                f: a.points()[int(i)] for a, i in zip(cfg.axes, idx, strict=True) for f in a.fields
+            }
             scenarios.append(RefScenario.from_config(cfg.scenario.with_values(values)))
     t0 = time.perf_counter()
     steps = sum(run_episode(s).steps for s in scenarios)
