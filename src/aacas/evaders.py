@@ -19,17 +19,33 @@ from aacas.kinematics import Array, Unicycle
 
 @dataclass(frozen=True)
 class Obstacles:
-    """What the evader observes of ``K`` obstacles in each of ``B`` episodes.
+    """What the evader observes of ``K`` obstacles in each of ``B`` episodes, ``(B, K)``.
 
-    Arrays have shape ``(B, K)``: position (m), velocity (m/s), speed (m/s) and the
-    distance from the evader (m).
+    Attributes:
+        ex: x of ``p_evader - p_obstacle`` (m).
+        ey: y of ``p_evader - p_obstacle`` (m).
+        distance_sq: ``ex^2 + ey^2`` (m^2).
+        distance: ``sqrt(distance_sq)`` (m).
+        vx: obstacle velocity x (m/s).
+        vy: obstacle velocity y (m/s).
+        speed: obstacle speed (m/s).
     """
 
-    x: Array
-    y: Array
+    ex: Array
+    ey: Array
+    distance_sq: Array
+    distance: Array
     vx: Array
     vy: Array
     speed: Array
+
+
+@dataclass(frozen=True)
+class Goal:
+    """Where the goal lies from each evader, ``(B,)``: ``goal - p`` (m) and its length (m)."""
+
+    dx: Array
+    dy: Array
     distance: Array
 
 
@@ -91,9 +107,7 @@ class OrbitMemory:
 
 def aacas_heading(
     agent: Unicycle,
-    goal_x: Array,
-    goal_y: Array,
-    goal_distance: Array,
+    goal: Goal,
     obstacles: Obstacles,
     memory: OrbitMemory,
     clock: Array,
@@ -106,10 +120,8 @@ def aacas_heading(
 
     Args:
         agent: the evaders (``(B,)`` arrays); ``agent.speed`` is also its ``vmax``.
-        goal_x: goal x (m), ``(B,)``.
-        goal_y: goal y (m), ``(B,)``.
-        goal_distance: ``|goal - p_agent|`` (m), ``(B,)``.
-        obstacles: observed obstacles, ``(B, K)``.
+        goal: the goal relative to each evader.
+        obstacles: the obstacles relative to each evader, ``(B, K)``.
         memory: orbit memory, ``(B, K)``.
         clock: each evader's clock (s) before it advances this step, ``(B,)``.
         params: planner parameters.
@@ -118,14 +130,10 @@ def aacas_heading(
     """
     vmax = agent.speed[:, None]
     # Goal frame: +y along the unit vector (ux, uy) to the goal; lateral (+x) = right.
-    gx = goal_x - agent.x
-    gy = goal_y - agent.y
-    ux = (gx / goal_distance)[:, None]
-    uy = (gy / goal_distance)[:, None]
-
-    rx = obstacles.x - agent.x[:, None]
-    ry = obstacles.y - agent.y[:, None]
-    forward = rx * ux + ry * uy
+    ux = (goal.dx / goal.distance)[:, None]
+    uy = (goal.dy / goal.distance)[:, None]
+    ex, ey = obstacles.ex, obstacles.ey  # e = p_agent - c; the obstacle is at -e
+    forward = -(ex * ux + ey * uy)
     distance = obstacles.distance
 
     r_safe = safety_radius(
@@ -138,13 +146,20 @@ def aacas_heading(
 
     direction = memory.direction
     if decide.any():
-        lateral = rx * uy - ry * ux
-        v_forward = obstacles.vx * ux + obstacles.vy * uy
-        v_lateral = obstacles.vx * uy - obstacles.vy * ux
-        t_y = forward / (vmax - v_forward)
-        lateral_pred = lateral + params.velocity_avoid_mod[:, None] * v_lateral * t_y
+        # Few rows decide at a time: predict only there.
+        rows = np.flatnonzero(decide.any(axis=1))
+        rux, ruy = ux[rows], uy[rows]
+        vx, vy = obstacles.vx[rows], obstacles.vy[rows]
+        lateral = -(ex[rows] * ruy - ey[rows] * rux)
+        v_forward = vx * rux + vy * ruy
+        v_lateral = vx * ruy - vy * rux
+        t_y = forward[rows] / (vmax[rows] - v_forward)
+        lateral_pred = lateral + params.velocity_avoid_mod[rows, None] * v_lateral * t_y
         # NaN >= 0 is False: an undefined prediction orbits counter-clockwise, as coded.
-        direction = np.where(decide, np.where(lateral_pred >= 0.0, 1.0, -1.0), direction)
+        direction = direction.copy()
+        direction[rows] = np.where(
+            decide[rows], np.where(lateral_pred >= 0.0, 1.0, -1.0), direction[rows]
+        )
     if any_refresh_off:
         stamp = np.where(params.refresh_last_close[:, None], close, decide)
     else:
@@ -152,13 +167,13 @@ def aacas_heading(
     new_memory = OrbitMemory(direction, np.where(stamp, clock[:, None], last))
 
     if not close.any():
-        return np.arctan2(gy, gx), new_memory
+        return np.arctan2(goal.dy, goal.dx), new_memory
     k_conv = convergence_gain(
         params.conv_k0[:, None],
         params.conv_k1[:, None],
         distance if adaptive_convergence else None,
     )
-    ox, oy = orbit_field(-rx, -ry, r_safe, k_conv, direction)
+    ox, oy = orbit_field(ex, ey, r_safe, k_conv, direction, norm_sq=obstacles.distance_sq)
     if ox.shape[1] == 1:
         # One obstacle: the field's direction is all that matters.
         dx, dy = ox[:, 0], oy[:, 0]
@@ -170,4 +185,7 @@ def aacas_heading(
         dx = (ox * weight).sum(axis=1)
         dy = (oy * weight).sum(axis=1)
         any_close = np.asarray(close.any(axis=1))
-    return np.arctan2(np.where(any_close, dy, gy), np.where(any_close, dx, gx)), new_memory
+    return (
+        np.arctan2(np.where(any_close, dy, goal.dy), np.where(any_close, dx, goal.dx)),
+        new_memory,
+    )

@@ -78,7 +78,12 @@ def convergence_gain(k0: Array, k1: Array, distance: Array | None) -> Array:
 
 
 def orbit_field(
-    ex: Array, ey: Array, r_safe: Array, k_conv: Array, direction: Array
+    ex: Array,
+    ey: Array,
+    r_safe: Array,
+    k_conv: Array,
+    direction: Array,
+    norm_sq: Array | None = None,
 ) -> tuple[Array, Array]:
     """Orbit field about an obstacle centre, unnormalised.
 
@@ -93,6 +98,9 @@ def orbit_field(
         r_safe: orbit radius (m).
         k_conv: convergence gain.
         direction: ``w``, +1 (clockwise) or -1 (counter-clockwise).
+        norm_sq: ``ex^2 + ey^2`` if already known (m^2).
     """
-    gamma = k_conv * (r_safe * r_safe - (ex * ex + ey * ey))
+    if norm_sq is None:
+        norm_sq = ex * ex + ey * ey
+    gamma = k_conv * (r_safe * r_safe - norm_sq)
     return gamma * ex + direction * ey, gamma * ey - direction * ex

@@ -26,7 +26,7 @@ import os
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, is_dataclass
 from enum import IntEnum
 from multiprocessing import get_context
 from typing import Any
@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from aacas.evaders import AacasParams, Obstacles, OrbitMemory, aacas_heading
+from aacas.evaders import AacasParams, Goal, Obstacles, OrbitMemory, aacas_heading
 from aacas.kinematics import Array, Unicycle, euler_step, heading_rate
 from aacas.obstacles import PolynomialPaths
 from aacas.pursuers import lead_point_heading
@@ -208,10 +208,35 @@ def initial_pursuer_heading(setup: GameSetup) -> Array:
 # ---- the rollout --------------------------------------------------------------------------
 
 
-def _distances(ex: Array, ey: Array, ox: Array, oy: Array) -> Array:
-    dx = ex[:, None] - ox
-    dy = ey[:, None] - oy
-    return np.sqrt(dx * dx + dy * dy)
+@dataclass(frozen=True)
+class _Geometry:
+    """The evader relative to its obstacles, ``(B, K)``, and to its goal."""
+
+    ex: Array
+    ey: Array
+    distance_sq: Array
+    distance: Array
+    goal: Goal
+
+    def take(self, rows: NDArray[np.intp]) -> _Geometry:
+        g = self.goal
+        return _Geometry(
+            self.ex[rows],
+            self.ey[rows],
+            self.distance_sq[rows],
+            self.distance[rows],
+            Goal(g.dx[rows], g.dy[rows], g.distance[rows]),
+        )
+
+
+def _geometry(evader: Unicycle, ox: Array, oy: Array, goal_x: Array, goal_y: Array) -> _Geometry:
+    """Separations from obstacles at ``(ox, oy)`` and the goal (computed once per step)."""
+    ex = evader.x[:, None] - ox
+    ey = evader.y[:, None] - oy
+    d2 = ex * ex + ey * ey
+    gx = goal_x - evader.x
+    gy = goal_y - evader.y
+    return _Geometry(ex, ey, d2, np.sqrt(d2), Goal(gx, gy, np.sqrt(gx * gx + gy * gy)))
 
 
 def _closest_approach(
@@ -240,17 +265,13 @@ class _Batch:
         self.steps = np.zeros(len(rows), dtype=np.int64)
         self.limit = np.searchsorted(clock, self.s.t_max, side="right")
         self.finished = np.zeros(len(rows), dtype=bool)
-        self.sep, self.goal_distance = self._geometry(self.evader, self.pursuer, self.s, clock[0])
-        self.min_sep = _nearest(self.sep).copy()
+        self.geo = self._start(self.evader, self.pursuer, self.s, float(clock[0]))
+        self.min_sep = _nearest(self.geo.distance).copy()
 
     @staticmethod
-    def _geometry(
-        evader: Unicycle, pursuer: Unicycle | None, s: GameSetup, t: Array | float
-    ) -> tuple[Array, Array]:
-        ox, oy = _positions(pursuer, s.paths, np.broadcast_to(t, evader.x.shape))
-        gx = s.goal_x - evader.x
-        gy = s.goal_y - evader.y
-        return _distances(evader.x, evader.y, ox, oy), np.sqrt(gx * gx + gy * gy)
+    def _start(evader: Unicycle, pursuer: Unicycle | None, s: GameSetup, t: float) -> _Geometry:
+        ox, oy = _positions(pursuer, s.paths, np.full(evader.x.shape, t))
+        return _geometry(evader, ox, oy, s.goal_x, s.goal_y)
 
     def refill(self, rows: NDArray[np.intp], ids: NDArray[np.intp], clock: Array) -> None:
         """Start the episodes ``ids`` in the working rows ``rows``."""
@@ -265,10 +286,9 @@ class _Batch:
         self.steps[rows] = 0
         self.limit[rows] = np.searchsorted(clock, new.t_max, side="right")
         self.finished[rows] = False
-        sep, goal_distance = self._geometry(new.evader, new.pursuer, new, clock[0])
-        self.sep[rows] = sep
-        self.goal_distance[rows] = goal_distance
-        self.min_sep[rows] = _nearest(sep)
+        geo = self._start(new.evader, new.pursuer, new, float(clock[0]))
+        _put(self.geo, rows, geo)
+        self.min_sep[rows] = _nearest(geo.distance)
 
     def keep(self, rows: NDArray[np.intp]) -> None:
         """Drop every working row not in ``rows``."""
@@ -280,8 +300,7 @@ class _Batch:
         self.steps = self.steps[rows]
         self.limit = self.limit[rows]
         self.finished = self.finished[rows]
-        self.sep = self.sep[rows]
-        self.goal_distance = self.goal_distance[rows]
+        self.geo = self.geo.take(rows)
         self.min_sep = self.min_sep[rows]
 
 
@@ -292,7 +311,7 @@ def _put(target: Any, rows: NDArray[np.intp], source: Any) -> None:
         b = getattr(source, f.name)
         if isinstance(a, np.ndarray):
             a[rows] = b
-        elif a is not None and hasattr(a, "take"):
+        elif is_dataclass(a):
             _put(a, rows, b)
 
 
@@ -323,30 +342,22 @@ def _positions(
 
 
 def _observe(b: _Batch, t: Array) -> Obstacles:
-    """What the evader sees at the start of the step, ``(B, K)``."""
+    """What the evader sees of the obstacles at the start of the step, ``(B, K)``."""
     parts: list[tuple[Array, ...]] = []
     p = b.pursuer
     if p is not None:
-        parts.append(
-            (
-                p.x[:, None],
-                p.y[:, None],
-                (p.speed * p.cos)[:, None],
-                (p.speed * p.sin)[:, None],
-                p.speed[:, None],
-            )
-        )
+        parts.append(((p.speed * p.cos)[:, None], (p.speed * p.sin)[:, None], p.speed[:, None]))
     if b.s.paths is not None:
-        x, y = b.s.paths.position(t)
         vx, vy = b.s.paths.velocity(t)
-        parts.append((x, y, vx, vy, np.sqrt(vx * vx + vy * vy)))
+        parts.append((vx, vy, np.sqrt(vx * vx + vy * vy)))
     if not parts:
         empty = np.zeros((len(t), 0))
-        return Obstacles(empty, empty, empty, empty, empty, empty)
+        parts.append((empty, empty, empty))
     if len(parts) > 1:
         parts = [tuple(np.concatenate(c, axis=1) for c in zip(*parts, strict=True))]
-    x, y, vx, vy, speed = parts[0]
-    return Obstacles(x, y, vx, vy, speed, b.sep)
+    vx, vy, speed = parts[0]
+    g = b.geo
+    return Obstacles(g.ex, g.ey, g.distance_sq, g.distance, vx, vy, speed)
 
 
 @dataclass(frozen=True)
@@ -379,9 +390,7 @@ def _step(b: _Batch, clock: Array, dt: float, flags: _Flags) -> tuple[Mask, Mask
     evader, pursuer = b.evader, b.pursuer
     desired, b.memory = aacas_heading(
         evader,
-        s.goal_x,
-        s.goal_y,
-        b.goal_distance,
+        b.geo.goal,
         _observe(b, t),
         b.memory,
         t,
@@ -404,19 +413,16 @@ def _step(b: _Batch, clock: Array, dt: float, flags: _Flags) -> tuple[Mask, Mask
     t_new = clock.take(b.steps, mode="clip")
 
     ox, oy = _positions(new_pursuer, s.paths, t_new)
-    sep = _distances(new_evader.x, new_evader.y, ox, oy)
-    nearest = _nearest(sep)
+    geo = _geometry(new_evader, ox, oy, s.goal_x, s.goal_y)
+    nearest = _nearest(geo.distance)
     if s.swept:
         ox0, oy0 = _positions(pursuer, s.paths, t)
         within = _closest_approach(evader.x, evader.y, new_evader.x, new_evader.y, ox0, oy0, ox, oy)
         nearest = np.minimum(nearest, _nearest(within))
-    gx = s.goal_x - new_evader.x
-    gy = s.goal_y - new_evader.y
-    goal_distance = np.sqrt(gx * gx + gy * gy)
-    b.evader, b.pursuer, b.sep, b.goal_distance = new_evader, new_pursuer, sep, goal_distance
+    b.evader, b.pursuer, b.geo = new_evader, new_pursuer, geo
     np.minimum(b.min_sep, nearest, out=b.min_sep)
     collided = nearest < s.collision_radius
-    reached = goal_distance < s.goal_radius
+    reached = geo.goal.distance < s.goal_radius
     return collided, reached, b.steps >= b.limit
 
 
