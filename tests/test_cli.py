@@ -148,3 +148,22 @@ def test_simulate_writes_trajectory(tmp_path: Path) -> None:
 def test_fields_lists_units() -> None:
     r = runner.invoke(app, ["fields"])
     assert r.exit_code == 0 and "pursuer.lead" in r.stdout and "m/s" in r.stdout
+
+
+def test_reproduce_writes_tables_figures_and_data(tmp_path: Path) -> None:
+    out = tmp_path / "results"
+    r = runner.invoke(app, ["reproduce", "--out", str(out), "--workers", "2"])
+    assert r.exit_code == 0, r.output
+    rows = (out / "table1.csv").read_text().splitlines()
+    assert rows[0].startswith("test,case,paper_%,ours_%,difference_pp")
+    assert len(rows) == 13
+    for row in rows[1:]:
+        cells = row.split(",")
+        assert cells[4] == "+0.00" and cells[-1] == "0", row  # rate and every cell match
+    assert "| position | 7.44 (paper 7.44, +0.00)" in (out / "table1.md").read_text()
+    figures = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert len(figures) == 9 and figures[0] == "fig05_position_original.png"
+    ds = xr.open_dataset(out / "data" / "restricted.nc", engine="h5netcdf")
+    assert ds["collided"].dims == ("u_max", "pursuer_x", "pursuer_y")
+    assert '"rules":"v2"' in ds.attrs["scenario"]
+    assert "Table I" in r.stdout and "episode-steps" in r.stdout

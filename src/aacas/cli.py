@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 import time
 import tomllib
 from collections.abc import Callable, Iterator
@@ -64,11 +65,26 @@ def _progress(total: int, label: str) -> Iterator[Callable[[int], None]]:
     with Progress(*columns, console=err_console, auto_refresh=False) as bar:
         task = bar.add_task(label, total=total)
 
+        last = [0.0]
+
         def advance(k: int) -> None:
             bar.advance(task, k)
-            bar.refresh()
+            now = time.monotonic()
+            if now - last[0] > 0.1 or bar.finished:  # redraw at most 10 times a second
+                last[0] = now
+                bar.refresh()
 
         yield advance
+
+
+def _process_age() -> float:
+    """Seconds since this process started (Linux: from /proc; elsewhere 0)."""
+    try:
+        start_ticks = int(open("/proc/self/stat").read().rsplit(")", 1)[1].split()[19])
+        uptime = float(open("/proc/uptime").read().split()[0])
+        return max(0.0, uptime - start_ticks / os.sysconf("SC_CLK_TCK"))
+    except (OSError, ValueError, IndexError):
+        return 0.0
 
 
 def _parse_sets(sets: list[str] | None) -> dict[str, Any]:
@@ -104,9 +120,10 @@ def reproduce(
 
     total = sum(cfg.size for cfg in sweeps())
     t0 = time.perf_counter()
+    startup = _process_age()
     with _progress(total, "paper sweeps") as advance:
         result = reproduce(out, progress=advance, figures=figures, workers=workers)
-    wall = time.perf_counter() - t0
+    wall = time.perf_counter() - t0 + startup
 
     table = Table(title="Table I: success rate (%), ours vs the paper")
     for col in ("test", "case", "ours", "paper", "diff (pp)", "time-outs", "cells ≠ figure"):
@@ -124,10 +141,12 @@ def reproduce(
     console.print(table)
     steps = episode_steps(result.datasets)
     sim = result.timings["simulation"]
+    parts = {"imports and start-up": startup, **result.timings}
     console.print(
         f"{steps:,} episode-steps in {sim:.2f} s ({steps / sim / 1e6:.1f} M/s); "
-        + ", ".join(f"{k} {v:.2f} s" for k, v in result.timings.items())
-        + f"; total {wall:.2f} s. Wrote {out}/table1.md, {out}/figures/, {out}/data/."
+        + ", ".join(f"{k} {v:.2f} s" for k, v in parts.items())
+        + f"; total {wall:.2f} s since the process started. "
+        + f"Wrote {out}/table1.md, {out}/figures/, {out}/data/."
     )
 
 

@@ -205,7 +205,7 @@ def _figure_jobs(datasets: dict[str, xr.Dataset], rows: list[Row], out: Path) ->
         ("position", ("pursuer_x", "pursuer_y"), POSITION_MARKS),
         ("velocity", ("evader_speed", "pursuer_speed"), None),
     ):
-        ds = datasets[test][["collided"]]
+        ds = datasets[test][["collided", "outcome"]]
         for variant in ds["variant"].values:
             num = FIGURE_NUMBERS[(test, str(variant))]
             ours = rate[(test, str(variant))]
@@ -218,7 +218,7 @@ def _figure_jobs(datasets: dict[str, xr.Dataset], rows: list[Row], out: Path) ->
                     dict(marks) if marks else None,
                 )
             )
-    ds = datasets["restricted"][["collided"]]
+    ds = datasets["restricted"][["collided", "outcome"]]
     titles = tuple(
         f"u_max = {u:g} rad/s: {rate[('restricted', f'u_max={u:g}')]:.2f} %"
         for u in ds["u_max"].values
@@ -250,18 +250,48 @@ def _draw(job: _Figure) -> Path:
     return job.path
 
 
+@dataclass(frozen=True)
+class _NetCDF:
+    """One Dataset to write."""
+
+    path: Path
+    data: xr.Dataset
+
+
+def _output(job: _Figure | _NetCDF) -> tuple[Path, str, float]:
+    """Write one output; return its path, kind ('figures' or 'io') and CPU seconds."""
+    t0 = time.process_time()
+    if isinstance(job, _NetCDF):
+        job.data.to_netcdf(job.path, engine="h5netcdf")
+        return job.path, "io", time.process_time() - t0
+    return _draw(job), "figures", time.process_time() - t0
+
+
+def write_outputs(
+    jobs: list[_Figure | _NetCDF], workers: int = 1
+) -> tuple[list[Path], dict[str, float]]:
+    """Write figures and data files, over ``workers`` processes; CPU seconds by kind."""
+    if workers <= 1:
+        done = [_output(job) for job in jobs]
+    else:
+        # Slowest first: the Fig. 9 panel, then the data files.
+        jobs = sorted(
+            jobs, key=lambda j: (isinstance(j, _Figure) and j.by is None, isinstance(j, _Figure))
+        )
+        with ProcessPoolExecutor(workers, mp_context=get_context("fork")) as pool:
+            done = list(pool.map(_output, jobs))
+    cpu: dict[str, float] = {}
+    for _, kind, seconds in done:
+        cpu[kind] = cpu.get(kind, 0.0) + seconds
+    return [path for path, _, _ in done], cpu
+
+
 def write_figures(
     datasets: dict[str, xr.Dataset], rows: list[Row], out: Path, workers: int = 1
 ) -> list[Path]:
     """Write the failure maps (Figs. 5-8, 10-13) and the Fig. 9 panel as PNGs."""
     out.mkdir(parents=True, exist_ok=True)
-    jobs = _figure_jobs(datasets, rows, out)
-    if workers <= 1:
-        return [_draw(job) for job in jobs]
-    # The panel is the slowest figure: start it first.
-    jobs.sort(key=lambda j: j.by is None)
-    with ProcessPoolExecutor(workers, mp_context=get_context("fork")) as pool:
-        return list(pool.map(_draw, jobs))
+    return write_outputs(list(_figure_jobs(datasets, rows, out)), workers)[0]
 
 
 def reproduce(
@@ -272,6 +302,10 @@ def reproduce(
     workers: int | None = None,
 ) -> Reproduction:
     """Run the paper's sweeps and write ``table1.*``, ``figures/`` and ``data/`` under ``out``.
+
+    Timings: ``simulation`` and ``outputs`` (tables, data files and figures, written
+    over the worker processes together) are wall seconds; ``io (CPU)`` and
+    ``figures (CPU)`` the CPU seconds spent on each kind of output.
 
     Args:
         out: output folder.
@@ -291,17 +325,17 @@ def reproduce(
     rows = [row for name, ds in datasets.items() for row in _rows(name, ds)]
 
     t0 = time.perf_counter()
-    files = []
-    for name, ds in datasets.items():
-        path = out / "data" / f"{name}.nc"
-        ds.to_netcdf(path, engine="h5netcdf")
-        files.append(path)
-    files += write_tables(rows, out)
-    timings["io"] = time.perf_counter() - t0
+    files = write_tables(rows, out)
+    jobs: list[_Figure | _NetCDF] = [
+        _NetCDF(out / "data" / f"{name}.nc", ds) for name, ds in datasets.items()
+    ]
     if figures:
-        t0 = time.perf_counter()
-        files += write_figures(datasets, rows, out / "figures", workers=workers)
-        timings["figures"] = time.perf_counter() - t0
+        (out / "figures").mkdir(parents=True, exist_ok=True)
+        jobs += _figure_jobs(datasets, rows, out / "figures")
+    paths, cpu = write_outputs(jobs, workers)
+    files += paths
+    timings["outputs"] = time.perf_counter() - t0
+    timings.update({f"{kind} (CPU)": seconds for kind, seconds in cpu.items()})
     return Reproduction(datasets, rows, timings, files)
 
 
