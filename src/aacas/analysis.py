@@ -76,9 +76,10 @@ class AacasAccessor:
         return outcome_counts(self._ds, *keep)
 
     def wilson(self, z: float = 1.96) -> tuple[float, float]:
-        """Wilson interval of the overall success fraction."""
-        collided = self._ds["collided"].values
-        return wilson_interval(int((~collided).sum()), int(collided.size), z)
+        """Wilson interval of the overall success fraction (computed cells only)."""
+        outcome = np.asarray(self._ds["outcome"].values)
+        done = outcome >= 0
+        return wilson_interval(int((outcome[done] != Outcome.COLLISION).sum()), int(done.sum()), z)
 
 
 def rate_table(

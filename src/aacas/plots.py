@@ -123,13 +123,18 @@ def failure_map(
             ax.plot(*marks["goal"], "o", color="tab:blue", label="goal")
         ax.set_aspect("equal")
         ax.autoscale()
+    _finish(ax, ds, x, y, title)
+    return fig
+
+
+def _finish(ax: Axes, ds: xr.Dataset, x: str, y: str, title: str | None) -> None:
+    """Paper orientation (y grows downward), axis labels with units, title."""
     if not ax.yaxis_inverted():
         ax.invert_yaxis()
     ax.set_xlabel(_label(ds, x))
     ax.set_ylabel(_label(ds, y))
     if title:
         ax.set_title(title)
-    return fig
 
 
 def sample_map(
@@ -165,11 +170,7 @@ def sample_map(
     fig.subplots_adjust(left=0.14, right=0.95, bottom=0.11, top=0.92)
     mesh = ax.pcolormesh(edges_x, edges_y, frac.T, cmap="gray_r", vmin=0, vmax=1)
     fig.colorbar(mesh, ax=ax, label="collision fraction (samples per bin pooled)")
-    ax.invert_yaxis()
-    ax.set_xlabel(_label(ds, x))
-    ax.set_ylabel(_label(ds, y))
-    if title:
-        ax.set_title(title)
+    _finish(ax, ds, x, y, title)
     return fig
 
 

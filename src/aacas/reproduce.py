@@ -286,14 +286,6 @@ def write_outputs(
     return [path for path, _, _ in done], cpu
 
 
-def write_figures(
-    datasets: dict[str, xr.Dataset], rows: list[Row], out: Path, workers: int = 1
-) -> list[Path]:
-    """Write the failure maps (Figs. 5-8, 10-13) and the Fig. 9 panel as PNGs."""
-    out.mkdir(parents=True, exist_ok=True)
-    return write_outputs(list(_figure_jobs(datasets, rows, out)), workers)[0]
-
-
 def reproduce(
     out: Path,
     *,
