@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 import xarray as xr
 import zarr
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 import aacas
@@ -262,3 +264,33 @@ def test_summary_and_plot_of_a_sampled_store(tmp_path: Path) -> None:
     assert r.exit_code == 2 and "nope" in r.stderr
     r = runner.invoke(app, ["summary", str(tmp_path / "missing.zarr")])
     assert r.exit_code == 2 and "no such store" in r.stderr
+
+
+def test_missing_dask_says_how_to_install_and_writes_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import now fails
+    cfg = _write(tmp_path, SAMPLED, "s.toml")
+    r = runner.invoke(
+        app, ["sweep", str(cfg), "--out", str(tmp_path / "x.zarr"), "--dask-local", "2"]
+    )
+    assert r.exit_code == 2
+    assert "pip install 'aacas[dask]'" in r.stderr
+    assert not (tmp_path / "x.zarr").exists()
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.integers(1, 9), min_size=1, max_size=4),
+    st.integers(1, 200),
+)
+def test_any_tiling_covers_every_cell_once(shape: list[int], size: int) -> None:
+    tiling = Tiling(tuple(shape), tile_shape(tuple(shape), size))
+    assert all(b <= n for b, n in zip(tiling.block, shape, strict=True))
+    cells = np.concatenate([tiling.cells(t) for t in range(tiling.count)])
+    assert np.array_equal(np.sort(cells), np.arange(int(np.prod(shape))))
+    for t in range(tiling.count):
+        block = [s.stop - s.start for s in tiling.region(t)]
+        assert len(tiling.cells(t)) == int(np.prod(block))
+    # A block holds at most tile_size cells unless one trailing row alone is larger.
+    assert int(np.prod(tiling.block)) <= max(size, shape[-1])

@@ -304,6 +304,10 @@ def sweep(
     from aacas.sweep import run_sweep
 
     cfg = _load_sweep(config, sets)
+    if dask is not None or dask_local is not None:
+        from aacas.executors import DaskExecutor
+
+        DaskExecutor.check_installed()  # before a store is created
     if out.suffix == ".nc":
         with _progress(cfg.size, cfg.name) as advance:
             ds = run_sweep(cfg, progress=advance, workers=workers or 1)

@@ -72,13 +72,20 @@ class LocalProcesses:
 class DaskExecutor:
     """Tiles as tasks on a Dask distributed cluster (``pip install 'aacas[dask]'``)."""
 
-    def __init__(self, address: str | None = None, local_workers: int | None = None) -> None:
+    @staticmethod
+    def check_installed() -> None:
+        """Raise :class:`AacasError` with the install command if Dask is missing."""
         try:
-            from distributed import Client, LocalCluster
+            import distributed  # noqa: F401
         except ImportError:
             raise AacasError(
                 "Dask is not installed: pip install 'aacas[dask]' (dask and distributed)"
             ) from None
+
+    def __init__(self, address: str | None = None, local_workers: int | None = None) -> None:
+        self.check_installed()
+        from distributed import Client, LocalCluster
+
         self._cluster: Any = None
         if address is not None:
             self.client = Client(address)
