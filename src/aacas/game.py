@@ -478,10 +478,12 @@ def _final_states(initial: Unicycle) -> Unicycle:
 
 
 def _store_state(
-    target: Unicycle, ids: NDArray[np.intp], state: Unicycle, where: NDArray[np.bool_]
+    target: Unicycle, ids: NDArray[np.intp], state: Unicycle, where: Mask | None = None
 ) -> None:
+    """Write the poses of ``state`` (its rows ``where``, default all) to ``target[ids]``."""
     for name in ("x", "y", "heading"):
-        getattr(target, name)[ids] = getattr(state, name)[where]
+        values = getattr(state, name)
+        getattr(target, name)[ids] = values if where is None else values[where]
 
 
 def _rollout(
@@ -648,17 +650,12 @@ def _parallel(
             part = future.result()
             for name in ("outcome", "steps", "end_time", "collision_time", "min_separation"):
                 getattr(results, name)[idx] = getattr(part, name)
-            _put_rows(results.evader, idx, part.evader)
+            _store_state(results.evader, idx, part.evader)
             if results.pursuer is not None and part.pursuer is not None:
-                _put_rows(results.pursuer, idx, part.pursuer)
+                _store_state(results.pursuer, idx, part.pursuer)
         if progress is not None and setup.n > reported:
             progress(setup.n - reported)
     return results.outcomes()
-
-
-def _put_rows(target: Unicycle, idx: NDArray[np.intp], source: Unicycle) -> None:
-    for name in ("x", "y", "heading"):
-        getattr(target, name)[idx] = getattr(source, name)
 
 
 __all__ = [
