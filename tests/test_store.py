@@ -294,3 +294,27 @@ def test_any_tiling_covers_every_cell_once(shape: list[int], size: int) -> None:
         assert len(tiling.cells(t)) == int(np.prod(block))
     # A block holds at most tile_size cells unless one trailing row alone is larger.
     assert int(np.prod(tiling.block)) <= max(size, shape[-1])
+
+
+def test_dask_scheduler_address(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    cfg = _write(tmp_path, SAMPLED.replace("n = 512", "n = 128"), "s.toml")
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        r = runner.invoke(
+            app,
+            [
+                "sweep",
+                str(cfg),
+                "--out",
+                str(tmp_path / "a.zarr"),
+                "--dask",
+                cluster.scheduler_address,
+                "--tile-size",
+                "64",
+            ],
+        )
+    assert r.exit_code == 0, r.output
+    local = aacas.run_sweep(aacas.SweepConfig.from_toml(cfg))
+    _assert_same_results(xr.open_zarr(tmp_path / "a.zarr").load(), local)
