@@ -19,7 +19,6 @@ refused.
 
 from __future__ import annotations
 
-import json
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -196,17 +195,3 @@ class SweepStore:
             if progress is not None:
                 progress(self.tile_cells(tile))
         return count
-
-
-def describe_store(path: str | Path) -> dict[str, Any]:
-    """Progress of a store: tiles done and episodes done."""
-    store = SweepStore.open(path)
-    done = store.done()
-    cells = sum(store.tile_cells(int(t)) for t in np.flatnonzero(done))
-    return {
-        "tiles": int(done.size),
-        "tiles_done": int(done.sum()),
-        "episodes": store.config.size,
-        "episodes_done": cells,
-        "config": json.loads(store.config.model_dump_json()),
-    }
