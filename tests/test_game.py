@@ -118,15 +118,16 @@ def test_chunking_does_not_change_results() -> None:
     assert np.array_equal(a.evader.x, b.evader.x)
 
 
-def test_workers_do_not_change_results() -> None:
+def test_workers_do_not_change_results(monkeypatch) -> None:
+    monkeypatch.setattr(aacas.game, "MIN_EPISODES_PER_WORKER", 1)  # split even a small batch
     xs, ys = grid(np.linspace(0, 20, 15), np.linspace(-10, 10, 15))
     setup = aacas.build_setup(
         aacas.preset("paper-v2", evader__variant="both"), {"pursuer.x": xs, "pursuer.y": ys}
     )
     a = aacas.simulate(setup)
     seen: list[int] = []
-    b = aacas.simulate(setup, workers=2, chunk_size=64, progress=seen.append)
-    assert sum(seen) == setup.n
+    b = aacas.simulate(setup, workers=3, chunk_size=64, progress=seen.append)
+    assert sum(seen) == setup.n and all(k >= 0 for k in seen)
     for f in ("outcome", "steps", "end_time", "min_separation", "collision_time"):
         assert np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True), f
     assert np.array_equal(a.evader.heading, b.evader.heading)

@@ -43,6 +43,8 @@ Mask = NDArray[np.bool_]
 
 #: Default number of episodes simulated together (keeps the working set in cache).
 DEFAULT_CHUNK = 8192
+#: Fewest episodes worth a process of their own in :func:`simulate`.
+MIN_EPISODES_PER_WORKER = 2048
 
 
 class Outcome(IntEnum):
@@ -573,7 +575,10 @@ def simulate(
         workers: processes to split the episodes over (results do not depend on it).
         progress: called with the number of episodes that just finished.
     """
-    if workers <= 1 or setup.n < 2 * workers:
+    # Below a few thousand episodes per process, starting processes costs more than
+    # it saves (benchmarks/throughput.py, scaling table).
+    workers = max(1, min(workers, setup.n // MIN_EPISODES_PER_WORKER))
+    if workers == 1:
         return _rollout(setup, chunk_size, progress)
     return _parallel(setup, chunk_size, workers, progress)
 
@@ -630,31 +635,40 @@ def default_workers() -> int:
 def _parallel(
     setup: GameSetup, chunk_size: int, workers: int, progress: Callable[[int], None] | None
 ) -> Outcomes:
-    """Split the episodes over ``workers`` forked processes (interleaved, for balance)."""
+    """Split the episodes over this process and ``workers - 1`` forked ones.
+
+    The split is interleaved (episode ``i`` goes to part ``i % workers``) for balance.
+    """
     ctx = get_context("fork")
     counter = ctx.Value("q", 0)
     parts = [np.arange(w, setup.n, workers) for w in range(workers)]
     results = _Results(setup)
+    reported = [0]
+
+    def forward(k: int) -> None:
+        # Episodes finished here, plus those the other processes have counted so far.
+        if progress is None:
+            return
+        others = counter.value
+        progress(k + others - reported[0])
+        reported[0] = others
+
     with ProcessPoolExecutor(
-        workers, mp_context=ctx, initializer=_init_worker, initargs=(counter,)
+        workers - 1, mp_context=ctx, initializer=_init_worker, initargs=(counter,)
     ) as pool:
-        futures = [pool.submit(_work, setup.take(idx), chunk_size) for idx in parts]
-        reported = 0
+        futures = [pool.submit(_work, setup.take(idx), chunk_size) for idx in parts[1:]]
+        outs = [_rollout(setup.take(parts[0]), chunk_size, forward)]
         while not all(f.done() for f in futures):
             time.sleep(0.02)
-            if progress is not None and counter.value > reported:
-                value = counter.value
-                progress(value - reported)
-                reported = value
-        for idx, future in zip(parts, futures, strict=True):
-            part = future.result()
-            for name in ("outcome", "steps", "end_time", "collision_time", "min_separation"):
-                getattr(results, name)[idx] = getattr(part, name)
-            _store_state(results.evader, idx, part.evader)
-            if results.pursuer is not None and part.pursuer is not None:
-                _store_state(results.pursuer, idx, part.pursuer)
-        if progress is not None and setup.n > reported:
-            progress(setup.n - reported)
+            forward(0)
+        outs += [f.result() for f in futures]
+    forward(0)
+    for idx, part in zip(parts, outs, strict=True):
+        for name in ("outcome", "steps", "end_time", "collision_time", "min_separation"):
+            getattr(results, name)[idx] = getattr(part, name)
+        _store_state(results.evader, idx, part.evader)
+        if results.pursuer is not None and part.pursuer is not None:
+            _store_state(results.pursuer, idx, part.pursuer)
     return results.outcomes()
 
 
