@@ -132,3 +132,16 @@ def test_workers_do_not_change_results(monkeypatch) -> None:
         assert np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True), f
     assert np.array_equal(a.evader.heading, b.evader.heading)
     assert np.array_equal(a.pursuer.x, b.pursuer.x)
+
+
+def test_spawned_workers_give_the_same_results(monkeypatch) -> None:
+    # Platforms without fork start workers with spawn: same results.
+    import multiprocessing
+
+    monkeypatch.setattr(aacas.game, "MIN_EPISODES_PER_WORKER", 1)
+    monkeypatch.setattr(aacas.game, "process_context", lambda: multiprocessing.get_context("spawn"))
+    xs, ys = grid(np.linspace(2, 18, 6), np.linspace(-8, 8, 6))
+    setup = aacas.build_setup(aacas.preset("paper-v1"), {"pursuer.x": xs, "pursuer.y": ys})
+    a = aacas.simulate(setup)
+    b = aacas.simulate(setup, workers=2)
+    assert np.array_equal(a.steps, b.steps) and np.array_equal(a.evader.x, b.evader.x)

@@ -10,12 +10,12 @@ from __future__ import annotations
 import signal
 from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from multiprocessing import get_context
 from typing import Any, Protocol
 
 import numpy as np
 
 from aacas.errors import AacasError
+from aacas.game import process_context
 from aacas.sweep import SweepConfig
 from aacas.tiles import Tiling, compute_tile
 
@@ -53,7 +53,7 @@ class LocalProcesses:
     def run(self, config: SweepConfig, tiling: Tiling, tiles: list[int]) -> Iterator[TileResult]:
         """Keep ``2 * workers`` tiles in flight; yield them as they finish."""
         pool = ProcessPoolExecutor(
-            self.workers, mp_context=get_context("fork"), initializer=_ignore_sigint
+            self.workers, mp_context=process_context(), initializer=_ignore_sigint
         )
         todo = list(reversed(tiles))
         running: dict[Future[dict[str, np.ndarray]], int] = {}

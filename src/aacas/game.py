@@ -28,7 +28,8 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, fields, is_dataclass
 from enum import IntEnum
-from multiprocessing import get_context
+from multiprocessing import get_all_start_methods, get_context
+from multiprocessing.context import BaseContext
 from typing import Any
 
 import numpy as np
@@ -624,6 +625,16 @@ def _work(setup: GameSetup, chunk_size: int) -> Outcomes:
     return _rollout(setup, chunk_size, _count if _COUNTER is not None else None)
 
 
+def process_context() -> BaseContext:
+    """How worker processes start: ``fork`` where the platform has it, else ``spawn``.
+
+    Forking is fast and shares the parent's imported modules; the CLI keeps its
+    process free of threads (no progress-refresh thread) so that forking is safe.
+    """
+    methods = get_all_start_methods()
+    return get_context("fork" if "fork" in methods else "spawn")
+
+
 def default_workers() -> int:
     """Processes to use by default: the CPUs this process may run on."""
     try:
@@ -639,7 +650,7 @@ def _parallel(
 
     The split is interleaved (episode ``i`` goes to part ``i % workers``) for balance.
     """
-    ctx = get_context("fork")
+    ctx = process_context()
     counter = ctx.Value("q", 0)
     parts = [np.arange(w, setup.n, workers) for w in range(workers)]
     results = _Results(setup)
@@ -680,6 +691,7 @@ __all__ = [
     "Trajectories",
     "clock_table",
     "default_workers",
+    "process_context",
     "initial_pursuer_heading",
     "record",
     "simulate",

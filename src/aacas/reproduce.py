@@ -7,7 +7,6 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -16,7 +15,7 @@ import xarray as xr
 
 from aacas import experiments
 from aacas.analysis import map_differences
-from aacas.game import default_workers
+from aacas.game import default_workers, process_context
 from aacas.paper import paper_map
 from aacas.plots import failure_map, panel
 from aacas.sweep import SweepConfig, run_sweeps
@@ -278,7 +277,7 @@ def write_outputs(
         jobs = sorted(
             jobs, key=lambda j: (isinstance(j, _Figure) and j.by is None, isinstance(j, _Figure))
         )
-        with ProcessPoolExecutor(workers, mp_context=get_context("fork")) as pool:
+        with ProcessPoolExecutor(workers, mp_context=process_context()) as pool:
             done = list(pool.map(_output, jobs))
     cpu: dict[str, float] = {}
     for _, kind, seconds in done:
