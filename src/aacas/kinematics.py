@@ -7,7 +7,6 @@ in rad/s, time in s. Every array has a leading batch axis (one row per episode).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -16,10 +15,6 @@ from numpy.typing import NDArray
 Array = NDArray[np.float64]
 
 TWO_PI = 2.0 * math.pi
-
-#: A disturbance ``D`` of the paper's Eqn 1: ``(t, state) -> (dx, dy, dheading)``,
-#: rates added to the nominal ones (m/s, m/s, rad/s). ``t`` is each episode's time (s).
-Disturbance = Callable[[Array, "Unicycle"], tuple[Array, Array, Array]]
 
 
 def wrap_angle(angle: Array) -> Array:

@@ -31,7 +31,7 @@ import xarray as xr
 from aacas.errors import ConfigError
 from aacas.executors import Executor, InProcess
 from aacas.game import Outcome
-from aacas.sweep import RESULT_VARIABLES, SweepConfig, empty_dataset
+from aacas.sweep import RESULT_VARIABLES, VARIABLE_ATTRS, SweepConfig, empty_dataset
 from aacas.tiles import DEFAULT_TILE_SIZE, Tiling, tile_shape
 
 FILL: dict[str, Any] = {
@@ -44,16 +44,11 @@ FILL: dict[str, Any] = {
 }
 DTYPES: dict[str, Any] = {**RESULT_VARIABLES, "collided": np.bool_}
 ATTRS: dict[str, dict[str, Any]] = {
+    **VARIABLE_ATTRS,
     "outcome": {
+        **VARIABLE_ATTRS["outcome"],
         "long_name": "how the episode ended (-1: not computed yet)",
-        "flag_values": [0, 1, 2],
-        "flag_meanings": "collision goal timeout",
     },
-    "collided": {"long_name": "episode ended in a collision"},
-    "steps": {"long_name": "steps taken"},
-    "end_time": {"long_name": "time at the end", "units": "s"},
-    "collision_time": {"long_name": "time of collision (NaN if none)", "units": "s"},
-    "min_separation": {"long_name": "smallest evader-obstacle distance", "units": "m"},
 }
 
 

@@ -473,24 +473,26 @@ def _coord(axis: Axis) -> xr.DataArray:
     return xr.DataArray(values, dims=[axis.dim], attrs=_coord_attrs(axis))
 
 
+#: Attributes of the result variables (CF style), shared by Datasets and stores.
+VARIABLE_ATTRS: dict[str, dict[str, Any]] = {
+    "outcome": {
+        "long_name": "how the episode ended",
+        "flag_values": [0, 1, 2],
+        "flag_meanings": "collision goal timeout",
+    },
+    "collided": {"long_name": "episode ended in a collision"},
+    "steps": {"long_name": "steps taken"},
+    "end_time": {"long_name": "time at the end", "units": "s"},
+    "collision_time": {"long_name": "time of collision (NaN if none)", "units": "s"},
+    "min_separation": {"long_name": "smallest evader-obstacle distance", "units": "m"},
+}
+
+
 def describe(ds: xr.Dataset) -> None:
     """Set the result variables' CF attributes (long names, units, flags)."""
-    ds["outcome"].attrs.update(
-        {
-            "flag_values": np.array([0, 1, 2], dtype=np.int8),
-            "flag_meanings": "collision goal timeout",
-            "long_name": "how the episode ended",
-        }
-    )
-    ds["collided"].attrs["long_name"] = "episode ended in a collision"
-    ds["steps"].attrs["long_name"] = "steps taken"
-    ds["end_time"].attrs.update({"long_name": "time at the end", "units": "s"})
-    ds["collision_time"].attrs.update(
-        {"long_name": "time of collision (NaN if none)", "units": "s"}
-    )
-    ds["min_separation"].attrs.update(
-        {"long_name": "smallest evader-obstacle distance", "units": "m"}
-    )
+    for name, attrs in VARIABLE_ATTRS.items():
+        ds[name].attrs.update(attrs)
+    ds["outcome"].attrs["flag_values"] = np.array([0, 1, 2], dtype=np.int8)
 
 
 def _version() -> str:
