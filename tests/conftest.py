@@ -6,17 +6,35 @@ import pytest
 import aacas
 
 
+@pytest.fixture(scope="session", params=["numpy", "numba"])
+def engine(request: pytest.FixtureRequest) -> str:
+    """Each simulation engine in turn."""
+    return str(request.param)
+
+
 @pytest.fixture(scope="session")
-def paper_results() -> dict[str, object]:
-    """The paper's three sweeps, run once per test session (about 7 s)."""
+def paper_results(engine: str) -> dict[str, object]:
+    """The paper's three sweeps with ``engine``, run once per engine (numpy: about 7 s)."""
     return {
-        cfg.name: aacas.run_sweep(cfg)
+        cfg.name: aacas.run_sweep(cfg, engine=engine)
         for cfg in (
             aacas.experiments.position_test(),
             aacas.experiments.velocity_test(),
             aacas.experiments.restricted_test(),
         )
     }
+
+
+def hard_scenario() -> aacas.Scenario:
+    """V2 rules with bounded turn rates, the swept check and no last-close refresh."""
+    return aacas.preset(
+        "paper-v2",
+        evader__variant="radius",
+        evader__u_max=1.0,
+        pursuer__u_max=1.5,
+        collision_check="swept",
+        evader__refresh_last_close=False,
+    )
 
 
 def one(scenario: aacas.Scenario) -> aacas.Outcomes:

@@ -46,6 +46,7 @@ def _write(tmp_path: Path, text: str, name: str = "sweep.toml") -> Path:
         (["simulate", "--preset", "paper-v9"], "unknown preset 'paper-v9'"),
         (["simulate", "does-not-exist.toml"], "config file not found"),
         (["sweep", "does-not-exist.toml"], "config file not found"),
+        (["reproduce", "--engine", "jax"], "--engine: unknown engine 'jax'"),
         (
             [
                 "simulate",
@@ -94,6 +95,14 @@ def test_bad_sweep_configs(tmp_path: Path, edit: tuple[str, str], needle: str) -
     assert r.exit_code == 2, r.output
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], r.stderr
+
+
+def test_numba_engine_on_a_game_it_cannot_run(tmp_path: Path) -> None:
+    args = ["sweep", str(_write(tmp_path, SWEEP)), "--out", str(tmp_path / "s.zarr")]
+    r = runner.invoke(app, [*args, "--engine", "numba", "--set", "evader.gain=200"])
+    assert r.exit_code == 2, r.output
+    assert "numba engine cannot run this game: a turn step can reach pi" in r.stderr
+    assert not (tmp_path / "s.zarr").exists()
 
 
 def test_invalid_toml(tmp_path: Path) -> None:

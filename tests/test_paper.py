@@ -42,7 +42,9 @@ def test_maps_match_the_paper_figures_cell_for_cell(paper_results, name: str) ->
     assert diff.size == 0, f"{len(diff)} cells differ, first: {diff[:5].tolist()}"
 
 
-def test_refreshing_last_close_only_on_decisions_changes_5106_cells(paper_results) -> None:
+def test_refreshing_last_close_only_on_decisions_changes_5106_cells(
+    paper_results, engine: str
+) -> None:
     changed = 0
     for cfg in (
         aacas.experiments.position_test(),
@@ -52,7 +54,7 @@ def test_refreshing_last_close_only_on_decisions_changes_5106_cells(paper_result
         alt = cfg.model_copy(
             update={"scenario": cfg.scenario.with_values({"evader.refresh_last_close": False})}
         )
-        a = aacas.run_sweep(alt)["collided"].values
+        a = aacas.run_sweep(alt, engine=engine)["collided"].values
         changed += int((a != paper_results[cfg.name]["collided"].values).sum())
     assert changed == 5106
 

@@ -1,14 +1,16 @@
-"""The batched engine agrees outcome for outcome with the scalar reference."""
+"""Both batched engines agree outcome for outcome with the scalar reference."""
 
 from __future__ import annotations
 
 import math
+import zlib
 
 import numpy as np
 import pytest
 
 import aacas
 from aacas.reference import RefScenario, run_episode
+from conftest import hard_scenario
 
 OUTCOME = {0: "collision", 1: "goal", 2: "timeout"}
 
@@ -31,9 +33,9 @@ def _random_cases(rng: np.random.Generator, n: int) -> list[dict[str, float]]:
     return cases
 
 
-def _check(base: aacas.Scenario, cases: list[dict[str, float]]) -> None:
+def _check(base: aacas.Scenario, cases: list[dict[str, float]], engine: str = "auto") -> None:
     overrides = {k: np.array([c[k] for c in cases]) for k in cases[0]}
-    out = aacas.simulate(aacas.build_setup(base, overrides))
+    out = aacas.simulate(aacas.build_setup(base, overrides), engine=engine)
     mismatches = []
     for i, case in enumerate(cases):
         ref = run_episode(RefScenario.from_config(base.with_values(case)))
@@ -47,26 +49,20 @@ def _check(base: aacas.Scenario, cases: list[dict[str, float]]) -> None:
     assert not mismatches, mismatches[:3]
 
 
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
 @pytest.mark.parametrize(
     ("preset", "variant"),
     [("paper-v1", v) for v in aacas.scenarios.VARIANTS] + [("paper-v2", "both")],
 )
-def test_random_episodes_agree_with_reference(preset: str, variant: str) -> None:
-    rng = np.random.default_rng(abs(hash((preset, variant))) % 2**32)
-    _check(aacas.preset(preset, evader__variant=variant), _random_cases(rng, 60))
+def test_random_episodes_agree_with_reference(preset: str, variant: str, engine: str) -> None:
+    rng = np.random.default_rng(zlib.crc32(f"{preset}/{variant}".encode()))
+    _check(aacas.preset(preset, evader__variant=variant), _random_cases(rng, 60), engine)
 
 
-def test_bounded_pursuer_swept_check_and_no_refresh_agree() -> None:
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
+def test_bounded_pursuer_swept_check_and_no_refresh_agree(engine: str) -> None:
     rng = np.random.default_rng(7)
-    base = aacas.preset(
-        "paper-v2",
-        evader__variant="radius",
-        evader__u_max=1.0,
-        pursuer__u_max=1.5,
-        collision_check="swept",
-        evader__refresh_last_close=False,
-    )
-    _check(base, _random_cases(rng, 40))
+    _check(hard_scenario(), _random_cases(rng, 40), engine)
 
 
 def test_scripted_obstacles_agree() -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import json
 import os
+import sys
 import time
 import tomllib
 from collections.abc import Callable, Iterator
@@ -102,6 +103,10 @@ def _parse_sets(sets: list[str] | None) -> dict[str, Any]:
 
 
 WorkersOption = Annotated[int | None, typer.Option(min=1, help="Processes (default: one per CPU).")]
+EngineOption = Annotated[
+    str,
+    typer.Option(help="Simulation engine: auto (numba where it models the game), numpy or numba."),
+]
 SetOption = Annotated[
     list[str] | None,
     typer.Option("--set", "-s", help="FIELD=VALUE, e.g. pursuer.x=5 (repeatable)."),
@@ -114,15 +119,17 @@ def reproduce(
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("results"),
     figures: Annotated[bool, typer.Option(help="Draw the figures.")] = True,
     workers: WorkersOption = None,
+    engine: EngineOption = "auto",
 ) -> None:
     """Run the paper's 12 sweeps; write Table I, the figures and the Datasets under OUT."""
     from aacas.reproduce import episode_steps, reproduce, sweeps
 
+    _check_engine(engine)
     total = sum(cfg.size for cfg in sweeps())
     t0 = time.perf_counter()
     startup = _process_age()
     with _progress(total, "paper sweeps") as advance:
-        result = reproduce(out, progress=advance, figures=figures, workers=workers)
+        result = reproduce(out, progress=advance, figures=figures, workers=workers, engine=engine)
     wall = time.perf_counter() - t0 + startup
 
     table = Table(title="Table I: success rate (%), ours vs the paper")
@@ -230,16 +237,27 @@ def _load_sweep(config: Path, sets: list[str] | None) -> Any:
     return SweepConfig.from_dict(data)
 
 
-def _executor(workers: int | None, dask: str | None, dask_local: int | None) -> Any:
+def _check_engine(engine: str, scenario: Any = None) -> None:
+    """Fail before any work for an unknown engine, or numba on a game it cannot run."""
+    from aacas.game import ENGINES, resolve_engine
+    from aacas.scenarios import build_setup
+
+    if engine not in ENGINES:
+        raise ConfigError(f"--engine: unknown engine {engine!r}; choose from {', '.join(ENGINES)}")
+    if engine == "numba" and scenario is not None:
+        resolve_engine(engine, build_setup(scenario))
+
+
+def _executor(workers: int | None, dask: str | None, dask_local: int | None, engine: str) -> Any:
     from aacas.executors import DaskExecutor, InProcess, LocalProcesses
 
     if dask is not None and dask_local is not None:
         raise ConfigError("give --dask or --dask-local, not both")
     if dask is not None or dask_local is not None:
-        return DaskExecutor(address=dask, local_workers=dask_local)
+        return DaskExecutor(address=dask, local_workers=dask_local, engine=engine)
     if workers is not None and workers > 1:
-        return LocalProcesses(workers)
-    return InProcess()
+        return LocalProcesses(workers, engine)
+    return InProcess(engine)
 
 
 def _print_rates(ds: Any, by: list[str] | None, title: str) -> None:
@@ -294,6 +312,7 @@ def sweep(
     ] = None,
     tile_size: Annotated[int, typer.Option(min=1, help="Episodes per stored tile.")] = 65_536,
     figure: Annotated[Path | None, typer.Option(help="Also draw a failure map PNG.")] = None,
+    engine: EngineOption = "auto",
 ) -> None:
     """Run a sweep over any scenario fields; stream it to a Zarr store tile by tile.
 
@@ -304,13 +323,14 @@ def sweep(
     from aacas.sweep import run_sweep
 
     cfg = _load_sweep(config, sets)
+    _check_engine(engine, cfg.scenario)
     if dask is not None or dask_local is not None:
         from aacas.executors import DaskExecutor
 
         DaskExecutor.check_installed()  # before a store is created
     if out.suffix == ".nc":
         with _progress(cfg.size, cfg.name) as advance:
-            ds = run_sweep(cfg, progress=advance, workers=workers or 1)
+            ds = run_sweep(cfg, progress=advance, workers=workers or 1, engine=engine)
         out.parent.mkdir(parents=True, exist_ok=True)
         ds.to_netcdf(out, engine="h5netcdf")
     else:
@@ -323,7 +343,7 @@ def sweep(
                 f"resuming {out}: {store.tiling.count - len(missing)} of "
                 f"{store.tiling.count} tiles already written"
             )
-        executor = _executor(workers, dask, dask_local) if todo else None
+        executor = _executor(workers, dask, dask_local, engine) if todo else None
         try:
             with _progress(todo, cfg.name) as advance:
                 try:
@@ -453,8 +473,23 @@ def fields() -> None:
 
 
 def main() -> None:
-    """Entry point of the ``aacas`` command."""
-    app()
+    """Entry point of the ``aacas`` command.
+
+    Ends the process without the interpreter's teardown (freeing every object of
+    numpy, xarray, matplotlib and numba takes about 0.4 s): every command has closed
+    its files and processes by the time it returns.
+    """
+    code: int | str | None = 0
+    try:
+        app()
+    except SystemExit as e:
+        code = e.code
+    sys.stdout.flush()
+    sys.stderr.flush()
+    if isinstance(code, str):
+        print(code, file=sys.stderr)
+        code = 1
+    os._exit(code or 0)
 
 
 if __name__ == "__main__":

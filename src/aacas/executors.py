@@ -33,10 +33,13 @@ class Executor(Protocol):
 class InProcess:
     """Tiles one after another in this process (the default)."""
 
+    def __init__(self, engine: str = "auto") -> None:
+        self.engine = engine
+
     def run(self, config: SweepConfig, tiling: Tiling, tiles: list[int]) -> Iterator[TileResult]:
         """Compute each tile in turn."""
         for tile in tiles:
-            yield tile, compute_tile(config, tiling, tile)
+            yield tile, compute_tile(config, tiling, tile, self.engine)
 
 
 def _ignore_sigint() -> None:
@@ -47,8 +50,9 @@ def _ignore_sigint() -> None:
 class LocalProcesses:
     """Tiles spread over ``workers`` forked local processes."""
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, engine: str = "auto") -> None:
         self.workers = workers
+        self.engine = engine
 
     def run(self, config: SweepConfig, tiling: Tiling, tiles: list[int]) -> Iterator[TileResult]:
         """Keep ``2 * workers`` tiles in flight; yield them as they finish."""
@@ -61,7 +65,7 @@ class LocalProcesses:
             while todo or running:
                 while todo and len(running) < 2 * self.workers:
                     tile = todo.pop()
-                    running[pool.submit(compute_tile, config, tiling, tile)] = tile
+                    running[pool.submit(compute_tile, config, tiling, tile, self.engine)] = tile
                 done, _ = wait(running, return_when=FIRST_COMPLETED)
                 for future in done:
                     yield running.pop(future), future.result()
@@ -82,8 +86,11 @@ class DaskExecutor:
                 "Dask is not installed: pip install 'aacas[dask]' (dask and distributed)"
             ) from None
 
-    def __init__(self, address: str | None = None, local_workers: int | None = None) -> None:
+    def __init__(
+        self, address: str | None = None, local_workers: int | None = None, engine: str = "auto"
+    ) -> None:
         self.check_installed()
+        self.engine = engine
         from distributed import Client, LocalCluster
 
         self._cluster: Any = None
@@ -113,7 +120,7 @@ class DaskExecutor:
 
         def submit() -> None:
             tile = todo.pop()
-            future = self.client.submit(compute_tile, config, tiling, tile, pure=False)
+            future = self.client.submit(compute_tile, config, tiling, tile, self.engine, pure=False)
             running[str(future.key)] = (future, tile)
             queue.add(future)
 

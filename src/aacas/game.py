@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from aacas.errors import ConfigError
 from aacas.evaders import AacasParams, Goal, Obstacles, OrbitMemory, aacas_heading
 from aacas.kinematics import Array, Unicycle, euler_step, heading_rate
 from aacas.obstacles import PolynomialPaths
@@ -564,24 +565,81 @@ def _frame(b: _Batch, clock: Array) -> tuple[Array, ...]:
 def simulate(
     setup: GameSetup,
     *,
-    chunk_size: int = DEFAULT_CHUNK,
+    chunk_size: int | None = None,
     workers: int = 1,
     progress: Callable[[int], None] | None = None,
+    engine: str = "auto",
 ) -> Outcomes:
     """Roll out every episode of ``setup`` to its end and return the outcomes.
 
     Args:
         setup: the batch.
-        chunk_size: rows of the working batch (episodes simulated together).
+        chunk_size: rows of the working batch (episodes simulated together); the
+            engine's default if ``None``.
         workers: processes to split the episodes over (results do not depend on it).
         progress: called with the number of episodes that just finished.
+        engine: ``"numpy"``, ``"numba"`` (the compiled engine, :mod:`aacas.fused`) or
+            ``"auto"`` (numba where it is installed and models the game).
     """
+    engine = resolve_engine(engine, setup)
+    if setup.n == 0:
+        return _Results(setup).outcomes()
+    if chunk_size is None:
+        chunk_size = DEFAULT_CHUNK if engine == "numpy" else _fused().DEFAULT_ROWS
     # Below a few thousand episodes per process, starting processes costs more than
     # it saves (benchmarks/throughput.py, scaling table).
     workers = max(1, min(workers, setup.n // MIN_EPISODES_PER_WORKER))
     if workers == 1:
-        return _rollout(setup, chunk_size, progress)
-    return _parallel(setup, chunk_size, workers, progress)
+        return _run(setup, chunk_size, progress, engine)
+    return _parallel(setup, chunk_size, workers, progress, engine)
+
+
+ENGINES = ("auto", "numpy", "numba")
+
+
+def _fused() -> Any:
+    import aacas.fused
+
+    return aacas.fused
+
+
+def numba_available() -> bool:
+    """Whether the compiled engine can be imported (numba installed and working)."""
+    try:
+        _fused()
+    except ImportError:
+        return False
+    return True
+
+
+def resolve_engine(engine: str, setup: GameSetup) -> str:
+    """The engine that runs ``setup``: ``"numpy"`` or ``"numba"``.
+
+    Raises:
+        ConfigError: for an unknown engine, or ``"numba"`` where it cannot run.
+    """
+    if engine not in ENGINES:
+        raise ConfigError(f"engine: unknown engine {engine!r}; choose from {', '.join(ENGINES)}")
+    if engine == "numpy":
+        return engine
+    if not numba_available():
+        if engine == "numba":
+            raise ConfigError("engine: numba is not installed (pip install numba)")
+        return "numpy"
+    reason = _fused().unsupported(setup)
+    if reason is None:
+        return "numba"
+    if engine == "numba":
+        raise ConfigError(f"engine: the numba engine cannot run this game: {reason}")
+    return "numpy"
+
+
+def _run(
+    setup: GameSetup, chunk_size: int, progress: Callable[[int], None] | None, engine: str
+) -> Outcomes:
+    if engine == "numba":
+        return _fused().rollout(setup, chunk_size, progress)
+    return _rollout(setup, chunk_size, progress)
 
 
 def record(setup: GameSetup) -> tuple[Outcomes, Trajectories]:
@@ -621,8 +679,8 @@ def _count(k: int) -> None:
         _COUNTER.value += k
 
 
-def _work(setup: GameSetup, chunk_size: int) -> Outcomes:
-    return _rollout(setup, chunk_size, _count if _COUNTER is not None else None)
+def _work(setup: GameSetup, chunk_size: int, engine: str) -> Outcomes:
+    return _run(setup, chunk_size, _count if _COUNTER is not None else None, engine)
 
 
 def process_context() -> BaseContext:
@@ -644,13 +702,19 @@ def default_workers() -> int:
 
 
 def _parallel(
-    setup: GameSetup, chunk_size: int, workers: int, progress: Callable[[int], None] | None
+    setup: GameSetup,
+    chunk_size: int,
+    workers: int,
+    progress: Callable[[int], None] | None,
+    engine: str,
 ) -> Outcomes:
     """Split the episodes over this process and ``workers - 1`` forked ones.
 
     The split is interleaved (episode ``i`` goes to part ``i % workers``) for balance.
     """
     ctx = process_context()
+    if engine == "numba" and ctx.get_start_method() == "fork":
+        _fused().warm_up()  # forked workers inherit the loaded kernels
     counter = ctx.Value("q", 0)
     parts = [np.arange(w, setup.n, workers) for w in range(workers)]
     results = _Results(setup)
@@ -667,8 +731,8 @@ def _parallel(
     with ProcessPoolExecutor(
         workers - 1, mp_context=ctx, initializer=_init_worker, initargs=(counter,)
     ) as pool:
-        futures = [pool.submit(_work, setup.take(idx), chunk_size) for idx in parts[1:]]
-        outs = [_rollout(setup.take(parts[0]), chunk_size, forward)]
+        futures = [pool.submit(_work, setup.take(idx), chunk_size, engine) for idx in parts[1:]]
+        outs = [_run(setup.take(parts[0]), chunk_size, forward, engine)]
         while not all(f.done() for f in futures):
             time.sleep(0.02)
             forward(0)

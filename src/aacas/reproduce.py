@@ -291,6 +291,7 @@ def reproduce(
     progress: Callable[[int], None] | None = None,
     figures: bool = True,
     workers: int | None = None,
+    engine: str = "auto",
 ) -> Reproduction:
     """Run the paper's sweeps and write ``table1.*``, ``figures/`` and ``data/`` under ``out``.
 
@@ -303,6 +304,7 @@ def reproduce(
         progress: called with the number of episodes that just finished.
         figures: draw the figures.
         workers: processes (default: one per CPU).
+        engine: simulation engine (``"auto"``, ``"numpy"`` or ``"numba"``).
     """
     out = Path(out)
     (out / "data").mkdir(parents=True, exist_ok=True)
@@ -310,7 +312,7 @@ def reproduce(
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     configs = sweeps()
-    results = run_sweeps(configs, workers=workers, progress=progress)
+    results = run_sweeps(configs, workers=workers, progress=progress, engine=engine)
     datasets = {cfg.name: ds for cfg, ds in zip(configs, results, strict=True)}
     timings["simulation"] = time.perf_counter() - t0
     rows = [row for name, ds in datasets.items() for row in _rows(name, ds)]

@@ -351,6 +351,7 @@ def simulate_groups(
     workers: int = 1,
     progress: Callable[[int], None] | None = None,
     chunk_size: int | None = None,
+    engine: str = "auto",
 ) -> list[dict[str, np.ndarray]]:
     """Simulate the cell groups of several sweeps, merging compatible batches.
 
@@ -362,7 +363,6 @@ def simulate_groups(
         For each job, the result variables (:data:`RESULT_VARIABLES`) aligned with the
         concatenation of its groups' cells.
     """
-    kwargs: dict[str, int] = {} if chunk_size is None else {"chunk_size": chunk_size}
     setups = [[build_setup(g.scenario, g.overrides, len(g.cells)) for g in job] for job in jobs]
     sizes = [[s.n for s in job] for job in setups]
     results: list[dict[str, np.ndarray]] = [
@@ -374,7 +374,9 @@ def simulate_groups(
             batches.setdefault(_static_key(setup), []).append((j, g, setup))
     for members in batches.values():
         merged = GameSetup.concat([m[2] for m in members])
-        out = simulate(merged, workers=workers, progress=progress, **kwargs)
+        out = simulate(
+            merged, workers=workers, progress=progress, chunk_size=chunk_size, engine=engine
+        )
         start = 0
         for j, g, setup in members:
             offset = sum(sizes[j][:g])
@@ -424,12 +426,15 @@ def run_sweeps(
     workers: int = 1,
     progress: Callable[[int], None] | None = None,
     chunk_size: int | None = None,
+    engine: str = "auto",
 ) -> list[xr.Dataset]:
     """Run several sweeps together (compatible batches merged); one Dataset each."""
     for config in configs:
         config.check_values()
     jobs = [cell_groups(c) for c in configs]
-    values = simulate_groups(jobs, workers=workers, progress=progress, chunk_size=chunk_size)
+    values = simulate_groups(
+        jobs, workers=workers, progress=progress, chunk_size=chunk_size, engine=engine
+    )
     return [_dataset(c, g, v) for c, g, v in zip(configs, jobs, values, strict=True)]
 
 
@@ -439,6 +444,7 @@ def run_sweep(
     workers: int = 1,
     progress: Callable[[int], None] | None = None,
     chunk_size: int | None = None,
+    engine: str = "auto",
 ) -> xr.Dataset:
     """Run every point of the grid and return the labelled outcomes.
 
@@ -447,13 +453,16 @@ def run_sweep(
         workers: processes to use (results do not depend on it).
         progress: called with the number of episodes that just finished.
         chunk_size: episodes simulated together (default: the engine's).
+        engine: ``"auto"``, ``"numpy"`` or ``"numba"`` (see :func:`aacas.game.simulate`).
 
     Returns:
         A Dataset with one dimension per axis and the variables ``collided``,
         ``outcome`` (0 collision, 1 goal, 2 time-out), ``steps``, ``end_time``,
         ``collision_time`` and ``min_separation``; the config in ``attrs``.
     """
-    return run_sweeps([config], workers=workers, progress=progress, chunk_size=chunk_size)[0]
+    return run_sweeps(
+        [config], workers=workers, progress=progress, chunk_size=chunk_size, engine=engine
+    )[0]
 
 
 def _coord_attrs(axis: Axis) -> dict[str, str]:

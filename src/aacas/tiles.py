@@ -64,12 +64,14 @@ class Tiling:
         return np.ravel_multi_index(tuple(g.ravel() for g in grids), self.shape)
 
 
-def compute_tile(config: SweepConfig, tiling: Tiling, tile: int) -> dict[str, np.ndarray]:
-    """Simulate one tile; return each result variable shaped like the tile's block."""
+def compute_tile(
+    config: SweepConfig, tiling: Tiling, tile: int, engine: str = "auto"
+) -> dict[str, np.ndarray]:
+    """Simulate one tile with ``engine``; return each result variable shaped like its block."""
     region = tiling.region(tile)
     block = tuple(s.stop - s.start for s in region)
     groups = cell_groups(config, tiling.cells(tile))
-    values = simulate_groups([groups])[0]
+    values = simulate_groups([groups], engine=engine)[0]
     order = np.concatenate([g.cells for g in groups])
     out = {}
     for key, dtype in RESULT_VARIABLES.items():

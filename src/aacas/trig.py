@@ -1,0 +1,132 @@
+"""Vectorisable double-precision ``sin``/``cos`` and ``atan2`` for the compiled engine.
+
+glibc's scalar ``sin``, ``cos`` and ``atan2`` cost 7-19 ns per element on the
+development machine, and numpy's float64 ``sin``/``cos`` call them one element at a
+time (its SIMD versions need AVX-512). These are branch-free polynomial versions that
+LLVM vectorises inside a numba loop (AVX2: four lanes), about 2.3 ns per element for
+``sin`` and ``cos`` together.
+
+Accuracy, measured against glibc by ``tests/test_trig.py``: ``sincos`` is within
+1 ulp over [-pi, pi] (the engine's headings are wrapped to that range; the
+reduction is only valid for ``|x| <= 2 pi``); ``atan2`` within 2 ulp for all finite
+inputs. The paper's maps do not move under noise of 8 ulp in ``atan2`` and 2 ulp in
+``sin``/``cos`` (``docs/performance.md``), and ``tests/test_paper.py`` checks them
+cell for cell with this engine.
+
+The polynomials are Taylor series (no fitted coefficients): ``sin`` and ``cos`` to
+degree 17 and 18 on ``|r| <= pi/4`` (truncation below 1e-19 relative), ``atan`` to
+degree 43 on ``|t| <= tan(pi/8)`` (below 3e-18 relative).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+# pi/2 in three parts; the first has 33 significant bits so that j * PIO2_1 is exact.
+_PIO2_1 = 1.57079632673412561417e00
+_PIO2_2 = 6.07710050630396597660e-11
+_PIO2_3 = 2.02226624879595063154e-21
+_TWO_OVER_PI = 2.0 / math.pi
+
+_S = [(-1.0) ** k / math.factorial(2 * k + 1) for k in range(1, 9)]
+_C = [(-1.0) ** k / math.factorial(2 * k) for k in range(2, 10)]
+_A = [(-1.0) ** k / (2 * k + 1) for k in range(1, 22)]
+S1, S2, S3, S4, S5, S6, S7, S8 = _S
+C2, C3, C4, C5, C6, C7, C8, C9 = _C
+(A1, A2, A3, A4, A5, A6, A7, A8, A9, A10, A11, A12, A13, A14, A15, A16, A17, A18, A19, A20,
+ A21) = _A  # fmt: skip
+
+_TAN_PI_8 = 0.41421356237309503
+_PIO4_HI = 7.85398163397448278999e-01
+_PIO4_LO = 3.06161699786838301793e-17
+_PIO2_HI = 1.57079632679489655800e00
+_PIO2_LO = 6.12323399573676603587e-17
+_PI_HI = 3.14159265358979311600e00
+_PI_LO = 1.22464679914735317720e-16
+
+
+@nb.njit(inline="always", error_model="numpy", cache=True)
+def sincos(x: float) -> tuple[float, float]:
+    """``(sin x, cos x)`` for ``|x| <= 2 pi`` (rad), within 1 ulp of glibc on [-pi, pi]."""
+    j = np.rint(x * _TWO_OVER_PI)
+    r = ((x - j * _PIO2_1) - j * _PIO2_2) - j * _PIO2_3
+    z = r * r
+    ps = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * (S6 + z * (S7 + z * S8)))))))
+    hz = 0.5 * z
+    w = 1.0 - hz
+    tail = z * z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * (C6 + z * (C7 + z * (C8 + z * C9)))))))
+    pc = w + (((1.0 - w) - hz) + tail)
+    # Quadrant j in {-4..4}: (sin, cos) of r + j pi/2, as selects (no branches).
+    q = j - 4.0 * np.floor(j * 0.25)  # j mod 4, in {0, 1, 2, 3}
+    odd = (q == 1.0) | (q == 3.0)
+    a = pc if odd else ps
+    b = ps if odd else pc
+    sn = -a if q >= 1.5 else a
+    sn = x if x == 0.0 else sn  # sin(-0.0) is -0.0
+    cs = -b if (q >= 0.5) & (q <= 2.5) else b
+    return sn, cs
+
+
+@nb.njit(inline="always", error_model="numpy", cache=True)
+def atan2(y: float, x: float) -> float:
+    """``atan2(y, x)`` (rad) within 2 ulp of glibc; signed zeros and infinities as C99."""
+    ax = abs(x)
+    ay = abs(y)
+    swap = ay > ax
+    num = ax if swap else ay
+    den = ay if swap else ax
+    a = num / den
+    a = 0.0 if den == 0.0 else a
+    a = 1.0 if (ax == math.inf) & (ay == math.inf) else a
+    big = a > _TAN_PI_8
+    t = (a - 1.0) / (a + 1.0) if big else a
+    z = t * t
+    p = A21
+    p = A20 + z * p
+    p = A19 + z * p
+    p = A18 + z * p
+    p = A17 + z * p
+    p = A16 + z * p
+    p = A15 + z * p
+    p = A14 + z * p
+    p = A13 + z * p
+    p = A12 + z * p
+    p = A11 + z * p
+    p = A10 + z * p
+    p = A9 + z * p
+    p = A8 + z * p
+    p = A7 + z * p
+    p = A6 + z * p
+    p = A5 + z * p
+    p = A4 + z * p
+    p = A3 + z * p
+    p = A2 + z * p
+    p = A1 + z * p
+    r = t + t * z * p
+    r = _PIO4_HI + (r + _PIO4_LO) if big else r
+    r = _PIO2_HI - (r - _PIO2_LO) if swap else r
+    r = _PI_HI - (r - _PI_LO) if math.copysign(1.0, x) < 0.0 else r
+    r = math.nan if (x != x) | (y != y) else r
+    return math.copysign(r, y)
+
+
+@nb.njit(error_model="numpy", fastmath={"contract"}, cache=True)
+def sincos_array(x: np.ndarray, s: np.ndarray, c: np.ndarray) -> None:
+    """``s[:] = sin(x)``, ``c[:] = cos(x)`` for ``|x| <= 2 pi`` (vectorised loop)."""
+    for i in range(x.shape[0]):
+        sn, cs = sincos(x[i])
+        s[i] = sn
+        c[i] = cs
+
+
+@nb.njit(error_model="numpy", fastmath={"contract"}, cache=True)
+def atan2_array(y: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+    """``out[:] = atan2(y, x)`` (vectorised loop)."""
+    for i in range(x.shape[0]):
+        out[i] = atan2(y[i], x[i])
+
+
+__all__ = ["atan2", "atan2_array", "sincos", "sincos_array"]
