@@ -4,12 +4,16 @@ Run: ``.venv/bin/python benchmarks/throughput.py [--quick] [--max-episodes N]``
 
 Prints, side by side:
 
-1. episode-steps per second of the batched engine on each paper sweep and on the
-   whole paper as one merged batch, with 1 process and with every core;
+1. episode-steps per second of both engines (numpy and the compiled numba one) on
+   each paper sweep and on the whole paper as one merged batch, with 1 process and
+   with every core;
 2. the scalar reference (``aacas.reference``) on a sample of the same episodes;
-3. the *limit kernel*: numpy doing only the transcendental and square-root work one
-   episode-step needs (2 sin, 2 cos, 2 atan2, 1 exp, 3 sqrt per episode-step, on a
-   batch of the engine's size), and the engine as a fraction of it;
+3. the *limit kernels*: only the transcendental and square-root work one
+   episode-step needs (2 sin, 2 cos, 2 atan2, 1 exp, 3 sqrt per episode-step), on a
+   batch of the engine's size, (a) as numpy calls (glibc's scalar sin/cos, numpy's
+   SIMD atan2/exp/sqrt) and (b) compiled, with the functions the numba engine uses
+   (``aacas.trig``'s vectorised sin/cos and atan2, glibc's exp, hardware sqrt); each
+   engine as a fraction of its own kernel;
 4. scaling: throughput and peak memory from 2,500 to 1,000,000 episodes in one sweep
    (position x heading grids), each size in a fresh process.
 
@@ -29,9 +33,12 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 
+import numba as nb
 import numpy as np
 
 import aacas
+from aacas import trig
+from aacas.fused import DEFAULT_ROWS
 from aacas.game import DEFAULT_CHUNK, GameSetup, default_workers, simulate
 from aacas.reference import RefScenario, run_episode
 from aacas.reproduce import sweeps
@@ -55,19 +62,24 @@ def _best(fn, repeat: int) -> tuple[float, object]:
     return best, out
 
 
-def engine(repeat: int, workers: int) -> dict[str, dict[str, float]]:
+ENGINES = ("numpy", "numba")
+
+
+def engine(repeat: int, workers: int) -> dict[tuple[str, str], dict[str, float]]:
     setups = {cfg.name: _setup(cfg) for cfg in sweeps()}
     setups["paper (merged)"] = GameSetup.concat(list(setups.values()))
+    simulate(setups["position"].take(np.arange(10)), engine="numba")  # load the kernels
     rows = {}
-    for name, setup in setups.items():
-        row = {}
-        for w in (1, workers):
-            t, out = _best(lambda w=w, s=setup: simulate(s, workers=w), repeat)
-            steps = int(out.steps.sum())  # type: ignore[union-attr]
-            row[f"w{w}"] = steps / t
-            row["steps"] = steps
-            row[f"t{w}"] = t
-        rows[name] = row
+    for eng in ENGINES:
+        for name, setup in setups.items():
+            row = {}
+            for w in (1, workers):
+                t, out = _best(lambda w=w, s=setup, e=eng: simulate(s, workers=w, engine=e), repeat)
+                steps = int(out.steps.sum())  # type: ignore[union-attr]
+                row[f"w{w}"] = steps / t
+                row["steps"] = steps
+                row[f"t{w}"] = t
+            rows[(eng, name)] = row
     return rows
 
 
@@ -105,15 +117,50 @@ def _limit_kernel(n: int, steps: int) -> float:
     return n * steps / (time.perf_counter() - t0)
 
 
-def limit(workers: int, repeat: int, steps: int = 300) -> dict[str, float]:
-    """Episode-steps per second of the limit kernel, 1 process and ``workers``."""
-    one = max(_limit_kernel(DEFAULT_CHUNK, steps) for _ in range(repeat))
+@nb.njit(error_model="numpy")
+def _compiled_work(a, b, c, s, co, out, steps, with_exp):  # noqa: D103
+    acc = 0.0
+    for _ in range(steps):
+        for _k in range(2):
+            trig.sincos_array(a, s, co)
+            trig.atan2_array(a, b, out)
+        if with_exp:
+            for i in range(c.shape[0]):
+                out[i] = math.exp(-c[i])
+        for _k in range(3):
+            for i in range(c.shape[0]):
+                out[i] = math.sqrt(c[i])
+        acc += out[0] + s[0] + co[0]
+    return acc
+
+
+def _compiled_kernel(n: int, steps: int, with_exp: bool = True) -> float:
+    rng = np.random.default_rng(1)
+    a = rng.uniform(-3, 3, n)
+    b = rng.uniform(-3, 3, n)
+    c = rng.uniform(0.5, 9, n)
+    s, co, out = np.empty(n), np.empty(n), np.empty(n)
+    _compiled_work(a, b, c, s, co, out, 1, with_exp)
+    t0 = time.perf_counter()
+    _compiled_work(a, b, c, s, co, out, steps, with_exp)
+    return n * steps / (time.perf_counter() - t0)
+
+
+def _compiled_kernel_no_exp(n: int, steps: int) -> float:
+    return _compiled_kernel(n, steps, False)
+
+
+def limit(
+    workers: int, repeat: int, kernel=_limit_kernel, n: int = DEFAULT_CHUNK, steps: int = 300
+) -> dict[str, float]:
+    """Episode-steps per second of a limit kernel, 1 process and ``workers``."""
+    one = max(kernel(n, steps) for _ in range(repeat))
     with ProcessPoolExecutor(workers, mp_context=get_context("fork")) as pool:
         best = 0.0
         for _ in range(repeat):
             t0 = time.perf_counter()
-            list(pool.map(_limit_kernel, [DEFAULT_CHUNK] * workers, [steps] * workers))
-            best = max(best, DEFAULT_CHUNK * steps * workers / (time.perf_counter() - t0))
+            list(pool.map(kernel, [n] * workers, [steps] * workers))
+            best = max(best, n * steps * workers / (time.perf_counter() - t0))
     return {"w1": one, f"w{workers}": best}
 
 
@@ -127,6 +174,11 @@ def _scaling_point(n_side: int, headings: int, workers: int) -> dict[str, float]
         axes.append(aacas.Axis(field="pursuer.heading", linspace=(-math.pi, math.pi, headings)))
     cfg = aacas.SweepConfig(scenario=aacas.preset("paper-v1", evader__variant="both"), axes=axes)
     t0 = time.perf_counter()
+    # Once per process: numba's import and kernel load, xarray's lazy imports.
+    tiny = [aacas.Axis(field="pursuer.x", values=[1.0, 2.0])]
+    aacas.run_sweep(aacas.SweepConfig(scenario=cfg.scenario, axes=tiny))
+    load = time.perf_counter() - t0
+    t0 = time.perf_counter()
     ds = aacas.run_sweep(cfg, workers=workers)
     t = time.perf_counter() - t0
     steps = int(ds["steps"].sum())
@@ -136,6 +188,7 @@ def _scaling_point(n_side: int, headings: int, workers: int) -> dict[str, float]
         "episodes": cfg.size,
         "steps": steps,
         "seconds": t,
+        "load": load,
         "rate": steps / t,
         "peak_mb": max(own, children) / 1024,
         "parent_mb": own / 1024,
@@ -169,24 +222,31 @@ def main() -> None:
     workers = default_workers()
     print(
         f"aacas {aacas.__version__}, numpy {np.__version__}, Python {platform.python_version()},"
-        f" {platform.machine()}, {workers} CPUs, chunk {DEFAULT_CHUNK}"
+        f" {platform.machine()}, {workers} CPUs, numba {nb.__version__}, rows: numpy "
+        f"{DEFAULT_CHUNK}, numba {DEFAULT_ROWS}"
     )
 
     eng = engine(args.repeat, workers)
     ref = reference(args.reference_sample)
-    lim = limit(workers, args.repeat)
+    lims = {
+        "numpy": limit(workers, args.repeat),
+        "numba": limit(workers, args.repeat, _compiled_kernel, DEFAULT_ROWS, 20_000),
+    }
+    no_exp = limit(workers, args.repeat, _compiled_kernel_no_exp, DEFAULT_ROWS, 20_000)
     print(f"\n## Engine throughput (episode-steps per second, best of {args.repeat})\n")
     print(
-        f"| sweep | episode-steps | 1 process | {workers} processes | x original | "
-        f"x scalar reference | fraction of limit kernel ({workers} proc.) |"
+        f"| engine | sweep | episode-steps | 1 process | {workers} processes | x original | "
+        f"x scalar reference | fraction of its limit kernel ({workers} proc.) |"
     )
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     original = 1e6 / ORIGINAL_US_PER_STEP
-    for name, row in eng.items():
+    for (eng_name, name), row in eng.items():
         r = row[f"w{workers}"]
+        lim = lims[eng_name]
         print(
-            f"| {name} | {row['steps']:,} | {row['w1'] / 1e6:.2f} M | {r / 1e6:.2f} M | "
-            f"{r / original:,.0f} | {r / ref:.0f} | {r / lim[f'w{workers}']:.0%} |"
+            f"| {eng_name} | {name} | {row['steps']:,} | {row['w1'] / 1e6:.2f} M | "
+            f"{r / 1e6:.2f} M | {r / original:,.0f} | {r / ref:.0f} | "
+            f"{r / lim[f'w{workers}']:.0%} |"
         )
     print(
         f"\nscalar reference (pure Python, 1 process): {ref / 1e6:.3f} M episode-steps/s "
@@ -196,9 +256,15 @@ def main() -> None:
         f"original implementation (REFERENCE.md): {original / 1e6:.4f} M/s "
         f"({ORIGINAL_US_PER_STEP:.0f} us per episode-step)"
     )
+    for eng_name, lim in lims.items():
+        print(
+            f"limit kernel ({eng_name}): {lim['w1'] / 1e6:.1f} M/s in 1 process, "
+            f"{lim[f'w{workers}'] / 1e6:.1f} M/s in {workers}"
+        )
     print(
-        f"limit kernel: {lim['w1'] / 1e6:.1f} M/s in 1 process, "
-        f"{lim[f'w{workers}'] / 1e6:.1f} M/s in {workers}"
+        f"limit kernel (numba) without the exp (the engine calls exp only for close "
+        f"obstacles of adaptive variants): {no_exp['w1'] / 1e6:.1f} M/s in 1 process, "
+        f"{no_exp[f'w{workers}'] / 1e6:.1f} M/s in {workers}"
     )
 
     max_eps = 10_000 * 10 if args.quick else args.max_episodes
@@ -208,14 +274,14 @@ def main() -> None:
     )
     print(
         "| episodes | episode-steps | seconds | M episode-steps/s | peak MB (any process) |"
-        " MB per 1,000 episodes |"
+        " MB per 1,000 episodes | start-up, once per process (s) |"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     for row in scaling(max_eps, workers):
         print(
             f"| {row['episodes']:,} | {row['steps']:,} | {row['seconds']:.2f} | "
             f"{row['rate'] / 1e6:.2f} | {row['peak_mb']:.0f} | "
-            f"{row['peak_mb'] / row['episodes'] * 1000:.1f} |"
+            f"{row['peak_mb'] / row['episodes'] * 1000:.1f} | {row['load']:.2f} |"
         )
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 import aacas
 from aacas.game import Outcome, record, step_count_limit
@@ -118,15 +119,23 @@ def test_chunking_does_not_change_results() -> None:
     assert np.array_equal(a.evader.x, b.evader.x)
 
 
-def test_workers_do_not_change_results(monkeypatch) -> None:
-    monkeypatch.setattr(aacas.game, "MIN_EPISODES_PER_WORKER", 1)  # split even a small batch
+def _split_small_batches(monkeypatch) -> None:
+    import aacas.fused
+
+    monkeypatch.setattr(aacas.game, "MIN_EPISODES_PER_WORKER", 1)
+    monkeypatch.setattr(aacas.fused, "MIN_EPISODES_PER_WORKER", 1)
+
+
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
+def test_workers_do_not_change_results(monkeypatch, engine: str) -> None:
+    _split_small_batches(monkeypatch)
     xs, ys = grid(np.linspace(0, 20, 15), np.linspace(-10, 10, 15))
     setup = aacas.build_setup(
         aacas.preset("paper-v2", evader__variant="both"), {"pursuer.x": xs, "pursuer.y": ys}
     )
-    a = aacas.simulate(setup)
+    a = aacas.simulate(setup, engine=engine)
     seen: list[int] = []
-    b = aacas.simulate(setup, workers=3, chunk_size=64, progress=seen.append)
+    b = aacas.simulate(setup, workers=3, chunk_size=64, progress=seen.append, engine=engine)
     assert sum(seen) == setup.n and all(k >= 0 for k in seen)
     for f in ("outcome", "steps", "end_time", "min_separation", "collision_time"):
         assert np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True), f
@@ -134,14 +143,15 @@ def test_workers_do_not_change_results(monkeypatch) -> None:
     assert np.array_equal(a.pursuer.x, b.pursuer.x)
 
 
-def test_spawned_workers_give_the_same_results(monkeypatch) -> None:
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
+def test_spawned_workers_give_the_same_results(monkeypatch, engine: str) -> None:
     # Platforms without fork start workers with spawn: same results.
     import multiprocessing
 
-    monkeypatch.setattr(aacas.game, "MIN_EPISODES_PER_WORKER", 1)
+    _split_small_batches(monkeypatch)
     monkeypatch.setattr(aacas.game, "process_context", lambda: multiprocessing.get_context("spawn"))
     xs, ys = grid(np.linspace(2, 18, 6), np.linspace(-8, 8, 6))
     setup = aacas.build_setup(aacas.preset("paper-v1"), {"pursuer.x": xs, "pursuer.y": ys})
-    a = aacas.simulate(setup)
-    b = aacas.simulate(setup, workers=2)
+    a = aacas.simulate(setup, engine=engine)
+    b = aacas.simulate(setup, workers=2, engine=engine)
     assert np.array_equal(a.steps, b.steps) and np.array_equal(a.evader.x, b.evader.x)

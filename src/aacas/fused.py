@@ -42,6 +42,9 @@ STEPS_PER_CALL = 1 << 19
 #: Default working rows: fastest of 256-2,048 on the development machine (its state stays in L1/L2).
 DEFAULT_ROWS = 256
 
+#: Fewest episodes worth a process of their own (forking costs about 10-20 ms).
+MIN_EPISODES_PER_WORKER = 1024
+
 _TWO_PI = 2.0 * math.pi
 
 
@@ -375,4 +378,4 @@ def rollout(
     )
 
 
-__all__ = ["DEFAULT_ROWS", "rollout", "unsupported"]
+__all__ = ["DEFAULT_ROWS", "MIN_EPISODES_PER_WORKER", "rollout", "unsupported", "warm_up"]

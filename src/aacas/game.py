@@ -45,7 +45,7 @@ Mask = NDArray[np.bool_]
 
 #: Default number of episodes simulated together (keeps the working set in cache).
 DEFAULT_CHUNK = 8192
-#: Fewest episodes worth a process of their own in :func:`simulate`.
+#: Fewest episodes worth a process of their own in :func:`simulate` (numpy engine).
 MIN_EPISODES_PER_WORKER = 2048
 
 
@@ -586,9 +586,10 @@ def simulate(
         return _Results(setup).outcomes()
     if chunk_size is None:
         chunk_size = DEFAULT_CHUNK if engine == "numpy" else _fused().DEFAULT_ROWS
-    # Below a few thousand episodes per process, starting processes costs more than
-    # it saves (benchmarks/throughput.py, scaling table).
-    workers = max(1, min(workers, setup.n // MIN_EPISODES_PER_WORKER))
+    # Below a few thousand episodes per process (one thousand for the compiled
+    # engine), starting processes costs more than it saves (benchmarks/throughput.py).
+    fewest = MIN_EPISODES_PER_WORKER if engine == "numpy" else _fused().MIN_EPISODES_PER_WORKER
+    workers = max(1, min(workers, setup.n // fewest))
     if workers == 1:
         return _run(setup, chunk_size, progress, engine)
     return _parallel(setup, chunk_size, workers, progress, engine)

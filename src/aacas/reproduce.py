@@ -15,7 +15,7 @@ import xarray as xr
 
 from aacas import experiments
 from aacas.analysis import map_differences
-from aacas.game import default_workers, process_context
+from aacas.game import default_workers, numba_available, process_context
 from aacas.paper import paper_map
 from aacas.plots import failure_map, panel
 from aacas.sweep import SweepConfig, run_sweeps
@@ -295,7 +295,8 @@ def reproduce(
 ) -> Reproduction:
     """Run the paper's sweeps and write ``table1.*``, ``figures/`` and ``data/`` under ``out``.
 
-    Timings: ``simulation`` and ``outputs`` (tables, data files and figures, written
+    Timings: ``engine load`` (importing numba and loading the compiled kernels),
+    ``simulation`` and ``outputs`` (tables, data files and figures, written
     over the worker processes together) are wall seconds; ``io (CPU)`` and
     ``figures (CPU)`` the CPU seconds spent on each kind of output.
 
@@ -310,6 +311,12 @@ def reproduce(
     (out / "data").mkdir(parents=True, exist_ok=True)
     workers = default_workers() if workers is None else workers
     timings: dict[str, float] = {}
+    if engine != "numpy" and numba_available():
+        t0 = time.perf_counter()
+        from aacas.fused import warm_up
+
+        warm_up()
+        timings["engine load"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     configs = sweeps()
     results = run_sweeps(configs, workers=workers, progress=progress, engine=engine)
