@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 import aacas
-from aacas.executors import DaskExecutor, LocalProcesses
+from aacas.executors import DaskExecutor, LocalProcesses, prepare
 from aacas.game import default_workers
 from aacas.store import SweepStore
 
@@ -54,7 +54,9 @@ def run_point(nx: int, ny: int, nh: int, executor: str, workers: int) -> dict[st
             ex = DaskExecutor(local_workers=workers)
             startup = time.perf_counter() - t0
         else:
-            ex, startup = LocalProcesses(workers), 0.0
+            ex = LocalProcesses(workers)
+            prepare(ex.engine)  # the kernels' load, as Dask workers do at start-up
+            startup = time.perf_counter() - t0
         t1 = time.perf_counter()
         store = SweepStore.create_or_resume(root / "s.zarr", cfg)
         store.run(ex)

@@ -42,6 +42,20 @@ class InProcess:
             yield tile, compute_tile(config, tiling, tile, self.engine)
 
 
+def prepare(engine: str) -> None:
+    """Load the compiled engine's kernels in this process, unless numpy is asked for.
+
+    Run before forking workers (they inherit the kernels) and on Dask workers at
+    start-up, so that no tile pays for it.
+    """
+    from aacas.game import numba_available
+
+    if engine != "numpy" and numba_available():
+        from aacas.fused import warm_up
+
+        warm_up()
+
+
 def _ignore_sigint() -> None:
     # Ctrl-C is the parent's to handle: it stops submitting and keeps what is written.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -56,6 +70,7 @@ class LocalProcesses:
 
     def run(self, config: SweepConfig, tiling: Tiling, tiles: list[int]) -> Iterator[TileResult]:
         """Keep ``2 * workers`` tiles in flight; yield them as they finish."""
+        prepare(self.engine)
         pool = ProcessPoolExecutor(
             self.workers, mp_context=process_context(), initializer=_ignore_sigint
         )
@@ -104,6 +119,7 @@ class DaskExecutor:
                 dashboard_address=None,
             )
             self.client = Client(self._cluster)
+        self.client.run(prepare, engine)
 
     @property
     def workers(self) -> int:
