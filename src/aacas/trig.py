@@ -7,11 +7,12 @@ LLVM vectorises inside a numba loop (AVX2: four lanes), about 2.3 ns per element
 ``sin`` and ``cos`` together.
 
 Accuracy, measured against glibc by ``tests/test_trig.py``: ``sincos`` is within
-1 ulp over [-pi, pi] (the engine's headings are wrapped to that range; the
-reduction is only valid for ``|x| <= 2 pi``); ``atan2`` within 2 ulp for all finite
-inputs. The paper's maps do not move under noise of 8 ulp in ``atan2`` and 2 ulp in
-``sin``/``cos`` (``docs/performance.md``), and ``tests/test_paper.py`` checks them
-cell for cell with this engine.
+1 ulp over [-2 pi, 2 pi] (the engine's headings are wrapped to [-pi, pi); the
+reduction is only valid for ``|x| <= 2 pi``); ``atan2`` within 3 ulp for finite
+inputs (the largest error seen, near ``|y/x| = tan(pi/8)``). The paper's maps do
+not move under noise of 8 ulp in ``atan2`` and 2 ulp in ``sin``/``cos``
+(``docs/performance.md``), and ``tests/test_paper.py`` checks them cell for cell
+with this engine.
 
 The polynomials are Taylor series (no fitted coefficients): ``sin`` and ``cos`` to
 degree 17 and 18 on ``|r| <= pi/4`` (truncation below 1e-19 relative), ``atan`` to
@@ -50,7 +51,7 @@ _PI_LO = 1.22464679914735317720e-16
 
 @nb.njit(inline="always", error_model="numpy", cache=True)
 def sincos(x: float) -> tuple[float, float]:
-    """``(sin x, cos x)`` for ``|x| <= 2 pi`` (rad), within 1 ulp of glibc on [-pi, pi]."""
+    """``(sin x, cos x)`` for ``|x| <= 2 pi`` (rad), within 1 ulp of glibc."""
     j = np.rint(x * _TWO_OVER_PI)
     r = ((x - j * _PIO2_1) - j * _PIO2_2) - j * _PIO2_3
     z = r * r
@@ -72,7 +73,7 @@ def sincos(x: float) -> tuple[float, float]:
 
 @nb.njit(inline="always", error_model="numpy", cache=True)
 def atan2(y: float, x: float) -> float:
-    """``atan2(y, x)`` (rad) within 2 ulp of glibc; signed zeros and infinities as C99."""
+    """``atan2(y, x)`` (rad) within 3 ulp of glibc; signed zeros and infinities as C99."""
     ax = abs(x)
     ay = abs(y)
     swap = ay > ax
