@@ -78,3 +78,29 @@ def test_atan2_inverts_the_direction(y: float, x: float) -> None:
     if r > 1e-3:
         assert abs(r * math.cos(out[0]) - x) <= 1e-9 * r
         assert abs(r * math.sin(out[0]) - y) <= 1e-9 * r
+
+
+def test_exp_within_one_ulp_of_glibc() -> None:
+    rng = np.random.default_rng(2)
+    x = np.concatenate(
+        [rng.uniform(-745.0, 709.0, 100_000), rng.uniform(-40.0, 1.0, 100_000)]
+    )  # everywhere it is finite and non-zero, and densely where the planner uses it
+    out = np.empty_like(x)
+    trig.exp_neg_array(-x, out)
+    assert _ulps(out, _math(math.exp, x)).max() <= 1
+
+
+def test_exp_special_values_as_c99() -> None:
+    x = np.array([0.0, -0.0, math.inf, -math.inf, math.nan, 709.78, 709.79, -745.13, -745.14])
+    out = np.empty_like(x)
+    trig.exp_neg_array(-x, out)
+    expected = [1.0, 1.0, math.inf, 0.0, math.nan, math.exp(709.78), math.inf, 5e-324, 0.0]
+    np.testing.assert_array_equal(out, expected)
+
+
+@given(st.floats(-700, 700), st.floats(-700, 700))
+def test_exp_turns_sums_into_products(a: float, b: float) -> None:
+    out = np.empty(3)
+    trig.exp_neg_array(-np.array([a, b, a + b]), out)
+    if abs(a + b) < 700:  # a normal result
+        assert math.isclose(out[0] * out[1], out[2], rel_tol=1e-13 * (1 + abs(a) + abs(b)))

@@ -1,4 +1,4 @@
-"""Vectorisable double-precision ``sin``/``cos`` and ``atan2`` for the compiled engine.
+"""Vectorisable double-precision ``sin``/``cos``, ``atan2`` and ``exp`` for the compiled engine.
 
 glibc's scalar ``sin``, ``cos`` and ``atan2`` cost 7-19 ns per element on the
 development machine, and numpy's float64 ``sin``/``cos`` call them one element at a
@@ -14,9 +14,14 @@ not move under noise of 8 ulp in ``atan2`` and 2 ulp in ``sin``/``cos``
 (``docs/performance.md``), and ``tests/test_paper.py`` checks them cell for cell
 with this engine.
 
+``exp`` (the adaptive convergence gain's ``exp(-d)``) is within 1 ulp of glibc
+wherever its result is finite, with C99's infinities, NaN and underflow to zero: about
+1.4 ns per element in a loop, against 4.9 ns for glibc's.
+
 The polynomials are Taylor series (no fitted coefficients): ``sin`` and ``cos`` to
 degree 17 and 18 on ``|r| <= pi/4`` (truncation below 1e-19 relative), ``atan`` to
-degree 43 on ``|t| <= tan(pi/8)`` (below 3e-18 relative).
+degree 43 on ``|t| <= tan(pi/8)`` (below 3e-18 relative), ``exp`` to degree 13 on
+``|r| <= ln(2)/2`` (below 1e-17 relative).
 """
 
 from __future__ import annotations
@@ -25,6 +30,9 @@ import math
 
 import numba as nb
 import numpy as np
+from llvmlite import ir  # type: ignore[import-untyped]
+from numba import types
+from numba.extending import intrinsic
 
 # pi/2 in three parts; the first has 33 significant bits so that j * PIO2_1 is exact.
 _PIO2_1 = 1.57079632673412561417e00
@@ -39,6 +47,13 @@ S1, S2, S3, S4, S5, S6, S7, S8 = _S
 C2, C3, C4, C5, C6, C7, C8, C9 = _C
 (A1, A2, A3, A4, A5, A6, A7, A8, A9, A10, A11, A12, A13, A14, A15, A16, A17, A18, A19, A20,
  A21) = _A  # fmt: skip
+
+# ln 2 in two parts; the first has 32 significant bits so that j * LN2_HI is exact.
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+_INV_LN2 = 1.0 / math.log(2.0)
+_E = [1.0 / math.factorial(k) for k in range(2, 14)]
+E2, E3, E4, E5, E6, E7, E8, E9, E10, E11, E12, E13 = _E
 
 _TAN_PI_8 = 0.41421356237309503
 _PIO4_HI = 7.85398163397448278999e-01
@@ -112,6 +127,56 @@ def atan2(y: float, x: float) -> float:
     r = _PI_HI - (r - _PI_LO) if math.copysign(1.0, x) < 0.0 else r
     r = math.nan if (x != x) | (y != y) else r
     return math.copysign(r, y)
+
+
+@intrinsic
+def _float_from_bits(typingctx, bits):  # type: ignore[no-untyped-def]
+    """The float64 whose IEEE bit pattern is the int64 ``bits``."""
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.bitcast(args[0], ir.DoubleType())
+
+    return types.float64(types.int64), codegen
+
+
+@nb.njit(inline="always", error_model="numpy", cache=True)
+def _pow2(k: int) -> float:
+    """``2.0 ** k`` for integer ``-1022 <= k <= 1023``."""
+    return _float_from_bits((k + 1023) << 52)  # type: ignore[call-arg]
+
+
+@nb.njit(inline="always", error_model="numpy", cache=True)
+def exp(x: float) -> float:
+    """``exp(x)`` within 1 ulp of glibc; infinities, NaN and underflow as C99."""
+    xc = -1400.0 if x < -1400.0 else (1400.0 if x > 1400.0 else x)
+    xc = 0.0 if x != x else xc
+    j = np.rint(xc * _INV_LN2)
+    r = (xc - j * _LN2_HI) - j * _LN2_LO  # |r| <= ln(2) / 2
+    p = E13
+    p = E12 + r * p
+    p = E11 + r * p
+    p = E10 + r * p
+    p = E9 + r * p
+    p = E8 + r * p
+    p = E7 + r * p
+    p = E6 + r * p
+    p = E5 + r * p
+    p = E4 + r * p
+    p = E3 + r * p
+    p = E2 + r * p
+    e = 1.0 + (r + r * r * p)
+    k = int(j)
+    half = k >> 1
+    # Two exact scalings by powers of two: 2**k itself can lie outside the normal range.
+    e = e * _pow2(half) * _pow2(k - half)
+    return math.nan if x != x else e
+
+
+@nb.njit(error_model="numpy", fastmath={"contract"}, cache=True)
+def exp_neg_array(x: np.ndarray, out: np.ndarray) -> None:
+    """``out[:] = exp(-x)`` (vectorised loop)."""
+    for i in range(x.shape[0]):
+        out[i] = exp(-x[i])
 
 
 @nb.njit(error_model="numpy", fastmath={"contract"}, cache=True)
