@@ -5,15 +5,15 @@ Run: ``.venv/bin/python benchmarks/throughput.py [--quick] [--max-episodes N]``
 Prints, side by side:
 
 1. episode-steps per second of both engines (numpy and the compiled numba one) on
-   each paper sweep and on the whole paper as one merged batch, with 1 process and
-   with every core;
+   each paper sweep and on the whole paper as one merged batch, on one CPU and on
+   every CPU (threads for the numba engine, processes for numpy);
 2. the scalar reference (``aacas.reference``) on a sample of the same episodes;
 3. the *limit kernels*: only the transcendental and square-root work one
    episode-step needs (2 sin, 2 cos, 2 atan2, 1 exp, 3 sqrt per episode-step), on a
    batch of the engine's size, (a) as numpy calls (glibc's scalar sin/cos, numpy's
    SIMD atan2/exp/sqrt) and (b) compiled, with the functions the numba engine uses
-   (``aacas.trig``'s vectorised sin/cos and atan2, glibc's exp, hardware sqrt); each
-   engine as a fraction of its own kernel;
+   (``aacas.trig``'s vectorised sin/cos, atan2 and exp, hardware sqrt); each engine
+   as a fraction of its own kernel;
 4. scaling: throughput and peak memory from 2,500 to 1,000,000 episodes in one sweep
    (position x heading grids), each size in a fresh process.
 
@@ -118,15 +118,13 @@ def _limit_kernel(n: int, steps: int) -> float:
 
 
 @nb.njit(error_model="numpy")
-def _compiled_work(a, b, c, s, co, out, steps, with_exp):  # noqa: D103
+def _compiled_work(a, b, c, s, co, out, steps):  # noqa: D103
     acc = 0.0
     for _ in range(steps):
         for _k in range(2):
             trig.sincos_array(a, s, co)
             trig.atan2_array(a, b, out)
-        if with_exp:
-            for i in range(c.shape[0]):
-                out[i] = math.exp(-c[i])
+        trig.exp_neg_array(c, out)
         for _k in range(3):
             for i in range(c.shape[0]):
                 out[i] = math.sqrt(c[i])
@@ -134,20 +132,16 @@ def _compiled_work(a, b, c, s, co, out, steps, with_exp):  # noqa: D103
     return acc
 
 
-def _compiled_kernel(n: int, steps: int, with_exp: bool = True) -> float:
+def _compiled_kernel(n: int, steps: int) -> float:
     rng = np.random.default_rng(1)
     a = rng.uniform(-3, 3, n)
     b = rng.uniform(-3, 3, n)
     c = rng.uniform(0.5, 9, n)
     s, co, out = np.empty(n), np.empty(n), np.empty(n)
-    _compiled_work(a, b, c, s, co, out, 1, with_exp)
+    _compiled_work(a, b, c, s, co, out, 1)
     t0 = time.perf_counter()
-    _compiled_work(a, b, c, s, co, out, steps, with_exp)
+    _compiled_work(a, b, c, s, co, out, steps)
     return n * steps / (time.perf_counter() - t0)
-
-
-def _compiled_kernel_no_exp(n: int, steps: int) -> float:
-    return _compiled_kernel(n, steps, False)
 
 
 def limit(
@@ -232,11 +226,10 @@ def main() -> None:
         "numpy": limit(workers, args.repeat),
         "numba": limit(workers, args.repeat, _compiled_kernel, DEFAULT_ROWS, 20_000),
     }
-    no_exp = limit(workers, args.repeat, _compiled_kernel_no_exp, DEFAULT_ROWS, 20_000)
     print(f"\n## Engine throughput (episode-steps per second, best of {args.repeat})\n")
     print(
-        f"| engine | sweep | episode-steps | 1 process | {workers} processes | x original | "
-        f"x scalar reference | fraction of its limit kernel ({workers} proc.) |"
+        f"| engine | sweep | episode-steps | 1 CPU | {workers} CPUs | x original | "
+        f"x scalar reference | fraction of its limit kernel ({workers} CPUs) |"
     )
     print("|---|---|---|---|---|---|---|---|")
     original = 1e6 / ORIGINAL_US_PER_STEP
@@ -261,28 +254,29 @@ def main() -> None:
             f"limit kernel ({eng_name}): {lim['w1'] / 1e6:.1f} M/s in 1 process, "
             f"{lim[f'w{workers}'] / 1e6:.1f} M/s in {workers}"
         )
-    print(
-        f"limit kernel (numba) without the exp (the engine calls exp only for close "
-        f"obstacles of adaptive variants): {no_exp['w1'] / 1e6:.1f} M/s in 1 process, "
-        f"{no_exp[f'w{workers}'] / 1e6:.1f} M/s in {workers}"
-    )
 
     max_eps = 10_000 * 10 if args.quick else args.max_episodes
     print(
-        "\n## Scaling (position x heading grids, variant both, "
-        f"{workers} processes, one sweep each)\n"
+        f"\n## Scaling (position x heading grids, variant both, {workers} CPUs, one sweep each)\n"
     )
     print(
         "| episodes | episode-steps | seconds | M episode-steps/s | peak MB (any process) |"
-        " MB per 1,000 episodes | start-up, once per process (s) |"
+        " MB per 1,000 more episodes | start-up, once per process (s) |"
     )
     print("|---|---|---|---|---|---|---|")
-    for row in scaling(max_eps, workers):
+    rows = scaling(max_eps, workers)
+    for row in rows:
+        # Marginal memory: above the smallest sweep's peak (the interpreter, numba, LLVM).
+        extra = row["episodes"] - rows[0]["episodes"]
+        marginal = (row["peak_mb"] - rows[0]["peak_mb"]) / extra * 1000 if extra else math.nan
         print(
             f"| {row['episodes']:,} | {row['steps']:,} | {row['seconds']:.2f} | "
-            f"{row['rate'] / 1e6:.2f} | {row['peak_mb']:.0f} | "
-            f"{row['peak_mb'] / row['episodes'] * 1000:.1f} | {row['load']:.2f} |"
+            f"{row['rate'] / 1e6:.2f} | {row['peak_mb']:.0f} | {marginal:.2f} | "
+            f"{row['load']:.2f} |"
         )
+    rates = [row["rate"] for row in rows]
+    if rates:
+        print(f"\nslowest size at {min(rates) / max(rates):.0%} of the fastest")
 
 
 if __name__ == "__main__":

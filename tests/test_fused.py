@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import aacas
+import aacas.fused
 from aacas.game import resolve_engine
 from conftest import hard_scenario
 
@@ -53,10 +54,15 @@ def test_numba_agrees_with_numpy_outcome_for_outcome(case: str) -> None:
     np.testing.assert_allclose(b.min_separation, a.min_separation, rtol=0, atol=1e-7)
 
 
-def test_results_do_not_depend_on_rows_or_processes() -> None:
+def test_results_do_not_depend_on_rows_or_threads() -> None:
     setup = _setup(CASES["v1-both"], 5000, seed=3)
-    ref = aacas.simulate(setup, engine="numba", chunk_size=4096)
-    for kwargs in ({"chunk_size": 1}, {"chunk_size": 37}, {"workers": 2}):
+    ref = aacas.simulate(setup, engine="numba", chunk_size=4096)  # capped at ROWS
+    for kwargs in (
+        {"chunk_size": 1},
+        {"chunk_size": 37},
+        {"workers": 2},
+        {"workers": 3, "chunk_size": 5},
+    ):
         out = aacas.simulate(setup, engine="numba", **kwargs)
         for name in ("outcome", "steps", "min_separation"):
             np.testing.assert_array_equal(getattr(out, name), getattr(ref, name), err_msg=name)
@@ -71,6 +77,46 @@ def test_progress_counts_every_episode_once() -> None:
     out = aacas.simulate(setup, engine="numba", chunk_size=256, progress=seen.append)
     assert sum(seen) == 3000 and len(seen) > 1
     assert (out.outcome >= 0).all()
+
+
+def test_threads_share_the_work_and_report_progress_here() -> None:
+    import threading
+
+    setup = _setup(CASES["v2-convergence"], 4000, seed=11)
+    here = threading.get_ident()
+    calls: list[tuple[int, int]] = []
+    out = aacas.fused.rollout(
+        setup, progress=lambda k: calls.append((k, threading.get_ident())), threads=2
+    )
+    assert sum(k for k, _ in calls) == 4000 and all(t == here for _, t in calls)
+    ref = aacas.fused.rollout(setup)
+    np.testing.assert_array_equal(out.steps, ref.steps)
+    np.testing.assert_array_equal(out.evader.heading, ref.evader.heading)
+
+
+def test_an_interrupt_stops_every_thread(monkeypatch) -> None:
+    # Ctrl-C arrives in the calling thread (here: raised from its progress callback);
+    # the other threads stop within one kernel call and nothing is left running.
+    import threading
+
+    claims: list[aacas.fused._Claims] = []
+
+    class Recorded(aacas.fused._Claims):
+        def __init__(self, n: int) -> None:
+            super().__init__(n)
+            claims.append(self)
+
+    monkeypatch.setattr(aacas.fused, "_Claims", Recorded)
+    setup = _setup(CASES["v1-original"], 20_000, seed=13)
+    before = threading.active_count()
+
+    def interrupt(k: int) -> None:
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        aacas.fused.rollout(setup, progress=interrupt, threads=2)
+    assert threading.active_count() == before
+    assert claims[0].next < 20_000 // 4  # the other thread did not go on to the end
 
 
 def test_empty_and_single_episode_batches() -> None:

@@ -123,7 +123,7 @@ def _split_small_batches(monkeypatch) -> None:
     import aacas.fused
 
     monkeypatch.setattr(aacas.game, "MIN_EPISODES_PER_WORKER", 1)
-    monkeypatch.setattr(aacas.fused, "MIN_EPISODES_PER_WORKER", 1)
+    monkeypatch.setattr(aacas.fused, "MIN_EPISODES_PER_THREAD", 1)
 
 
 @pytest.mark.parametrize("engine", ["numpy", "numba"])
@@ -143,10 +143,12 @@ def test_workers_do_not_change_results(monkeypatch, engine: str) -> None:
     assert np.array_equal(a.pursuer.x, b.pursuer.x)
 
 
-@pytest.mark.parametrize("engine", ["numpy", "numba"])
-def test_spawned_workers_give_the_same_results(monkeypatch, engine: str) -> None:
-    # Platforms without fork start workers with spawn: same results.
+def test_spawned_workers_give_the_same_results(monkeypatch) -> None:
+    # Platforms without fork start workers with spawn: same results. (Only the numpy
+    # engine uses processes; the compiled one uses threads.)
     import multiprocessing
+
+    engine = "numpy"
 
     _split_small_batches(monkeypatch)
     monkeypatch.setattr(aacas.game, "process_context", lambda: multiprocessing.get_context("spawn"))

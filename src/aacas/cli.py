@@ -61,8 +61,8 @@ def _progress(total: int, label: str) -> Iterator[Callable[[int], None]]:
         TextColumn("episodes"),
         TimeRemainingColumn(),
     )
-    # No refresh thread: the simulation forks worker processes, and forking a
-    # threaded process is unsafe. The bar redraws when it advances.
+    # No refresh thread: the numpy engine and the outputs fork worker processes,
+    # and forking a threaded process is unsafe. The bar redraws when it advances.
     with Progress(*columns, console=err_console, auto_refresh=False) as bar:
         task = bar.add_task(label, total=total)
 
@@ -102,7 +102,7 @@ def _parse_sets(sets: list[str] | None) -> dict[str, Any]:
     return values
 
 
-WorkersOption = Annotated[int | None, typer.Option(min=1, help="Processes (default: one per CPU).")]
+WorkersOption = Annotated[int | None, typer.Option(min=1, help="CPUs to use (default: all).")]
 EngineOption = Annotated[
     str,
     typer.Option(help="Simulation engine: auto (numba where it models the game), numpy or numba."),

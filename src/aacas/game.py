@@ -23,9 +23,8 @@ from __future__ import annotations
 
 import math
 import os
-import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, wait
 from dataclasses import dataclass, fields, is_dataclass
 from enum import IntEnum
 from multiprocessing import get_all_start_methods, get_context
@@ -576,7 +575,9 @@ def simulate(
         setup: the batch.
         chunk_size: rows of the working batch (episodes simulated together); the
             engine's default if ``None``.
-        workers: processes to split the episodes over (results do not depend on it).
+        workers: how many CPUs to split the episodes over: threads for the compiled
+            engine (its kernel releases the GIL), processes for numpy. Results do not
+            depend on it.
         progress: called with the number of episodes that just finished.
         engine: ``"numpy"``, ``"numba"`` (the compiled engine, :mod:`aacas.fused`) or
             ``"auto"`` (numba where it is installed and models the game).
@@ -586,13 +587,16 @@ def simulate(
         return _Results(setup).outcomes()
     if chunk_size is None:
         chunk_size = DEFAULT_CHUNK if engine == "numpy" else _fused().DEFAULT_ROWS
-    # Below a few thousand episodes per process (one thousand for the compiled
-    # engine), starting processes costs more than it saves (benchmarks/throughput.py).
-    fewest = MIN_EPISODES_PER_WORKER if engine == "numpy" else _fused().MIN_EPISODES_PER_WORKER
-    workers = max(1, min(workers, setup.n // fewest))
+    if engine == "numba":
+        # The compiled kernel releases the GIL: threads, no processes to start.
+        threads = max(1, min(workers, setup.n // _fused().MIN_EPISODES_PER_THREAD))
+        return _fused().rollout(setup, chunk_size, progress, threads)
+    # Below a few thousand episodes per process, starting processes costs more than
+    # it saves (benchmarks/throughput.py).
+    workers = max(1, min(workers, setup.n // MIN_EPISODES_PER_WORKER))
     if workers == 1:
-        return _run(setup, chunk_size, progress, engine)
-    return _parallel(setup, chunk_size, workers, progress, engine)
+        return _rollout(setup, chunk_size, progress)
+    return _parallel(setup, chunk_size, workers, progress)
 
 
 ENGINES = ("auto", "numpy", "numba")
@@ -635,14 +639,6 @@ def resolve_engine(engine: str, setup: GameSetup) -> str:
     return "numpy"
 
 
-def _run(
-    setup: GameSetup, chunk_size: int, progress: Callable[[int], None] | None, engine: str
-) -> Outcomes:
-    if engine == "numba":
-        return _fused().rollout(setup, chunk_size, progress)
-    return _rollout(setup, chunk_size, progress)
-
-
 def record(setup: GameSetup) -> tuple[Outcomes, Trajectories]:
     """Roll out a (small) batch and keep every state; for plots and single episodes."""
     frames: list[tuple[Array, ...]] = []
@@ -680,8 +676,8 @@ def _count(k: int) -> None:
         _COUNTER.value += k
 
 
-def _work(setup: GameSetup, chunk_size: int, engine: str) -> Outcomes:
-    return _run(setup, chunk_size, _count if _COUNTER is not None else None, engine)
+def _work(setup: GameSetup, chunk_size: int) -> Outcomes:
+    return _rollout(setup, chunk_size, _count if _COUNTER is not None else None)
 
 
 def process_context() -> BaseContext:
@@ -707,15 +703,12 @@ def _parallel(
     chunk_size: int,
     workers: int,
     progress: Callable[[int], None] | None,
-    engine: str,
 ) -> Outcomes:
-    """Split the episodes over this process and ``workers - 1`` forked ones.
+    """Split the episodes over this process and ``workers - 1`` forked ones (numpy engine).
 
     The split is interleaved (episode ``i`` goes to part ``i % workers``) for balance.
     """
     ctx = process_context()
-    if engine == "numba" and ctx.get_start_method() == "fork":
-        _fused().warm_up()  # forked workers inherit the loaded kernels
     counter = ctx.Value("q", 0)
     parts = [np.arange(w, setup.n, workers) for w in range(workers)]
     results = _Results(setup)
@@ -732,10 +725,11 @@ def _parallel(
     with ProcessPoolExecutor(
         workers - 1, mp_context=ctx, initializer=_init_worker, initargs=(counter,)
     ) as pool:
-        futures = [pool.submit(_work, setup.take(idx), chunk_size, engine) for idx in parts[1:]]
-        outs = [_run(setup.take(parts[0]), chunk_size, forward, engine)]
-        while not all(f.done() for f in futures):
-            time.sleep(0.02)
+        futures = [pool.submit(_work, setup.take(idx), chunk_size) for idx in parts[1:]]
+        outs = [_rollout(setup.take(parts[0]), chunk_size, forward)]
+        pending = set(futures)
+        while pending:
+            _, pending = wait(pending, timeout=0.05)
             forward(0)
         outs += [f.result() for f in futures]
     forward(0)

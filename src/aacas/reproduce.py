@@ -304,7 +304,8 @@ def reproduce(
         out: output folder.
         progress: called with the number of episodes that just finished.
         figures: draw the figures.
-        workers: processes (default: one per CPU).
+        workers: CPUs to use (default: all): simulation threads (compiled engine) or
+            processes (numpy), and processes for the outputs.
         engine: simulation engine (``"auto"``, ``"numpy"`` or ``"numba"``).
     """
     out = Path(out)

@@ -357,7 +357,7 @@ def simulate_groups(
 
     Groups whose static settings agree (``dt``, collision check, pursuer, obstacle
     count) run as one batch, whichever sweep they come from, so that small sweeps
-    share the working batch and the processes.
+    share the working batch and the CPUs.
 
     Returns:
         For each job, the result variables (:data:`RESULT_VARIABLES`) aligned with the
@@ -450,7 +450,8 @@ def run_sweep(
 
     Args:
         config: the sweep.
-        workers: processes to use (results do not depend on it).
+        workers: CPUs to use: threads for the compiled engine, processes for numpy
+            (results do not depend on it).
         progress: called with the number of episodes that just finished.
         chunk_size: episodes simulated together (default: the engine's).
         engine: ``"auto"``, ``"numpy"`` or ``"numba"`` (see :func:`aacas.game.simulate`).
