@@ -19,7 +19,7 @@ from typer.testing import CliRunner
 
 import aacas
 from aacas.cli import app
-from aacas.executors import LocalProcesses
+from aacas.executors import InProcess, LocalProcesses
 from aacas.store import SweepStore
 from aacas.tiles import Tiling, tile_shape
 
@@ -98,6 +98,22 @@ def test_store_equals_in_memory_run(tmp_path: Path) -> None:
         _assert_same_results(ds.load(), aacas.run_sweep(cfg))
         assert int(ds["tile_done"].sum()) == store.tiling.count
         assert store.run() == 0  # nothing left to do
+
+
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
+def test_tiles_split_over_cpus_in_this_process(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, engine: str
+) -> None:
+    # The CLI's default executor: this process, each tile over every CPU (threads for
+    # the compiled engine, forked processes for numpy).
+    import aacas.fused
+
+    monkeypatch.setattr(aacas.game, "MIN_EPISODES_PER_WORKER", 1)
+    monkeypatch.setattr(aacas.fused, "MIN_EPISODES_PER_THREAD", 1)
+    cfg = aacas.SweepConfig.from_dict(__import__("tomllib").loads(GRID))
+    store = SweepStore.create_or_resume(tmp_path / "s.zarr", cfg, tile_size=700)
+    assert store.run(InProcess(engine, workers=2)) == store.tiling.count > 1
+    _assert_same_results(xr.open_zarr(store.path).load(), aacas.run_sweep(cfg, engine=engine))
 
 
 def _sweep_cmd(cfg: Path, out: Path) -> list[str]:

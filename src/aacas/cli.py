@@ -250,6 +250,7 @@ def _check_engine(engine: str, scenario: Any = None) -> None:
 
 def _executor(workers: int | None, dask: str | None, dask_local: int | None, engine: str) -> Any:
     from aacas.executors import DaskExecutor, InProcess, LocalProcesses
+    from aacas.game import default_workers
 
     if dask is not None and dask_local is not None:
         raise ConfigError("give --dask or --dask-local, not both")
@@ -257,7 +258,7 @@ def _executor(workers: int | None, dask: str | None, dask_local: int | None, eng
         return DaskExecutor(address=dask, local_workers=dask_local, engine=engine)
     if workers is not None and workers > 1:
         return LocalProcesses(workers, engine)
-    return InProcess(engine)
+    return InProcess(engine, default_workers() if workers is None else 1)
 
 
 def _print_rates(ds: Any, by: list[str] | None, title: str) -> None:
@@ -304,7 +305,12 @@ def sweep(
     ] = Path("sweep.zarr"),
     sets: SetOption = None,
     workers: Annotated[
-        int | None, typer.Option(min=1, help="Local processes (default: this process only).")
+        int | None,
+        typer.Option(
+            min=1,
+            help="Local processes, one tile each (default: this process, tiles split over "
+            "every CPU).",
+        ),
     ] = None,
     dask: Annotated[str | None, typer.Option(help="Dask scheduler address.")] = None,
     dask_local: Annotated[
@@ -318,6 +324,7 @@ def sweep(
 
     Interrupted, the same command resumes: only missing tiles are computed.
     """
+    from aacas.game import default_workers
     from aacas.plots import failure_map
     from aacas.store import SweepStore
     from aacas.sweep import run_sweep
@@ -330,7 +337,9 @@ def sweep(
         DaskExecutor.check_installed()  # before a store is created
     if out.suffix == ".nc":
         with _progress(cfg.size, cfg.name) as advance:
-            ds = run_sweep(cfg, progress=advance, workers=workers or 1, engine=engine)
+            ds = run_sweep(
+                cfg, progress=advance, workers=workers or default_workers(), engine=engine
+            )
         out.parent.mkdir(parents=True, exist_ok=True)
         ds.to_netcdf(out, engine="h5netcdf")
     else:

@@ -31,15 +31,20 @@ class Executor(Protocol):
 
 
 class InProcess:
-    """Tiles one after another in this process (the default)."""
+    """Tiles one after another in this process (the default).
 
-    def __init__(self, engine: str = "auto") -> None:
+    Each tile is split over ``workers`` CPUs: threads for the compiled engine,
+    forked processes for numpy.
+    """
+
+    def __init__(self, engine: str = "auto", workers: int = 1) -> None:
         self.engine = engine
+        self.workers = workers
 
     def run(self, config: SweepConfig, tiling: Tiling, tiles: list[int]) -> Iterator[TileResult]:
         """Compute each tile in turn."""
         for tile in tiles:
-            yield tile, compute_tile(config, tiling, tile, self.engine)
+            yield tile, compute_tile(config, tiling, tile, self.engine, self.workers)
 
 
 def prepare(engine: str) -> None:

@@ -65,13 +65,17 @@ class Tiling:
 
 
 def compute_tile(
-    config: SweepConfig, tiling: Tiling, tile: int, engine: str = "auto"
+    config: SweepConfig, tiling: Tiling, tile: int, engine: str = "auto", workers: int = 1
 ) -> dict[str, np.ndarray]:
-    """Simulate one tile with ``engine``; return each result variable shaped like its block."""
+    """Simulate one tile with ``engine`` on ``workers`` CPUs.
+
+    Returns each result variable shaped like the tile's block; the values do not
+    depend on ``engine`` (outcomes) or ``workers`` (anything).
+    """
     region = tiling.region(tile)
     block = tuple(s.stop - s.start for s in region)
     groups = cell_groups(config, tiling.cells(tile))
-    values = simulate_groups([groups], engine=engine)[0]
+    values = simulate_groups([groups], engine=engine, workers=workers)[0]
     order = np.concatenate([g.cells for g in groups])
     out = {}
     for key, dtype in RESULT_VARIABLES.items():
