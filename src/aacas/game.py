@@ -574,7 +574,8 @@ def simulate(
     Args:
         setup: the batch.
         chunk_size: rows of the working batch (episodes simulated together); the
-            engine's default if ``None``.
+            engine's default if ``None`` (8,192 for numpy; 128 per thread, also the
+            most, for the compiled engine).
         workers: how many CPUs to split the episodes over: threads for the compiled
             engine (its kernel releases the GIL), processes for numpy. Results do not
             depend on it.
