@@ -40,8 +40,9 @@ from aacas.game import GameSetup, Outcomes, clock_table
 from aacas.kinematics import Unicycle
 from aacas.trig import atan2_array, exp_neg_array, sincos_array
 
-#: Working rows per thread (a compile-time constant of the kernels): fastest of
-#: 32-512 on the development machine, where the whole working state (45 KB) stays in L1.
+#: Working rows per thread (a compile-time constant of the kernels). On the development
+#: machine 32-512 rows ran within 10 % of each other (44-48 M episode-steps/s on one
+#: thread); at 128 the whole working state (45 KB) stays in the L1 cache.
 ROWS = 128
 DEFAULT_ROWS = ROWS
 # Fields of a working row. The first N_TABLE are copied from the episode's table row
