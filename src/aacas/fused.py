@@ -41,7 +41,7 @@ from aacas.kinematics import Unicycle
 from aacas.trig import atan2_array, exp_neg_array, sincos_array
 
 #: Working rows per thread (a compile-time constant of the kernels). On the development
-#: machine 32-512 rows ran within 10 % of each other (44-48 M episode-steps/s on one
+#: machine 32-512 rows ran within 11 % of each other (44-49 M episode-steps/s on one
 #: thread); at 128 the whole working state (45 KB) stays in the L1 cache.
 ROWS = 128
 DEFAULT_ROWS = ROWS
