@@ -179,6 +179,27 @@ def test_interrupted_sweep_resumes_to_the_same_store(
     assert _files(out) == _files(reference_store)  # bit for bit, metadata included
 
 
+def test_ctrl_c_while_the_numpy_engine_forks_keeps_written_tiles(tmp_path: Path) -> None:
+    # Ctrl-C reaches the whole process group, the forked workers of a tile included:
+    # the sweep still ends with one message, no traceback, and resumes.
+    big = GRID.replace("linspace = [-3.0, 3.0, 5]", "linspace = [-3.0, 3.0, 10]")
+    cfg = _write(tmp_path, big, "grid.toml")  # 20,000 episodes: 5 tiles of 4,096 or less
+    out = tmp_path / "run.zarr"
+    cmd = [*_sweep_cmd(cfg, out)[:-1], "4096", "--engine", "numpy"]
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+    )
+    _wait_for_tiles(out, 1, proc)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert b"Traceback" not in err and b"run the same command to resume" in err
+    assert 1 <= SweepStore.open(out).done().sum() < 5
+    again = subprocess.run(cmd, capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    assert SweepStore.open(out).done().all()
+
+
 def test_resuming_with_another_config_is_refused(tmp_path: Path, reference_store: Path) -> None:
     cfg = _write(tmp_path, GRID.replace('variant = "both"', 'variant = "radius"'), "other.toml")
     r = runner.invoke(app, ["sweep", str(cfg), "--out", str(reference_store)])
