@@ -1,10 +1,10 @@
 """Vectorisable double-precision ``sin``/``cos``, ``atan2`` and ``exp`` for the compiled engine.
 
-glibc's scalar ``sin``, ``cos`` and ``atan2`` cost 7-19 ns per element on the
-development machine, and numpy's float64 ``sin``/``cos`` call them one element at a
-time (its SIMD versions need AVX-512). These are branch-free polynomial versions that
-LLVM vectorises inside a numba loop (AVX2: four lanes), about 2.3 ns per element for
-``sin`` and ``cos`` together.
+On the development machine (``benchmarks/trig.py``, ns per element) numpy's float64
+``sin`` and ``cos`` run scalar code one element at a time (7.2 and 7.8), and glibc's
+``atan2`` and ``exp`` cost 10.3 and 4.8 in a compiled loop. These are branch-free
+polynomial versions that LLVM vectorises inside a numba loop: ``sin`` and ``cos``
+together in 1.7, ``atan2`` in 2.5, ``exp`` in 1.3.
 
 Accuracy, measured against glibc by ``tests/test_trig.py``: ``sincos`` is within
 1 ulp over [-2 pi, 2 pi] (the engine's headings are wrapped to [-pi, pi); the
@@ -15,8 +15,7 @@ not move under noise of 8 ulp in ``atan2`` and 2 ulp in ``sin``/``cos``
 with this engine.
 
 ``exp`` (the adaptive convergence gain's ``exp(-d)``) is within 1 ulp of glibc
-wherever its result is finite, with C99's infinities, NaN and underflow to zero: about
-1.4 ns per element in a loop, against 4.9 ns for glibc's.
+wherever its result is finite, with C99's infinities, NaN and underflow to zero.
 
 The polynomials are Taylor series (no fitted coefficients): ``sin`` and ``cos`` to
 degree 17 and 18 on ``|r| <= pi/4`` (truncation below 1e-19 relative), ``atan`` to
