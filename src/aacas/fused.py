@@ -146,6 +146,12 @@ def _top_up(table, limit, clock, order, s, ints, ctl):  # type: ignore[no-untype
 
 
 @nb.njit(inline="always", error_model="numpy")
+def _field(s, k, rows):  # type: ignore[no-untyped-def]
+    """Field ``k`` of the first ``rows`` working rows (a view)."""
+    return s[k * _B : k * _B + rows]
+
+
+@nb.njit(inline="always", error_model="numpy")
 def _geometry(s, i):  # type: ignore[no-untyped-def]
     """Row ``i``'s planner geometry: ``(ex, ey, ex^2 + ey^2, gx, gy, ux, uy, forward)``.
 
@@ -312,23 +318,19 @@ def _advance(  # type: ignore[no-untyped-def]
         if rows == 0:
             break
         # 1. Planner: desired evader heading as atan2(ty, tx); orbit memory.
-        exp_neg_array(s[D * _B : D * _B + rows], s[KGAIN * _B : KGAIN * _B + rows])
+        exp_neg_array(_field(s, D, rows), _field(s, KGAIN, rows))
         _plan(s, rows)
         _plan_rare(s, rows)
-        atan2_array(s[TY * _B : TY * _B + rows], s[TX * _B : TX * _B + rows],
-                    s[ANG * _B : ANG * _B + rows])  # fmt: skip
+        atan2_array(_field(s, TY, rows), _field(s, TX, rows), _field(s, ANG, rows))
         # 2. Evader: heading-rate command and Euler step (position with the old heading).
         _move(s, rows, dt, swept, X, Y, HEAD, COS, SIN, EV, EGAIN, EUMAX, X0, Y0)
-        sincos_array(s[HEAD * _B : HEAD * _B + rows], s[SIN * _B : SIN * _B + rows],
-                     s[COS * _B : COS * _B + rows])  # fmt: skip
+        sincos_array(_field(s, HEAD, rows), _field(s, SIN, rows), _field(s, COS, rows))
         # 3. Pursuer: heading to the lead point ahead of the moved evader.
         _aim(s, rows)
-        atan2_array(s[TY * _B : TY * _B + rows], s[TX * _B : TX * _B + rows],
-                    s[ANG * _B : ANG * _B + rows])  # fmt: skip
+        atan2_array(_field(s, TY, rows), _field(s, TX, rows), _field(s, ANG, rows))
         # 4. Pursuer: command and Euler step.
         _move(s, rows, dt, swept, QX, QY, QH, QC, QS, PV, PGAIN, PUMAX, QX0, QY0)
-        sincos_array(s[QH * _B : QH * _B + rows], s[QS * _B : QS * _B + rows],
-                     s[QC * _B : QC * _B + rows])  # fmt: skip
+        sincos_array(_field(s, QH, rows), _field(s, QS, rows), _field(s, QC, rows))
         # 5. End checks; finished rows take the next episode or leave.
         _measure(s, ints, clock, rows, swept)
         dead = 0
