@@ -28,7 +28,7 @@ from pathlib import Path
 
 import aacas
 from aacas.executors import DaskExecutor, LocalProcesses, prepare
-from aacas.game import default_workers
+from aacas.processes import default_workers
 from aacas.store import SweepStore
 
 

@@ -39,7 +39,8 @@ import numpy as np
 import aacas
 from aacas import trig
 from aacas.fused import DEFAULT_ROWS
-from aacas.game import DEFAULT_CHUNK, GameSetup, default_workers, simulate
+from aacas.game import DEFAULT_CHUNK, GameSetup, simulate
+from aacas.processes import default_workers
 from aacas.reference import RefScenario, run_episode
 from aacas.reproduce import sweeps
 from aacas.scenarios import build_setup

@@ -250,7 +250,7 @@ def _check_engine(engine: str, scenario: Any = None) -> None:
 
 def _executor(workers: int | None, dask: str | None, dask_local: int | None, engine: str) -> Any:
     from aacas.executors import DaskExecutor, InProcess, LocalProcesses
-    from aacas.game import default_workers
+    from aacas.processes import default_workers
 
     if dask is not None and dask_local is not None:
         raise ConfigError("give --dask or --dask-local, not both")
@@ -324,8 +324,8 @@ def sweep(
 
     Interrupted, the same command resumes: only missing tiles are computed.
     """
-    from aacas.game import default_workers
     from aacas.plots import failure_map
+    from aacas.processes import default_workers
     from aacas.store import SweepStore
     from aacas.sweep import run_sweep
 

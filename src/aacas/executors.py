@@ -15,7 +15,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from aacas.errors import AacasError
-from aacas.game import process_context
+from aacas.processes import process_context
 from aacas.sweep import SweepConfig
 from aacas.tiles import Tiling, compute_tile
 

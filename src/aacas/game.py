@@ -22,13 +22,10 @@ episodes over processes.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, wait
 from dataclasses import dataclass, fields, is_dataclass
 from enum import IntEnum
-from multiprocessing import get_all_start_methods, get_context
-from multiprocessing.context import BaseContext
 from typing import Any
 
 import numpy as np
@@ -38,6 +35,7 @@ from aacas.errors import ConfigError
 from aacas.evaders import AacasParams, Goal, Obstacles, OrbitMemory, aacas_heading
 from aacas.kinematics import Array, Unicycle, euler_step, heading_rate
 from aacas.obstacles import PolynomialPaths
+from aacas.processes import default_workers, process_context
 from aacas.pursuers import lead_point_heading
 
 Mask = NDArray[np.bool_]
@@ -679,24 +677,6 @@ def _count(k: int) -> None:
 
 def _work(setup: GameSetup, chunk_size: int) -> Outcomes:
     return _rollout(setup, chunk_size, _count if _COUNTER is not None else None)
-
-
-def process_context() -> BaseContext:
-    """How worker processes start: ``fork`` where the platform has it, else ``spawn``.
-
-    Forking is fast and shares the parent's imported modules; the CLI keeps its
-    process free of threads (no progress-refresh thread) so that forking is safe.
-    """
-    methods = get_all_start_methods()
-    return get_context("fork" if "fork" in methods else "spawn")
-
-
-def default_workers() -> int:
-    """Processes to use by default: the CPUs this process may run on."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not on Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def _parallel(

@@ -15,9 +15,10 @@ import xarray as xr
 
 from aacas import experiments
 from aacas.analysis import map_differences
-from aacas.game import default_workers, numba_available, process_context
+from aacas.game import numba_available
 from aacas.paper import paper_map
 from aacas.plots import failure_map, panel
+from aacas.processes import default_workers, process_context
 from aacas.sweep import SweepConfig, run_sweeps
 
 #: Paper figure number of each (test, variant) map.
