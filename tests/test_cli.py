@@ -38,7 +38,7 @@ def _write(tmp_path: Path, text: str, name: str = "sweep.toml") -> Path:
     ("args", "needle"),
     [
         (["simulate", "--set", "evader.speed=-1"], "evader.speed = -1"),
-        (["simulate", "--set", "pursuer.speed=nan"], "pursuer.speed = nan"),
+        (["simulate", "--set", "pursuer.speed=nan"], "pursuers[0].speed = nan"),
         (["simulate", "--set", "evader.variant=fancy"], "evader.variant = 'fancy'"),
         (["simulate", "--set", "evader.convergence_law=fast"], "evader.convergence_law"),
         (["simulate", "--set", "evader.speeed=3"], "unknown scenario field 'evader.speeed'"),
@@ -46,7 +46,7 @@ def _write(tmp_path: Path, text: str, name: str = "sweep.toml") -> Path:
         (["simulate", "--preset", "paper-v9"], "unknown preset 'paper-v9'"),
         (["simulate", "does-not-exist.toml"], "config file not found"),
         (["sweep", "does-not-exist.toml"], "config file not found"),
-        (["reproduce", "--engine", "jax"], "--engine: unknown engine 'jax'"),
+        (["reproduce", "--engine", "jax"], "engine: unknown engine 'jax'"),
         (
             [
                 "simulate",
@@ -83,7 +83,7 @@ def test_bad_input_is_one_line_exit_2(args: list[str], needle: str) -> None:
                 'field = "pursuer.x"\nlinspace = [0, 20, 6]',
                 'field = "pursuer.speed"\nvalues = [1, -2]',
             ),
-            "[pursuer_speed]: pursuer.speed = -2.0",
+            "[pursuer_speed]: pursuers[0].speed = -2.0",
         ),
         (('name = "demo"', 'name = "demo"\ncolour = "red"'), "colour: unknown key"),
         (("[[axes]]", "axes = 3\n[[axxes]]"), "axes"),
@@ -101,7 +101,7 @@ def test_numba_engine_on_a_game_it_cannot_run(tmp_path: Path) -> None:
     args = ["sweep", str(_write(tmp_path, SWEEP)), "--out", str(tmp_path / "s.zarr")]
     r = runner.invoke(app, [*args, "--engine", "numba", "--set", "evader.gain=200"])
     assert r.exit_code == 2, r.output
-    assert "numba engine cannot run this game: a turn step can reach pi" in r.stderr
+    assert "numba engine cannot run this game: evader: a turn step can reach pi" in r.stderr
     assert not (tmp_path / "s.zarr").exists()
 
 
@@ -156,7 +156,7 @@ def test_simulate_writes_trajectory(tmp_path: Path) -> None:
 
 def test_fields_lists_units() -> None:
     r = runner.invoke(app, ["fields"])
-    assert r.exit_code == 0 and "pursuer.lead" in r.stdout and "m/s" in r.stdout
+    assert r.exit_code == 0 and "pursuers[0].lead" in r.stdout and "m/s" in r.stdout
 
 
 def test_reproduce_writes_tables_figures_and_data(tmp_path: Path) -> None:

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from aacas.agents.lead_point import lead_point, lead_point_heading
 from aacas.fields import (
     CONVERGENCE_LAWS,
     RADIUS_LAWS,
@@ -15,7 +16,6 @@ from aacas.fields import (
     safety_radius,
 )
 from aacas.kinematics import Unicycle
-from aacas.pursuers import lead_point, lead_point_heading
 
 
 @pytest.mark.parametrize("r0", [0.5, 3.0, 8.0, 12.0])

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import aacas
+import aacas.engines.numpy
 from aacas.game import Outcome, record, step_count_limit
 from conftest import grid, one
 
@@ -120,10 +121,10 @@ def test_chunking_does_not_change_results() -> None:
 
 
 def _split_small_batches(monkeypatch) -> None:
-    import aacas.fused
+    import aacas.engines.compiled
 
-    monkeypatch.setattr(aacas.game, "MIN_EPISODES_PER_WORKER", 1)
-    monkeypatch.setattr(aacas.fused, "MIN_EPISODES_PER_THREAD", 1)
+    monkeypatch.setattr(aacas.engines.numpy, "MIN_EPISODES_PER_WORKER", 1)
+    monkeypatch.setattr(aacas.engines.compiled, "MIN_EPISODES_PER_THREAD", 1)
 
 
 @pytest.mark.parametrize("engine", ["numpy", "numba"])
@@ -151,7 +152,9 @@ def test_spawned_workers_give_the_same_results(monkeypatch) -> None:
     engine = "numpy"
 
     _split_small_batches(monkeypatch)
-    monkeypatch.setattr(aacas.game, "process_context", lambda: multiprocessing.get_context("spawn"))
+    monkeypatch.setattr(
+        aacas.engines.numpy, "process_context", lambda: multiprocessing.get_context("spawn")
+    )
     xs, ys = grid(np.linspace(2, 18, 6), np.linspace(-8, 8, 6))
     setup = aacas.build_setup(aacas.preset("paper-v1"), {"pursuer.x": xs, "pursuer.y": ys})
     a = aacas.simulate(setup, engine=engine)

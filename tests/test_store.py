@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 import aacas
+import aacas.engines.numpy
 from aacas.cli import app
 from aacas.executors import InProcess, LocalProcesses
 from aacas.store import SweepStore
@@ -106,10 +107,10 @@ def test_tiles_split_over_cpus_in_this_process(
 ) -> None:
     # The CLI's default executor: this process, each tile over every CPU (threads for
     # the compiled engine, forked processes for numpy).
-    import aacas.fused
+    import aacas.engines.compiled
 
-    monkeypatch.setattr(aacas.game, "MIN_EPISODES_PER_WORKER", 1)
-    monkeypatch.setattr(aacas.fused, "MIN_EPISODES_PER_THREAD", 1)
+    monkeypatch.setattr(aacas.engines.numpy, "MIN_EPISODES_PER_WORKER", 1)
+    monkeypatch.setattr(aacas.engines.compiled, "MIN_EPISODES_PER_THREAD", 1)
     cfg = aacas.SweepConfig.from_dict(__import__("tomllib").loads(GRID))
     store = SweepStore.create_or_resume(tmp_path / "s.zarr", cfg, tile_size=700)
     assert store.run(InProcess(engine, workers=2)) == store.tiling.count > 1

@@ -15,8 +15,17 @@ __version__ = "0.1.0"
 
 from aacas import analysis as _analysis  # noqa: E402,F401  (registers the ds.aacas accessor)
 from aacas import experiments  # noqa: E402
+from aacas.components import (  # noqa: E402
+    Evader,
+    EvaderConfig,
+    EvaderView,
+    Pursuer,
+    PursuerConfig,
+    PursuerView,
+    register,
+)
 from aacas.errors import AacasError, ConfigError  # noqa: E402
-from aacas.game import Outcome, Outcomes, record, simulate  # noqa: E402
+from aacas.game import GameSetup, Outcome, Outcomes, record, simulate  # noqa: E402
 from aacas.scenarios import Scenario, build_setup, preset  # noqa: E402
 from aacas.sweep import Axis, SweepConfig, run_sweep, run_sweeps  # noqa: E402
 
@@ -24,8 +33,15 @@ __all__ = [
     "AacasError",
     "Axis",
     "ConfigError",
+    "Evader",
+    "EvaderConfig",
+    "EvaderView",
+    "GameSetup",
     "Outcome",
     "Outcomes",
+    "Pursuer",
+    "PursuerConfig",
+    "PursuerView",
     "Scenario",
     "SweepConfig",
     "__version__",
@@ -33,6 +49,7 @@ __all__ = [
     "experiments",
     "preset",
     "record",
+    "register",
     "run_sweep",
     "run_sweeps",
     "simulate",

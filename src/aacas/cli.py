@@ -166,86 +166,39 @@ def simulate(
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("episode"),
 ) -> None:
     """Simulate one episode; write its trajectories (CSV) and a PNG of them."""
-    import numpy as np
-
-    from aacas.game import Outcome, record
-    from aacas.plots import trajectories
-    from aacas.scenarios import Scenario, build_setup, preset
+    from aacas.episode import run_episode
+    from aacas.scenarios import Scenario, preset
     from aacas.sweep import load_toml
 
     data = load_toml(config) if config is not None else {}
     base = preset(str(data.pop("preset", preset_name)))
     scenario = Scenario.from_dict(data, base=base).with_values(_parse_sets(sets))
-    outcomes, traj = record(build_setup(scenario))
-    out.mkdir(parents=True, exist_ok=True)
-    n = int(outcomes.steps[0])
-    cols = {
-        "t": traj.t[: n + 1],
-        "evader_x": traj.evader.x[: n + 1, 0],
-        "evader_y": traj.evader.y[: n + 1, 0],
-        "evader_heading": traj.evader.heading[: n + 1, 0],
-    }
-    if traj.pursuer is not None:
-        cols |= {
-            "pursuer_x": traj.pursuer.x[: n + 1, 0],
-            "pursuer_y": traj.pursuer.y[: n + 1, 0],
-            "pursuer_heading": traj.pursuer.heading[: n + 1, 0],
-        }
-    for k in range(traj.obstacles_x.shape[2]):
-        cols |= {
-            f"obstacle{k}_x": traj.obstacles_x[: n + 1, 0, k],
-            f"obstacle{k}_y": traj.obstacles_y[: n + 1, 0, k],
-        }
-    np.savetxt(
-        out / "trajectory.csv",
-        np.column_stack(list(cols.values())),
-        delimiter=",",
-        header=",".join(cols),
-        comments="",
-        fmt="%.9g",
-    )
-    (out / "scenario.json").write_text(scenario.model_dump_json(indent=2))
-    outcome = Outcome(int(outcomes.outcome[0])).name.lower()
-    title = f"{outcome} after {float(outcomes.end_time[0]):.2f} s"
-    fig = trajectories(
-        traj,
-        title=title,
-        goal=(scenario.evader.goal_x, scenario.evader.goal_y),
-        collision_radius=scenario.collision_radius,
-    )
-    fig.savefig(out / "trajectory.png", dpi=110)
-    console.print(
-        f"{outcome}: {n} steps, t = {float(outcomes.end_time[0]):.2f} s, "
-        f"min separation {float(outcomes.min_separation[0]):.3f} m. "
-        f"Wrote {out}/trajectory.csv, {out}/trajectory.png, {out}/scenario.json."
-    )
+    episode = run_episode(scenario)
+    written = episode.write(out)
+    console.print(f"{episode.summary()}. Wrote " + ", ".join(str(p) for p in written) + ".")
 
 
 def _load_sweep(config: Path, sets: list[str] | None) -> Any:
-    from aacas.sweep import SweepConfig, load_toml
+    from aacas.sweep import SweepConfig
 
-    data = load_toml(config)
-    scenario = dict(data.get("scenario", {}))
-    for path, value in _parse_sets(sets).items():
-        node = scenario
-        *parents, leaf = path.split(".")
-        for p in parents:
-            node = node.setdefault(p, {})
-        node[leaf] = value
-    if scenario:
-        data["scenario"] = scenario
-    return SweepConfig.from_dict(data)
+    cfg = SweepConfig.from_toml(config)
+    values = _parse_sets(sets)
+    return cfg.with_values(values) if values else cfg
 
 
 def _check_engine(engine: str, scenario: Any = None) -> None:
-    """Fail before any work for an unknown engine, or numba on a game it cannot run."""
-    from aacas.game import ENGINES, resolve_engine
+    """Fail early for an unknown engine or numba on a game it cannot run.
+
+    Says when ``auto`` falls back to numpy, and why.
+    """
+    from aacas.engines import check_engine_name, choose
     from aacas.scenarios import build_setup
 
-    if engine not in ENGINES:
-        raise ConfigError(f"--engine: unknown engine {engine!r}; choose from {', '.join(ENGINES)}")
-    if engine == "numba" and scenario is not None:
-        resolve_engine(engine, build_setup(scenario))
+    check_engine_name(engine)
+    if scenario is not None:
+        choice = choose(engine, build_setup(scenario))
+        if engine == "auto" and choice.reason is not None:
+            err_console.print(f"engine: numpy ({choice.reason})", highlight=False, soft_wrap=True)
 
 
 def _executor(workers: int | None, dask: str | None, dask_local: int | None, engine: str) -> Any:
@@ -462,21 +415,43 @@ def plot(
 
 @app.command()
 @_guarded
-def fields() -> None:
+def fields(
+    kind: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--kind",
+            help="Show the fields of this evader or pursuer kind (repeatable; a registered "
+            "name or module:Class).",
+        ),
+    ] = None,
+    preset_name: Annotated[str, typer.Option("--preset", help="Base preset.")] = "paper-v1",
+) -> None:
     """List the scenario fields a config or an axis can set, with units and defaults."""
-    from aacas.scenarios import PER_EPISODE_FIELDS, SWEEPABLE_FIELDS, preset
-    from aacas.sweep import field_units
+    from aacas.components import component, kinds
+    from aacas.scenarios import preset, scenario_fields
 
-    base = preset("paper-v1")
-    table = Table(title="scenario fields (defaults: paper-v1)")
+    base = preset(preset_name)
+    for name in kind or []:
+        try:
+            comp, role = component("evader", name), "evader"
+        except ConfigError:
+            comp, role = component("pursuer", name), "pursuer"
+        path = "evader.kind" if role == "evader" else "pursuers[0].kind"
+        base = base.with_values({path: name})
+        console.print(f"{role} kind {name!r}: {comp.describe()}", highlight=False)
+    title = f"scenario fields (defaults: {preset_name})"
+    if not kind:
+        title += "; evader kinds: " + ", ".join(kinds("evader"))
+        title += "; pursuer kinds: " + ", ".join(kinds("pursuer"))
+    table = Table(title=title)
     for col in ("field", "units", "default", "per episode"):
         table.add_column(col)
-    for path in SWEEPABLE_FIELDS:
+    for spec in scenario_fields(base):
         table.add_row(
-            path,
-            field_units(path),
-            json.dumps(base.get(path)),
-            "yes" if path in PER_EPISODE_FIELDS else "no (one batch per value)",
+            spec.path,
+            spec.units,
+            json.dumps(spec.default),
+            "yes" if spec.per_episode else "no (one batch per value)",
         )
     console.print(table)
 

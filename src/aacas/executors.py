@@ -53,10 +53,10 @@ def prepare(engine: str) -> None:
     Run before forking workers (they inherit the kernels) and on Dask workers at
     start-up, so that no tile pays for it.
     """
-    from aacas.game import numba_available
+    from aacas.engines import numba_available
 
     if engine != "numpy" and numba_available():
-        from aacas.fused import warm_up
+        from aacas.engines.compiled import warm_up
 
         warm_up()
 

@@ -20,7 +20,7 @@ from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
-from aacas.game import Trajectories  # noqa: E402
+from aacas.engines import Trajectories  # noqa: E402
 
 _LABELS = {
     "pursuer_x": "pursuer start x",
@@ -215,11 +215,13 @@ def trajectories(
     ax.plot(ex, ey, color="tab:blue", label="evader")
     ax.plot(ex[0], ey[0], "o", color="tab:green", label="evader start")
     last = np.flatnonzero(~np.isnan(ex))[-1]
-    if traj.pursuer is not None:
-        px = traj.pursuer.x[:, episode]
-        py = traj.pursuer.y[:, episode]
-        ax.plot(px, py, color="tab:red", label="pursuer")
-        ax.plot(px[0], py[0], "s", color="tab:red")
+    for j, p in enumerate(traj.pursuers):
+        px = p.x[:, episode]
+        py = p.y[:, episode]
+        color = "tab:red" if j == 0 else f"C{(j + 2) % 10}"
+        ax.plot(px, py, color=color, label="pursuer" if j == 0 else f"pursuer {j}")
+        ax.plot(px[0], py[0], "s", color=color)
+    if traj.pursuers:
         if collision_radius is not None:
             ax.add_patch(
                 Circle(

@@ -25,4 +25,16 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-__all__ = ["default_workers", "process_context"]
+def die_with_parent() -> None:
+    """Ask the kernel to kill this (worker) process when its parent dies (Linux; else no-op)."""
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        pass
+
+
+__all__ = ["default_workers", "die_with_parent", "process_context"]

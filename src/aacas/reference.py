@@ -140,9 +140,15 @@ class RefScenario:
 
     @classmethod
     def from_config(cls, scenario: Any) -> RefScenario:
-        """The episode an ``aacas.Scenario`` describes (read by attribute, no import)."""
-        ev, pu = scenario.evader, scenario.pursuer
-        radius, convergence = ev.laws
+        """The episode an ``aacas.Scenario`` describes (read by attribute, no import).
+
+        Only the paper's components are modelled: an AACAS evader and at most one
+        lead-point pursuer (the first), without wind.
+        """
+        ev = scenario.evader
+        pursuers = [p for p in scenario.pursuers if p.enabled]
+        pu = pursuers[0] if pursuers else scenario.pursuers[0] if scenario.pursuers else None
+        radius, convergence = _variant_laws(ev.variant, ev.rules, ev.radius_law, ev.convergence_law)
         return cls(
             evader_x=ev.x,
             evader_y=ev.y,
@@ -160,15 +166,17 @@ class RefScenario:
             ignore_behind=ev.ignore_behind,
             orbit_change_wait=ev.orbit_change_wait,
             refresh_last_close=ev.refresh_last_close,
-            has_pursuer=pu.enabled,
-            pursuer_x=pu.x,
-            pursuer_y=pu.y,
-            pursuer_heading=None if pu.heading == "aim" else pu.heading,
-            pursuer_speed=pu.speed,
-            lead=pu.lead,
-            pursuer_u_max=pu.u_max,
-            pursuer_gain=pu.gain,
-            obstacles=tuple(tuple(tuple(c) for c in o.path) for o in scenario.obstacles),
+            has_pursuer=bool(pursuers),
+            pursuer_x=pu.x if pu is not None else 0.0,
+            pursuer_y=pu.y if pu is not None else 0.0,
+            pursuer_heading=None if pu is None or pu.heading == "aim" else pu.heading,
+            pursuer_speed=pu.speed if pu is not None else 1.0,
+            lead=pu.lead if pu is not None else 0.0,
+            pursuer_u_max=pu.u_max if pu is not None else None,
+            pursuer_gain=pu.gain if pu is not None else 1.0,
+            obstacles=tuple(
+                tuple(zip(o.coeffs_x, o.coeffs_y, strict=True)) for o in scenario.obstacles
+            ),
             dt=scenario.dt,
             t_max=scenario.t_max,
             collision_radius=scenario.collision_radius,
@@ -224,6 +232,19 @@ class RefResult:
     min_separation: float
     evader: tuple[float, float, float]
     pursuer: tuple[float, float, float]
+
+
+def _variant_laws(
+    variant: str, rules: str, radius_law: str | None, convergence_law: str | None
+) -> tuple[str, str]:
+    """(radius law, convergence law) of an AACAS variant under a code version's rules.
+
+    ``original``: both constant; ``convergence``: the rules' convergence law;
+    ``radius``: the rules' radius law; ``both``: both. Explicit laws override.
+    """
+    radius = rules if variant in ("radius", "both") else "constant"
+    convergence = rules if variant in ("convergence", "both") else "constant"
+    return radius_law or radius, convergence_law or convergence
 
 
 # ---------------------------------------------------------------------------

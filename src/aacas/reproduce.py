@@ -15,7 +15,7 @@ import xarray as xr
 
 from aacas import experiments
 from aacas.analysis import map_differences
-from aacas.game import numba_available
+from aacas.engines import numba_available
 from aacas.paper import paper_map
 from aacas.plots import failure_map, panel
 from aacas.processes import default_workers, process_context
@@ -315,7 +315,7 @@ def reproduce(
     timings: dict[str, float] = {}
     if engine != "numpy" and numba_available():
         t0 = time.perf_counter()
-        from aacas.fused import warm_up
+        from aacas.engines.compiled import warm_up
 
         warm_up()
         timings["engine load"] = time.perf_counter() - t0

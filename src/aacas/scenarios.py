@@ -1,9 +1,14 @@
-"""Validated scenario configuration (pydantic) and the paper presets.
+"""Validated scenario configuration (pydantic), field paths, batches and the paper presets.
 
-A :class:`Scenario` describes one episode: the evader, its planner, the pursuer,
-scripted obstacles and the game's clock and end conditions. Configs reject unknown
+A :class:`Scenario` describes one episode: the evader, any number of pursuers, each
+steered by a component chosen by ``kind`` (:mod:`aacas.components`), scripted
+obstacles, wind, and the game's clock and end conditions. Configs reject unknown
 keys, NaN and infinities, and name the field in every error. Units are SI (m, s,
 rad, m/s, rad/s).
+
+Fields are named by dotted paths with list indices: ``evader.speed``,
+``pursuers[1].x``, ``obstacles[0].coeffs_x[1]``; ``pursuer.x`` is short for
+``pursuers[0].x``.
 
 Presets:
 
@@ -17,122 +22,113 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Mapping
-from dataclasses import replace
-from typing import Annotated, Any, Literal
+import re
+import typing
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from typing import Any, Literal, cast
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from numpy.typing import NDArray
+from pydantic import (
+    BaseModel,
+    Field,
+    SerializeAsAny,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
+from aacas.components import (
+    STRICT,
+    Agent,
+    AgentConfig,
+    EvaderConfig,
+    Positive,
+    PursuerConfig,
+    component,
+    episode_keys,
+)
 from aacas.errors import ConfigError
-from aacas.evaders import AacasParams
-from aacas.fields import CONVERGENCE_LAWS, RADIUS_LAWS, RADIUS_LAWS_NEEDING_U_MAX
-from aacas.game import GameSetup, initial_pursuer_heading
-from aacas.kinematics import Unicycle
+from aacas.kinematics import Unicycle, wrap_angle
 from aacas.obstacles import PolynomialPaths
-
-Positive = Annotated[float, Field(gt=0)]
-NonNegative = Annotated[float, Field(ge=0)]
-Variant = Literal["original", "convergence", "radius", "both"]
-Rules = Literal["v1", "v2"]
-RadiusLawName = Literal["constant", "v1", "v2", "eqn7", "eqn8"]
-ConvergenceLawName = Literal["constant", "v1", "v2", "eqn9"]
+from aacas.setup import GameSetup
 
 VARIANTS: tuple[str, ...] = ("original", "convergence", "radius", "both")
-
-_STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-def variant_laws(
-    variant: str, rules: str, radius_law: str | None = None, convergence_law: str | None = None
-) -> tuple[str, str]:
-    """(radius law, convergence law) of a variant under a code version's rules.
-
-    ``original`` uses constant laws, ``convergence`` the rules' convergence law,
-    ``radius`` the rules' radius law, ``both`` both; explicit laws override.
-    """
-    radius = rules if variant in ("radius", "both") else "constant"
-    convergence = rules if variant in ("convergence", "both") else "constant"
-    return radius_law or radius, convergence_law or convergence
-
-
-class EvaderConfig(BaseModel):
-    """The AACAS evader: start state, goal, heading controller and planner parameters."""
-
-    model_config = _STRICT
-
-    x: float = Field(0.0, description="start x (m)")
-    y: float = Field(0.0, description="start y (m)")
-    heading: float = Field(0.0, description="start heading (rad)")
-    speed: Positive = Field(4.0, description="constant speed, also the planner's vmax (m/s)")
-    goal_x: float = Field(20.0, description="goal x (m)")
-    goal_y: float = Field(0.0, description="goal y (m)")
-    gain: Positive = Field(2.0, description="heading-controller gain (1/s)")
-    u_max: Positive | None = Field(None, description="turn-rate bound (rad/s); none = unbounded")
-    variant: Variant = Field("original", description="AACAS variant")
-    rules: Rules = Field("v1", description="which code version's adaptive rules the variant uses")
-    radius_law: RadiusLawName | None = Field(None, description="override the variant's radius law")
-    convergence_law: ConvergenceLawName | None = Field(
-        None, description="override the variant's convergence law"
-    )
-    r_min: Positive = Field(5.0, description="minimum / constant safety radius (m)")
-    k_conv: NonNegative = Field(0.01, description="constant convergence gain")
-    velocity_avoid_mod: float = Field(1.75, description="lateral-velocity weight of the prediction")
-    ignore_behind: float = Field(-1.5, description="ignore obstacles with forward <= this (m)")
-    orbit_change_wait: NonNegative = Field(0.1, description="wait before a new orbit decision (s)")
-    refresh_last_close: bool = Field(
-        True,
-        description="refresh the last-close time on every close step (original) or only "
-        "when a decision is made",
-    )
-
-    @property
-    def laws(self) -> tuple[str, str]:
-        """The (radius law, convergence law) in effect."""
-        return variant_laws(self.variant, self.rules, self.radius_law, self.convergence_law)
-
-    @model_validator(mode="after")
-    def _u_max_for_law(self) -> EvaderConfig:
-        radius = self.laws[0]
-        if radius in RADIUS_LAWS_NEEDING_U_MAX and self.u_max is None:
-            raise ValueError(
-                f"radius law {radius!r} (variant {self.variant!r}, rules {self.rules!r}) needs "
-                "evader.u_max to be set"
-            )
-        return self
-
-
-class PursuerConfig(BaseModel):
-    """The adversarial lead-point pursuer."""
-
-    model_config = _STRICT
-
-    enabled: bool = Field(True, description="false: a game without a pursuer")
-    x: float = Field(10.0, description="start x (m)")
-    y: float = Field(0.0, description="start y (m)")
-    heading: float | Literal["aim"] = Field(
-        "aim", description="start heading (rad), or 'aim' to point at the initial aim point"
-    )
-    speed: Positive = Field(4.0, description="constant speed (m/s)")
-    lead: NonNegative = Field(0.5, description="lead factor: aim lead * distance ahead")
-    gain: Positive = Field(2.0, description="heading-controller gain (1/s)")
-    u_max: Positive | None = Field(None, description="turn-rate bound (rad/s); none = unbounded")
+DEFAULT_EVADER = "aacas"
+DEFAULT_PURSUER = "lead_point"
 
 
 class ObstacleConfig(BaseModel):
-    """A scripted obstacle on the path ``p(t) = c0 + c1 t + c2 t^2`` (m)."""
+    """A scripted obstacle on the path ``p(t) = c0 + c1 t + c2 t^2`` (m, t in s)."""
 
-    model_config = _STRICT
+    model_config = STRICT
 
-    path: list[tuple[float, float]] = Field(
-        min_length=1, max_length=3, description="coefficients [[c0x, c0y], [c1x, c1y], [c2x, c2y]]"
+    kind: Literal["polynomial"] = Field("polynomial", description="obstacle model")
+    coeffs_x: list[float] = Field(
+        min_length=1, max_length=3, description="x coefficients c0, c1, c2 (m, m/s, m/s^2)"
     )
+    coeffs_y: list[float] = Field(
+        min_length=1, max_length=3, description="y coefficients c0, c1, c2 (m, m/s, m/s^2)"
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _from_path(cls, data: Any) -> Any:
+        # ``path = [[c0x, c0y], [c1x, c1y], ...]`` is the same obstacle, pairwise.
+        if isinstance(data, Mapping) and "path" in data:
+            data = dict(data)
+            path = data.pop("path")
+            if not isinstance(path, list | tuple) or not all(
+                isinstance(p, list | tuple) and len(p) == 2 for p in path
+            ):
+                raise ValueError("path must be a list of [cx, cy] pairs")
+            data["coeffs_x"] = [p[0] for p in path]
+            data["coeffs_y"] = [p[1] for p in path]
+        return data
+
+    @model_validator(mode="after")
+    def _same_degree(self) -> ObstacleConfig:
+        if len(self.coeffs_x) != len(self.coeffs_y):
+            raise ValueError("coeffs_x and coeffs_y need the same number of coefficients")
+        return self
+
+
+class _KindErrors(ValueError):
+    """Errors of a component's parameter model, already formatted with their paths."""
+
+
+def _agent_config(role: str, data: Any, where: str) -> AgentConfig:
+    """Validate one agent's table with its kind's model (``where`` prefixes error paths)."""
+    if isinstance(data, AgentConfig):
+        return data
+    if not isinstance(data, Mapping):
+        raise _KindErrors(f"{where}: expected a table of fields, got {data!r}")
+    kind = data.get("kind", DEFAULT_EVADER if role == "evader" else DEFAULT_PURSUER)
+    if not isinstance(kind, str):
+        raise _KindErrors(f"{where}.kind = {kind!r}: expected a kind name")
+    try:
+        comp = component(role, kind)
+    except ConfigError as exc:
+        raise _KindErrors(f"{where}.kind = {kind!r}: {exc}") from None
+    try:
+        return cast(AgentConfig, comp.Config.model_validate({**data, "kind": kind}))
+    except ValidationError as exc:
+        raise _KindErrors(format_validation_error(exc, prefix=where)) from None
+
+
+def _default_evader() -> EvaderConfig:
+    return cast(EvaderConfig, _agent_config("evader", {}, "evader"))
+
+
+def _default_pursuer() -> PursuerConfig:
+    return cast(PursuerConfig, _agent_config("pursuer", {}, "pursuers[0]"))
 
 
 class Scenario(BaseModel):
     """One episode of the game."""
 
-    model_config = _STRICT
+    model_config = STRICT
 
     dt: Positive = Field(0.01, description="Euler step (s)")
     t_max: Positive = Field(15.0, description="time limit (s); a time-out counts as success")
@@ -141,9 +137,42 @@ class Scenario(BaseModel):
     collision_check: Literal["endpoint", "swept"] = Field(
         "endpoint", description="test separations at step ends only (original) or also within steps"
     )
-    evader: EvaderConfig = EvaderConfig()
-    pursuer: PursuerConfig = PursuerConfig()
+    wind_x: float = Field(0.0, description="constant wind x, moves every aircraft (m/s)")
+    wind_y: float = Field(0.0, description="constant wind y, moves every aircraft (m/s)")
+    seed: int = Field(0, ge=0, description="seed of the per-episode random streams (-)")
+    evader: SerializeAsAny[EvaderConfig] = Field(default_factory=lambda: _default_evader())
+    pursuers: list[SerializeAsAny[PursuerConfig]] = Field(
+        default_factory=lambda: [_default_pursuer()]
+    )
     obstacles: list[ObstacleConfig] = Field(default_factory=list)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _kinds(cls, data: Any) -> Any:
+        if not isinstance(data, Mapping):
+            return data
+        data = dict(data)
+        if "pursuer" in data:
+            # ``pursuer`` is short for the first of ``pursuers``.
+            one = data.pop("pursuer")
+            rest = list(data.get("pursuers") or [{}])
+            first = rest[0] if rest else {}
+            if isinstance(one, Mapping) and isinstance(first, Mapping | AgentConfig):
+                base = first.model_dump() if isinstance(first, AgentConfig) else dict(first)
+                rest[0] = _merge_agent(base, one)
+            else:
+                rest[0] = one
+            data["pursuers"] = rest
+        if "evader" in data:
+            data["evader"] = _agent_config("evader", data["evader"], "evader")
+        if "pursuers" in data:
+            if not isinstance(data["pursuers"], list | tuple):
+                raise _KindErrors(f"pursuers = {data['pursuers']!r}: expected a list of tables")
+            data["pursuers"] = [
+                _agent_config("pursuer", p, f"pursuers[{i}]")
+                for i, p in enumerate(data["pursuers"])
+            ]
+        return data
 
     @model_validator(mode="after")
     def _step_fits(self) -> Scenario:
@@ -151,255 +180,399 @@ class Scenario(BaseModel):
             raise ValueError(f"dt ({self.dt}) is longer than t_max ({self.t_max})")
         return self
 
+    @field_validator("evader")
+    @classmethod
+    def _evader_kind(cls, value: EvaderConfig) -> EvaderConfig:
+        if component("evader", value.kind).Config is not type(value):
+            raise ValueError(f"the config of kind {value.kind!r} must be its kind's model")
+        return value
+
+    @property
+    def pursuer(self) -> PursuerConfig:
+        """The first pursuer's config."""
+        if not self.pursuers:
+            raise ConfigError("pursuer: the scenario has no pursuers")
+        return self.pursuers[0]
+
+    @property
+    def active_pursuers(self) -> list[PursuerConfig]:
+        """The pursuers that take part (``enabled``)."""
+        return [p for p in self.pursuers if p.enabled]
+
     # ---- construction helpers -------------------------------------------------------
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], base: Scenario | None = None) -> Scenario:
         """Validate ``data`` (nested dict) on top of ``base``; errors raise :class:`ConfigError`."""
-        merged = _deep_merge(base.model_dump() if base is not None else {}, data)
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"scenario = {data!r}: expected a table of fields")
+        merged = _merge_scenario(base.model_dump() if base is not None else {}, data)
         try:
             return cls.model_validate(merged)
         except ValidationError as exc:
             raise ConfigError(format_validation_error(exc)) from None
 
     def with_values(self, values: Mapping[str, Any]) -> Scenario:
-        """A copy with dotted-path fields set, e.g. ``{"pursuer.x": 3.0}``, validated."""
-        nested: dict[str, Any] = {}
+        """A copy with fields set by path, e.g. ``{"pursuer.x": 3.0}``, validated."""
+        data = self.model_dump()
         for path, value in values.items():
-            check_field(path)
-            _set_path(nested, path.split("."), value)
-        return Scenario.from_dict(nested, base=self)
+            parts = parse_path(canonical(path, self))
+            if parts[-1] == "kind" and parts[0] in ("evader", "pursuers"):
+                # A new kind keeps only the fields its model has.
+                _set(data, parts[:-1], _merge_agent(_get(data, parts[:-1]), {"kind": value}), path)
+                continue
+            _set(data, parts, value, path)
+        return Scenario.from_dict(data)
 
     def get(self, path: str) -> Any:
-        """The value at a dotted path, e.g. ``"evader.speed"``."""
-        check_field(path)
+        """The value at a field path, e.g. ``"evader.speed"`` or ``"pursuers[1].x"``."""
         obj: Any = self
-        for part in path.split("."):
-            obj = getattr(obj, part)
+        for part in parse_path(canonical(path, self)):
+            obj = obj[part] if isinstance(part, int) else getattr(obj, part)
         return obj
 
 
-def _deep_merge(base: dict[str, Any], update: Mapping[str, Any]) -> dict[str, Any]:
+def _merge_agent(base: Mapping[str, Any], update: Mapping[str, Any]) -> dict[str, Any]:
+    """An agent's table updated by ``update``; a new kind keeps only the fields it has."""
+    new_kind = update.get("kind")
+    if new_kind is not None and new_kind != base.get("kind"):
+        role = "evader" if "goal_x" in base else "pursuer"
+        if not isinstance(new_kind, str):
+            return {**base, **update}
+        try:
+            names = component(role, new_kind).Config.model_fields
+        except ConfigError:
+            names = {}
+        base = {k: v for k, v in base.items() if k in names}
+    return {**base, **update}
+
+
+def _merge_scenario(base: dict[str, Any], update: Mapping[str, Any]) -> dict[str, Any]:
     out = copy.deepcopy(base)
     for key, value in update.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), dict):
-            out[key] = _deep_merge(out[key], value)
+        if key == "evader" and isinstance(value, Mapping) and isinstance(out.get(key), dict):
+            out[key] = _merge_agent(out[key], value)
+        elif key == "pursuer" and isinstance(value, Mapping) and out.get("pursuers"):
+            out["pursuers"][0] = _merge_agent(out["pursuers"][0], value)
         else:
             out[key] = value
     return out
 
 
-def _set_path(target: dict[str, Any], parts: list[str], value: Any) -> None:
-    for part in parts[:-1]:
-        target = target.setdefault(part, {})
-    target[parts[-1]] = value
-
-
-def format_validation_error(exc: ValidationError) -> str:
+def format_validation_error(exc: ValidationError, prefix: str = "") -> str:
     """One line per problem: ``field.path = value: message``."""
     lines = []
     for err in exc.errors():
-        loc = ".".join(str(p) for p in err["loc"]) or "config"
         msg = err["msg"].removeprefix("Value error, ")
-        if err["type"] == "extra_forbidden":
+        loc = format_path([prefix, *err["loc"]] if prefix else list(err["loc"]))
+        if not err["loc"] and err["type"] == "value_error" and not prefix:
+            lines.append(msg)  # already formatted by a nested model, or a model-wide rule
+        elif err["type"] == "extra_forbidden":
             lines.append(f"{loc}: unknown key")
         elif err["type"] == "missing":
             lines.append(f"{loc}: missing")
         elif "input" in err and not isinstance(err["input"], dict):
-            lines.append(f"{loc} = {err['input']!r}: {msg}")
+            lines.append(f"{loc or 'config'} = {err['input']!r}: {msg}")
         else:
-            lines.append(f"{loc}: {msg}")
+            lines.append(f"{loc or 'config'}: {msg}")
     return "; ".join(lines)
 
 
-# ---- fields: which can vary per episode ------------------------------------------------
-#: Scalar fields that may differ between the episodes of one batch (swept as arrays).
-PER_EPISODE_FIELDS: tuple[str, ...] = (
-    "t_max",
-    "collision_radius",
-    "goal_radius",
-    *(
-        f"evader.{f}"
-        for f in (
-            "x",
-            "y",
-            "heading",
-            "speed",
-            "goal_x",
-            "goal_y",
-            "gain",
-            "u_max",
-            "variant",
-            "rules",
-            "radius_law",
-            "convergence_law",
-            "r_min",
-            "k_conv",
-            "velocity_avoid_mod",
-            "ignore_behind",
-            "orbit_change_wait",
-            "refresh_last_close",
+# ---- field paths ---------------------------------------------------------------------------
+_PART = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)")
+
+
+def parse_path(path: str) -> list[str | int]:
+    """``"pursuers[1].x"`` -> ``["pursuers", 1, "x"]``."""
+    parts: list[str | int] = []
+    for chunk in path.split("."):
+        m = _PART.fullmatch(chunk)
+        if m is None:
+            raise ConfigError(f"{path!r} is not a field path (like evader.speed or pursuers[1].x)")
+        parts.append(m.group(1))
+        parts.extend(int(i) for i in re.findall(r"\[(\d+)\]", m.group(2)))
+    return parts
+
+
+def format_path(parts: list[Any]) -> str:
+    """``["pursuers", 1, "x"]`` -> ``"pursuers[1].x"``."""
+    out = ""
+    for p in parts:
+        if isinstance(p, int):
+            out += f"[{p}]"
+        elif p != "":
+            out += f".{p}" if out else str(p)
+    return out
+
+
+def canonical(path: str, scenario: Scenario | None = None) -> str:
+    """The path with the ``pursuer.`` short form spelled out (``pursuers[0].``)."""
+    if path.startswith("pursuer."):
+        return "pursuers[0]." + path[len("pursuer.") :]
+    return path
+
+
+def _get(data: Any, parts: list[str | int]) -> Any:
+    for part in parts:
+        data = data[part]
+    return data
+
+
+def _set(data: dict[str, Any], parts: list[str | int], value: Any, path: str) -> None:
+    node: Any = data
+    for i, part in enumerate(parts[:-1]):
+        if isinstance(part, int):
+            if not isinstance(node, list) or part >= len(node):
+                have = len(node) if isinstance(node, list) else 0
+                raise ConfigError(f"{path}: no entry {part} ({format_path(parts[:i])} has {have})")
+            node = node[part]
+        else:
+            if not isinstance(node, dict) or part not in node:
+                raise ConfigError(f"unknown scenario field {path!r}")
+            node = node[part]
+    last = parts[-1]
+    if isinstance(last, int):
+        if not isinstance(node, list) or last >= len(node):
+            raise ConfigError(f"{path}: no entry {last}")
+    elif not isinstance(node, dict) or last not in node:
+        raise ConfigError(f"unknown scenario field {path!r}")
+    node[last] = value
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """A scalar field of a scenario.
+
+    Attributes:
+        path: its canonical path.
+        description: the model's description (units in parentheses).
+        default: its value in the scenario the spec was read from.
+        per_episode: may differ between the episodes of one batch.
+        categorical: names or flags rather than numbers.
+    """
+
+    path: str
+    description: str
+    default: Any
+    per_episode: bool
+    categorical: bool
+
+    @property
+    def units(self) -> str:
+        """Units, read from the description (``""`` if none)."""
+        match = _UNIT.search(self.description.split(";")[0])
+        return match.group(1) if match else ""
+
+
+_UNIT = re.compile(r"\(([^()]*)\)\s*$")
+#: Scenario-level fields shared by a whole batch; sweeping them runs one batch per value.
+STATIC_FIELDS = frozenset({"dt", "collision_check"})
+
+
+def _is_numeric(annotation: Any) -> bool:
+    if annotation in (float, int):
+        return annotation is not bool
+    args = typing.get_args(annotation)
+    if typing.get_origin(annotation) is typing.Annotated:
+        return _is_numeric(args[0])
+    return any(_is_numeric(a) for a in args if a is not type(None))
+
+
+def _model_fields(model: BaseModel, prefix: str, static: frozenset[str]) -> Iterator[FieldSpec]:
+    for name, info in type(model).model_fields.items():
+        value = getattr(model, name)
+        path = f"{prefix}.{name}" if prefix else name
+        if isinstance(value, BaseModel) or (
+            isinstance(value, list) and value and isinstance(value[0], BaseModel)
+        ):
+            continue
+        desc = info.description or ""
+        if isinstance(value, list):
+            for j, v in enumerate(value):
+                yield FieldSpec(f"{path}[{j}]", desc, v, True, False)
+            continue
+        yield FieldSpec(
+            path,
+            desc,
+            value,
+            per_episode=name not in static,
+            categorical=not _is_numeric(info.annotation) or isinstance(value, bool),
         )
-    ),
-    *(f"pursuer.{f}" for f in ("x", "y", "heading", "speed", "lead", "gain", "u_max")),
-)
-#: Fields shared by a whole batch; sweeping them runs one batch per value.
-STATIC_FIELDS: tuple[str, ...] = ("dt", "collision_check", "pursuer.enabled")
-SWEEPABLE_FIELDS: tuple[str, ...] = STATIC_FIELDS + PER_EPISODE_FIELDS
-#: Per-episode fields whose values are names or flags rather than numbers.
-CATEGORICAL_FIELDS = frozenset(
-    {
-        "evader.variant",
-        "evader.rules",
-        "evader.radius_law",
-        "evader.convergence_law",
-        "evader.refresh_last_close",
-    }
-)
 
 
-def check_field(path: str) -> None:
-    """Raise :class:`ConfigError` unless ``path`` names a scalar scenario field."""
-    if path not in SWEEPABLE_FIELDS:
-        raise ConfigError(
-            f"unknown scenario field {path!r}; fields are: {', '.join(SWEEPABLE_FIELDS)}"
-        )
+def scenario_fields(scenario: Scenario) -> list[FieldSpec]:
+    """Every scalar field of ``scenario`` (its kinds decide which), in config order."""
+    out = list(_model_fields(scenario, "", STATIC_FIELDS))
+    ev = scenario.evader
+    out += _model_fields(
+        ev, "evader", frozenset({"kind"}) | component("evader", ev.kind).static_fields
+    )
+    for i, p in enumerate(scenario.pursuers):
+        static = frozenset({"kind", "enabled"}) | component("pursuer", p.kind).static_fields
+        out += _model_fields(p, f"pursuers[{i}]", static)
+    for i, o in enumerate(scenario.obstacles):
+        out += _model_fields(o, f"obstacles[{i}]", frozenset({"kind"}))
+    return out
 
 
+def field_spec(path: str, scenario: Scenario) -> FieldSpec:
+    """The spec of one field (``pursuer.`` short form allowed).
+
+    Raises:
+        ConfigError: not a scalar field of this scenario, with the nearest names.
+    """
+    specs = {s.path: s for s in scenario_fields(scenario)}
+    key = canonical(path, scenario)
+    if key in specs:
+        return specs[key]
+    import difflib
+
+    near = difflib.get_close_matches(key, list(specs), n=3, cutoff=0.6)
+    hint = f"; did you mean {', '.join(near)}?" if near else "; 'aacas fields' lists them"
+    raise ConfigError(f"unknown scenario field {path!r}{hint}")
+
+
+def check_field(path: str, scenario: Scenario | None = None) -> None:
+    """Raise :class:`ConfigError` unless ``path`` names a scalar field of ``scenario``."""
+    field_spec(path, scenario if scenario is not None else Scenario())
+
+
+# ---- batches -------------------------------------------------------------------------------
 def _optional(value: Any, none: float) -> float:
     return none if value is None or value == "aim" else float(value)
 
 
-def _laws(
-    variant: np.ndarray, rules: np.ndarray, radius: np.ndarray, convergence: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per-episode (radius law, convergence law) names from the variant and overrides."""
-    factors = [
-        np.unique(c.astype(str), return_inverse=True) for c in (variant, rules, radius, convergence)
-    ]
-    shape = tuple(len(u) for u, _ in factors)
-    combined = np.ravel_multi_index(tuple(i for _, i in factors), shape)
-    keys, inverse = np.unique(combined, return_inverse=True)
-    out_r = np.empty(len(keys), dtype=object)
-    out_c = np.empty(len(keys), dtype=object)
-    for i, key in enumerate(keys):
-        v, ru, r, c = (
-            str(u[j]) for (u, _), j in zip(factors, np.unravel_index(key, shape), strict=True)
-        )
-        out_r[i], out_c[i] = variant_laws(
-            v, ru, None if r == "None" else r, None if c == "None" else c
-        )
-    return out_r[inverse], out_c[inverse]
+def _columns(
+    model: BaseModel,
+    prefix: str,
+    overrides: Mapping[str, np.ndarray],
+    n: int,
+) -> dict[str, NDArray[Any]]:
+    """Per-episode columns of every field of an agent's model but ``kind``."""
+    out: dict[str, NDArray[Any]] = {}
+    for name, info in type(model).model_fields.items():
+        if name == "kind":
+            continue
+        path = f"{prefix}.{name}"
+        numeric = _is_numeric(info.annotation) and not isinstance(getattr(model, name), bool)
+        none = math.inf if name == "u_max" else math.nan
+        if path in overrides:
+            raw = np.asarray(overrides[path], dtype=float if numeric else object)
+            out[name] = np.array(np.broadcast_to(raw, (n,)))
+        elif numeric:
+            out[name] = np.full(n, _optional(getattr(model, name), none))
+        else:
+            out[name] = np.full(n, getattr(model, name), dtype=object)
+    return out
 
 
-def _coefficients(
-    names: np.ndarray, registry: Mapping[str, Any], *args: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    a = np.empty(len(names))
-    b = np.empty(len(names))
-    for name in np.unique(names.astype(str)):
-        rows = names == name
-        ca, cb = registry[str(name)](*(x[rows] for x in args))
-        a[rows] = ca
-        b[rows] = cb
-    return a, b
+def _agent(
+    role: str, cfg: AgentConfig, prefix: str, overrides: Mapping[str, np.ndarray], n: int
+) -> tuple[Agent, NDArray[np.float64]]:
+    comp = component(role, cfg.kind)
+    cols = _columns(cfg, prefix, overrides, n)
+    heading = np.asarray(cols["heading"], dtype=float)
+    # Any finite heading is the same angle wrapped (NaN, 'aim', stays NaN).
+    heading = np.where(np.abs(heading) > math.pi, wrap_angle(heading), heading)
+    state = Unicycle.at(
+        np.asarray(cols["x"], dtype=float),
+        np.asarray(cols["y"], dtype=float),
+        np.nan_to_num(heading),
+        np.asarray(cols["speed"], dtype=float),
+    )
+    agent = Agent(
+        comp,
+        state,
+        np.asarray(cols["gain"], dtype=float),
+        np.asarray(cols["u_max"], dtype=float),
+        comp.prepare(cols),
+    )
+    return agent, heading
 
 
 def build_setup(
-    scenario: Scenario, overrides: Mapping[str, np.ndarray] | None = None, n: int | None = None
+    scenario: Scenario,
+    overrides: Mapping[str, np.ndarray] | None = None,
+    n: int | None = None,
+    episodes: NDArray[np.integer[Any]] | None = None,
 ) -> GameSetup:
     """Arrays for a batch of ``n`` episodes of ``scenario``, fields overridden per episode.
 
     Args:
         scenario: the base scenario (its static fields apply to the whole batch).
-        overrides: per-episode values, ``(n,)`` arrays keyed by fields of
-            :data:`PER_EPISODE_FIELDS`; NaN in ``pursuer.heading`` means 'aim',
-            ``inf`` in a ``u_max`` means unbounded; names and flags as object arrays.
+        overrides: per-episode values, ``(n,)`` arrays keyed by per-episode field paths;
+            NaN in a pursuer's ``heading`` means 'aim', ``inf`` in a ``u_max`` means
+            unbounded; names and flags as object arrays.
         n: batch size (default: the overrides' length, else 1).
+        episodes: each episode's index in its sweep (keys its random stream; default
+            ``0..n-1``).
     """
-    overrides = dict(overrides or {})
-    for path in overrides:
-        if path not in PER_EPISODE_FIELDS:
-            raise ConfigError(f"{path!r} cannot vary within a batch")
+    specs = {s.path: s for s in scenario_fields(scenario)}
+    given = dict(overrides or {})
+    over: dict[str, np.ndarray] = {}
+    for path, values in given.items():
+        key = canonical(path, scenario)
+        spec = specs.get(key)
+        if spec is None:
+            field_spec(path, scenario)  # raises, naming the nearest fields
+        elif not spec.per_episode:
+            raise ConfigError(f"{path!r} cannot vary within a batch (one batch per value)")
+        over[key] = values
     if n is None:
-        n = len(next(iter(overrides.values()))) if overrides else 1
+        n = len(next(iter(over.values()))) if over else 1
 
-    def col(path: str, none: float = math.nan) -> np.ndarray:
-        if path in overrides:
-            return np.array(np.broadcast_to(np.asarray(overrides[path], dtype=float), (n,)))
-        return np.full(n, _optional(scenario.get(path), none))
+    def col(path: str) -> np.ndarray:
+        if path in over:
+            return np.array(np.broadcast_to(np.asarray(over[path], dtype=float), (n,)))
+        return np.full(n, float(scenario.get(path)))
 
-    def names(path: str) -> np.ndarray:
-        if path in overrides:
-            return np.array(np.broadcast_to(np.asarray(overrides[path], dtype=object), (n,)))
-        return np.full(n, scenario.get(path), dtype=object)
-
-    evader = Unicycle.at(
-        col("evader.x"), col("evader.y"), col("evader.heading"), col("evader.speed")
-    )
-    evader_u_max = col("evader.u_max", math.inf)
-    radius_law, convergence_law = _laws(
-        names("evader.variant"),
-        names("evader.rules"),
-        names("evader.radius_law"),
-        names("evader.convergence_law"),
-    )
-    missing = np.isin(radius_law.astype(str), list(RADIUS_LAWS_NEEDING_U_MAX)) & ~np.isfinite(
-        evader_u_max
-    )
-    if missing.any():
-        law = radius_law[np.argmax(missing)]
-        raise ConfigError(f"radius law {law!r} needs evader.u_max to be set")
-    floor, mult = _coefficients(radius_law, RADIUS_LAWS, col("evader.r_min"), evader_u_max)
-    k0, k1 = _coefficients(convergence_law, CONVERGENCE_LAWS, col("evader.k_conv"))
-    planner = AacasParams(
-        radius_floor=floor,
-        radius_mult=mult,
-        conv_k0=k0,
-        conv_k1=k1,
-        velocity_avoid_mod=col("evader.velocity_avoid_mod"),
-        ignore_behind=col("evader.ignore_behind"),
-        orbit_change_wait=col("evader.orbit_change_wait"),
-        refresh_last_close=names("evader.refresh_last_close").astype(bool),
-    )
-    pursuer = None
-    if scenario.pursuer.enabled:
-        heading = col("pursuer.heading")
-        pursuer = Unicycle.at(
-            col("pursuer.x"), col("pursuer.y"), np.nan_to_num(heading), col("pursuer.speed")
-        )
+    evader, _ = _agent("evader", scenario.evader, "evader", over, n)
+    cols = _columns(scenario.evader, "evader", over, n)
+    pursuers = []
+    for i, cfg in enumerate(scenario.pursuers):
+        if not cfg.enabled:
+            continue
+        agent, heading = _agent("pursuer", cfg, f"pursuers[{i}]", over, n)
+        aim = np.isnan(heading)
+        if aim.any():
+            first = agent.component.initial_heading(agent.state, evader.state, agent.params)
+            heading = np.where(aim, first, heading)
+            s = agent.state
+            agent = Agent(
+                agent.component,
+                Unicycle.at(s.x, s.y, heading, s.speed),
+                agent.gain,
+                agent.u_max,
+                agent.params,
+            )
+        pursuers.append(agent)
     paths = None
     if scenario.obstacles:
-        degree = max(len(o.path) for o in scenario.obstacles)
-        coeffs = np.zeros((len(scenario.obstacles), degree, 2))
-        for i, o in enumerate(scenario.obstacles):
-            coeffs[i, : len(o.path)] = o.path
-        paths = PolynomialPaths(np.array(np.broadcast_to(coeffs, (n, *coeffs.shape))))
-    setup = GameSetup(
+        degree = max(len(o.coeffs_x) for o in scenario.obstacles)
+        coeffs = np.zeros((n, len(scenario.obstacles), degree, 2))
+        for k, o in enumerate(scenario.obstacles):
+            for j in range(len(o.coeffs_x)):
+                coeffs[:, k, j, 0] = col(f"obstacles[{k}].coeffs_x[{j}]")
+                coeffs[:, k, j, 1] = col(f"obstacles[{k}].coeffs_y[{j}]")
+        paths = PolynomialPaths(coeffs)
+    seeds = col("seed").astype(np.int64)
+    ids = np.arange(n) if episodes is None else np.asarray(episodes, dtype=np.int64)
+    if len(ids) != n:
+        raise ConfigError(f"episodes: {len(ids)} indices for {n} episodes")
+    return GameSetup(
         evader=evader,
-        goal_x=col("evader.goal_x"),
-        goal_y=col("evader.goal_y"),
-        evader_gain=col("evader.gain"),
-        evader_u_max=evader_u_max,
-        planner=planner,
-        pursuer=pursuer,
-        pursuer_lead=col("pursuer.lead"),
-        pursuer_gain=col("pursuer.gain"),
-        pursuer_u_max=col("pursuer.u_max", math.inf),
+        goal_x=np.asarray(cols["goal_x"], dtype=float),
+        goal_y=np.asarray(cols["goal_y"], dtype=float),
+        pursuers=tuple(pursuers),
         paths=paths,
+        wind_x=col("wind_x"),
+        wind_y=col("wind_y"),
+        key=episode_keys(seeds, ids),
         collision_radius=col("collision_radius"),
         goal_radius=col("goal_radius"),
         t_max=col("t_max"),
         dt=scenario.dt,
         swept=scenario.collision_check == "swept",
     )
-    if pursuer is not None:
-        aim = np.isnan(heading)
-        if aim.any():
-            heading[aim] = initial_pursuer_heading(setup)[aim]
-            setup = replace(
-                setup, pursuer=Unicycle.at(pursuer.x, pursuer.y, heading, pursuer.speed)
-            )
-    return setup
 
 
 # ---- presets -----------------------------------------------------------------------------
@@ -415,7 +588,7 @@ PRESETS = {"paper-v1": _paper_v1, "paper-v2": _paper_v2}
 
 
 def preset(name: str, **fields: Any) -> Scenario:
-    """A named preset, optionally with dotted-path fields set (``preset("paper-v1", **{...})``).
+    """A named preset, optionally with fields set (``preset("paper-v1", **{...})``).
 
     Args:
         name: ``paper-v1`` or ``paper-v2``.

@@ -30,18 +30,11 @@ import xarray as xr
 
 from aacas.errors import ConfigError
 from aacas.executors import Executor, InProcess
-from aacas.game import Outcome
-from aacas.sweep import RESULT_VARIABLES, VARIABLE_ATTRS, SweepConfig, empty_dataset
+from aacas.schema import RESULT_VARIABLES, VARIABLES, Outcome
+from aacas.sweep import VARIABLE_ATTRS, SweepConfig, empty_dataset
 from aacas.tiles import DEFAULT_TILE_SIZE, Tiling, tile_shape
 
-FILL: dict[str, Any] = {
-    "outcome": -1,
-    "steps": 0,
-    "end_time": np.nan,
-    "collision_time": np.nan,
-    "min_separation": np.nan,
-    "collided": False,
-}
+FILL: dict[str, Any] = {k: v.fill for k, v in VARIABLES.items() if not v.per_agent}
 DTYPES: dict[str, Any] = {**RESULT_VARIABLES, "collided": np.bool_}
 ATTRS: dict[str, dict[str, Any]] = {
     **VARIABLE_ATTRS,

@@ -22,18 +22,20 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from aacas.engines import simulate
 from aacas.errors import ConfigError
-from aacas.game import GameSetup, Outcome, simulate
 from aacas.sampling import Method, unit_points
 from aacas.scenarios import (
-    CATEGORICAL_FIELDS,
-    PER_EPISODE_FIELDS,
-    SWEEPABLE_FIELDS,
     Scenario,
     build_setup,
+    canonical,
+    field_spec,
     format_validation_error,
+    parse_path,
     preset,
 )
+from aacas.schema import AGENT_DIM, RESULT_VARIABLES, VARIABLES, Outcome, variable_attrs
+from aacas.setup import GameSetup
 
 AxisValue = float | str | bool | None
 #: The dimension along which a sampled sweep's samples lie.
@@ -61,17 +63,15 @@ class Axis(BaseModel):
 
     @field_validator("field")
     @classmethod
-    def _known_field(cls, value: str) -> str:
-        if value not in SWEEPABLE_FIELDS:
-            raise ValueError(f"unknown scenario field; fields are: {', '.join(SWEEPABLE_FIELDS)}")
+    def _field_path(cls, value: str) -> str:
+        parse_path(value)  # a path's form; the sweep checks it names a field
         return value
 
     @field_validator("also")
     @classmethod
-    def _known_also(cls, value: list[str]) -> list[str]:
+    def _also_paths(cls, value: list[str]) -> list[str]:
         for path in value:
-            if path not in SWEEPABLE_FIELDS:
-                raise ValueError(f"unknown scenario field {path!r}")
+            parse_path(path)
         return value
 
     @model_validator(mode="after")
@@ -79,11 +79,8 @@ class Axis(BaseModel):
         given = [k for k in ("values", "linspace", "range") if getattr(self, k) is not None]
         if len(given) != 1:
             raise ValueError("give exactly one of 'values', 'linspace' or 'range'")
-        if self.range is not None:
-            if not self.range[0] < self.range[1]:
-                raise ValueError(f"range needs low < high, got {list(self.range)}")
-            if self.field in CATEGORICAL_FIELDS or not self.per_episode:
-                raise ValueError(f"{self.field} cannot be sampled from a range")
+        if self.range is not None and not self.range[0] < self.range[1]:
+            raise ValueError(f"range needs low < high, got {list(self.range)}")
         if self.linspace is not None and self.linspace[2] < 2:
             raise ValueError(f"linspace needs at least 2 points, got {self.linspace[2]}")
         if self.values is not None and len(self.values) < 2:
@@ -94,18 +91,17 @@ class Axis(BaseModel):
 
     @property
     def dim(self) -> str:
-        """The Dataset dimension name."""
-        return self.name or self.field.replace(".", "_")
+        """The Dataset dimension name (default: the field with ``_`` for ``.``, ``[``, ``]``)."""
+        return self.name or re.sub(r"[.\[\]]+", "_", self.field).strip("_")
 
     @property
     def fields(self) -> list[str]:
         """Every field this axis sets."""
         return [self.field, *self.also]
 
-    @property
-    def per_episode(self) -> bool:
-        """True if the axis varies within a batch."""
-        return all(f in PER_EPISODE_FIELDS for f in self.fields)
+    def per_episode(self, scenario: Scenario) -> bool:
+        """True if the axis varies within a batch of ``scenario``."""
+        return all(field_spec(f, scenario).per_episode for f in self.fields)
 
     @property
     def sampled(self) -> bool:
@@ -163,6 +159,14 @@ class SweepConfig(BaseModel):
             raise ValueError("[sampling] needs at least one axis with a range")
         if SAMPLE_DIM in dims:
             raise ValueError(f"{SAMPLE_DIM!r} is reserved for the sample dimension")
+        canon = [canonical(f) for f in paths]
+        if len(set(canon)) != len(canon):
+            raise ValueError(f"a field is swept twice: {paths}")
+        for axis in self.axes:
+            for f in axis.fields:
+                spec = field_spec(f, self.scenario)
+                if axis.sampled and (spec.categorical or not spec.per_episode):
+                    raise ValueError(f"{f} cannot be sampled from a range")
         return self
 
     @property
@@ -219,6 +223,14 @@ class SweepConfig(BaseModel):
         config.check_values()
         return config
 
+    def with_values(self, values: Mapping[str, Any]) -> SweepConfig:
+        """A copy with scenario fields set (e.g. from ``--set``); a swept field is refused."""
+        swept = {canonical(f) for a in self.axes for f in a.fields}
+        for path in values:
+            if canonical(path) in swept:
+                raise ConfigError(f"{path}: an axis sweeps this field; drop the axis or the value")
+        return self.model_copy(update={"scenario": self.scenario.with_values(values)})
+
     @classmethod
     def from_toml(cls, path: str | Path) -> SweepConfig:
         """Read and validate a sweep TOML file."""
@@ -248,36 +260,17 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{p}: invalid TOML: {exc}") from None
 
 
-def _column(values: list[AxisValue], path: str) -> np.ndarray:
+def _column(values: list[AxisValue], path: str, scenario: Scenario) -> np.ndarray:
     """Axis values as an engine column: floats, or objects for names and flags."""
-    if path in CATEGORICAL_FIELDS:
+    if field_spec(path, scenario).categorical:
         return np.array(values, dtype=object)
     none = math.inf if path.endswith("u_max") else math.nan
     return np.array([none if v is None or v == "aim" else float(v) for v in values])
 
 
-_UNIT = re.compile(r"\(([^()]*)\)\s*(?:;.*)?$")
-
-
-def field_units(path: str) -> str:
+def field_units(path: str, scenario: Scenario | None = None) -> str:
     """Units of a scenario field, read from its description (``""`` if none)."""
-    model: Any = Scenario
-    info = None
-    for part in path.split("."):
-        info = model.model_fields[part]
-        model = info.annotation
-    desc = (info.description or "") if info is not None else ""
-    match = _UNIT.search(desc.split(";")[0])
-    return match.group(1) if match else ""
-
-
-RESULT_VARIABLES: dict[str, type] = {
-    "outcome": np.int8,
-    "steps": np.int32,
-    "end_time": np.float64,
-    "collision_time": np.float64,
-    "min_separation": np.float64,
-}
+    return field_spec(path, scenario if scenario is not None else Scenario()).units
 
 
 @dataclass(frozen=True)
@@ -304,7 +297,7 @@ def cell_groups(config: SweepConfig, cells: np.ndarray | None = None) -> list[Ce
     flat = np.arange(config.size) if cells is None else np.asarray(cells, dtype=np.intp)
     index = dict(zip(config.dims, np.unravel_index(flat, shape), strict=True))
     grid = config.grid_axes
-    static = [a for a in grid if not a.per_episode]
+    static = [a for a in grid if not a.per_episode(config.scenario)]
     if static:
         keys = np.ravel_multi_index(
             tuple(index[a.dim] for a in static), tuple(len(a.points()) for a in static)
@@ -328,21 +321,11 @@ def cell_groups(config: SweepConfig, cells: np.ndarray | None = None) -> list[Ce
                 picked = samples[axis.dim][index[SAMPLE_DIM][rows]]
                 for f in axis.fields:
                     overrides[f] = picked
-            elif axis.per_episode:
+            elif axis.per_episode(config.scenario):
                 for f in axis.fields:
-                    overrides[f] = _column(axis.points(), f)[index[axis.dim][rows]]
+                    overrides[f] = _column(axis.points(), f, config.scenario)[index[axis.dim][rows]]
         groups.append(CellGroup(scenario, overrides, flat[rows]))
     return groups
-
-
-def _static_key(setup: GameSetup) -> tuple[Any, ...]:
-    paths = setup.paths
-    return (
-        setup.dt,
-        setup.swept,
-        setup.pursuer is None,
-        None if paths is None else paths.coeffs.shape[1:],
-    )
 
 
 def simulate_groups(
@@ -363,15 +346,23 @@ def simulate_groups(
         For each job, the result variables (:data:`RESULT_VARIABLES`) aligned with the
         concatenation of its groups' cells.
     """
-    setups = [[build_setup(g.scenario, g.overrides, len(g.cells)) for g in job] for job in jobs]
-    sizes = [[s.n for s in job] for job in setups]
-    results: list[dict[str, np.ndarray]] = [
-        {k: np.zeros(sum(sz), dtype=dt) for k, dt in RESULT_VARIABLES.items()} for sz in sizes
+    setups = [
+        [build_setup(g.scenario, g.overrides, len(g.cells), episodes=g.cells) for g in job]
+        for job in jobs
     ]
+    sizes = [[s.n for s in job] for job in setups]
+    results: list[dict[str, np.ndarray]] = []
+    for job, sz in zip(setups, sizes, strict=True):
+        values = {k: np.zeros(sum(sz), dtype=dt) for k, dt in RESULT_VARIABLES.items()}
+        names = {tuple(s.agent_names()) for s in job}
+        if len(names) == 1:  # the same agents in every group: one agent dim
+            k = len(next(iter(names)))
+            values[PER_AGENT] = np.zeros((sum(sz), k))
+        results.append(values)
     batches: dict[tuple[Any, ...], list[tuple[int, int, GameSetup]]] = {}
     for j, job in enumerate(setups):
         for g, setup in enumerate(job):
-            batches.setdefault(_static_key(setup), []).append((j, g, setup))
+            batches.setdefault(setup.static_key(), []).append((j, g, setup))
     for members in batches.values():
         merged = GameSetup.concat([m[2] for m in members])
         out = simulate(
@@ -380,7 +371,7 @@ def simulate_groups(
         start = 0
         for j, g, setup in members:
             offset = sum(sizes[j][:g])
-            for key in RESULT_VARIABLES:
+            for key in results[j]:
                 results[j][key][offset : offset + setup.n] = getattr(out, key)[
                     start : start + setup.n
                 ]
@@ -388,12 +379,25 @@ def simulate_groups(
     return results
 
 
+#: The per-agent result variable (dims: the sweep's, then ``agent``).
+PER_AGENT = "agent_min_separation"
+
+
+def agent_names(config: SweepConfig) -> list[str]:
+    """Labels of the ``agent`` dim of a sweep's per-agent results (pursuers, then obstacles)."""
+    sc = config.scenario
+    return [f"pursuers[{i}]" for i, p in enumerate(sc.pursuers) if p.enabled] + [
+        f"obstacles[{k}]" for k in range(len(sc.obstacles))
+    ]
+
+
 def empty_dataset(config: SweepConfig) -> xr.Dataset:
     """The labelled coordinates and attributes of a sweep's result, without data."""
-    coords: dict[str, Any] = {a.dim: _coord(a) for a in config.grid_axes}
+    sc = config.scenario
+    coords: dict[str, Any] = {a.dim: _coord(a, sc) for a in config.grid_axes}
     for name, values in config.samples().items():
         axis = next(a for a in config.sampled_axes if a.dim == name)
-        coords[name] = xr.DataArray(values, dims=[SAMPLE_DIM], attrs=_coord_attrs(axis))
+        coords[name] = xr.DataArray(values, dims=[SAMPLE_DIM], attrs=_coord_attrs(axis, sc))
     ds = xr.Dataset(coords=coords)
     ds.attrs.update(
         {
@@ -416,6 +420,12 @@ def _dataset(
         grid[cells] = values[key]
         ds[key] = (config.dims, grid.reshape(config.shape))
     ds["collided"] = ds["outcome"] == int(Outcome.COLLISION)
+    names = agent_names(config)
+    if PER_AGENT in values and values[PER_AGENT].shape[1] == len(names):
+        per = np.zeros((config.size, len(names)))
+        per[cells] = values[PER_AGENT]
+        ds[PER_AGENT] = ((*config.dims, AGENT_DIM), per.reshape((*config.shape, len(names))))
+        ds = ds.assign_coords({AGENT_DIM: np.array(names, dtype=object)})
     describe(ds)
     return ds
 
@@ -466,43 +476,32 @@ def run_sweep(
     )[0]
 
 
-def _coord_attrs(axis: Axis) -> dict[str, str]:
-    attrs = {"field": axis.field, "units": field_units(axis.field)}
+def _coord_attrs(axis: Axis, scenario: Scenario) -> dict[str, str]:
+    attrs = {"field": axis.field, "units": field_units(axis.field, scenario)}
     if axis.also:
         attrs["also"] = json.dumps(axis.also)
     return attrs
 
 
-def _coord(axis: Axis) -> xr.DataArray:
+def _coord(axis: Axis, scenario: Scenario) -> xr.DataArray:
     pts = axis.points()
     if all(isinstance(v, int | float) and not isinstance(v, bool) for v in pts):
         values: Any = np.array(pts, dtype=float)
     else:
         # Object strings: stored as variable-length UTF-8 (a stable Zarr v3 type).
         values = np.array([str(v) for v in pts], dtype=object)
-    return xr.DataArray(values, dims=[axis.dim], attrs=_coord_attrs(axis))
+    return xr.DataArray(values, dims=[axis.dim], attrs=_coord_attrs(axis, scenario))
 
 
-#: Attributes of the result variables (CF style), shared by Datasets and stores.
-VARIABLE_ATTRS: dict[str, dict[str, Any]] = {
-    "outcome": {
-        "long_name": "how the episode ended",
-        "flag_values": [0, 1, 2],
-        "flag_meanings": "collision goal timeout",
-    },
-    "collided": {"long_name": "episode ended in a collision"},
-    "steps": {"long_name": "steps taken"},
-    "end_time": {"long_name": "time at the end", "units": "s"},
-    "collision_time": {"long_name": "time of collision (NaN if none)", "units": "s"},
-    "min_separation": {"long_name": "smallest evader-obstacle distance", "units": "m"},
-}
+#: Attributes of the result variables (CF style), from :mod:`aacas.schema`.
+VARIABLE_ATTRS: dict[str, dict[str, Any]] = {k: v.attrs for k, v in VARIABLES.items()}
 
 
 def describe(ds: xr.Dataset) -> None:
     """Set the result variables' CF attributes (long names, units, flags)."""
-    for name, attrs in VARIABLE_ATTRS.items():
-        ds[name].attrs.update(attrs)
-    ds["outcome"].attrs["flag_values"] = np.array([0, 1, 2], dtype=np.int8)
+    for name in VARIABLES:
+        if name in ds:
+            ds[name].attrs.update(variable_attrs(name))
 
 
 def _version() -> str:

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from aacas.sweep import RESULT_VARIABLES, SweepConfig, cell_groups, simulate_groups
+from aacas.schema import RESULT_VARIABLES
+from aacas.sweep import SweepConfig, cell_groups, simulate_groups
 
 #: Default cells per tile: big enough to keep the engine's batch full, small
 #: enough to bound memory (about 30 MB of working state).

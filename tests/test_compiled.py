@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import aacas
-import aacas.fused
+import aacas.engines.compiled
 from aacas.game import resolve_engine
 from conftest import hard_scenario
 
@@ -85,11 +85,11 @@ def test_threads_share_the_work_and_report_progress_here() -> None:
     setup = _setup(CASES["v2-convergence"], 4000, seed=11)
     here = threading.get_ident()
     calls: list[tuple[int, int]] = []
-    out = aacas.fused.rollout(
+    out = aacas.engines.compiled.rollout(
         setup, progress=lambda k: calls.append((k, threading.get_ident())), threads=2
     )
     assert sum(k for k, _ in calls) == 4000 and all(t == here for _, t in calls)
-    ref = aacas.fused.rollout(setup)
+    ref = aacas.engines.compiled.rollout(setup)
     np.testing.assert_array_equal(out.steps, ref.steps)
     np.testing.assert_array_equal(out.evader.heading, ref.evader.heading)
 
@@ -99,14 +99,14 @@ def test_an_interrupt_stops_every_thread(monkeypatch) -> None:
     # the other threads stop within one kernel call and nothing is left running.
     import threading
 
-    claims: list[aacas.fused._Claims] = []
+    claims: list[aacas.engines.compiled._Claims] = []
 
-    class Recorded(aacas.fused._Claims):
+    class Recorded(aacas.engines.compiled._Claims):
         def __init__(self, n: int) -> None:
             super().__init__(n)
             claims.append(self)
 
-    monkeypatch.setattr(aacas.fused, "_Claims", Recorded)
+    monkeypatch.setattr(aacas.engines.compiled, "_Claims", Recorded)
     setup = _setup(CASES["v1-original"], 20_000, seed=13)
     before = threading.active_count()
 
@@ -114,7 +114,7 @@ def test_an_interrupt_stops_every_thread(monkeypatch) -> None:
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        aacas.fused.rollout(setup, progress=interrupt, threads=2)
+        aacas.engines.compiled.rollout(setup, progress=interrupt, threads=2)
     assert threading.active_count() == before
     assert claims[0].next < 20_000 // 4  # the other thread did not go on to the end
 
@@ -128,12 +128,21 @@ def test_empty_and_single_episode_batches() -> None:
         assert empty.outcome.shape == (0,)
 
 
+class _Straight(aacas.Evader):
+    """Flies its start heading (no compiled rule)."""
+
+    kind = "test_straight"
+
+    def command(self, view, params, memory):
+        return view.agent.heading, memory
+
+
 def test_games_it_does_not_model_fall_back_or_fail_clearly() -> None:
-    scripted = aacas.Scenario.from_dict(
-        {"obstacles": [{"path": [[10.0, 3.0], [-0.5, -0.4]]}]}, base=aacas.preset("paper-v1")
-    )
-    setup = aacas.build_setup(scripted)
-    assert resolve_engine("auto", setup) == "numpy"
+    user = aacas.preset("paper-v1").with_values({"evader.kind": "test_compiled:_Straight"})
+    setup = aacas.build_setup(user)
+    choice = aacas.engines.choose("auto", setup)
+    assert choice.engine == "numpy" and "has no compiled rule" in str(choice.reason)
+    assert "test_straight" in str(choice.reason) or "_Straight" in str(choice.reason)
     with pytest.raises(ValueError, match="engine: the numba engine cannot run this game"):
         aacas.simulate(setup, engine="numba")
     fast_turn = aacas.build_setup(aacas.preset("paper-v1", evader__gain=200.0))
@@ -141,3 +150,49 @@ def test_games_it_does_not_model_fall_back_or_fail_clearly() -> None:
     with pytest.raises(ValueError, match="engine: unknown engine 'jax'"):
         aacas.simulate(setup, engine="jax")
     assert resolve_engine("auto", aacas.build_setup(aacas.preset("paper-v1"))) == "numba"
+
+
+@pytest.mark.parametrize("swept", [False, True])
+def test_several_pursuers_and_scripted_obstacles_match_the_numpy_engine(swept: bool) -> None:
+    # Four pursuers (lead points of their own) and four scripted obstacles, V2 both.
+    base = aacas.Scenario.from_dict(
+        {
+            "collision_check": "swept" if swept else "endpoint",
+            "evader": {"variant": "both", "goal_x": 40.0},
+            "pursuers": [
+                {"x": 12.0, "y": 6.0},
+                {"x": 18.0, "y": -7.0, "speed": 3.0},
+                {"x": 25.0, "y": 2.0, "lead": 0.2},
+                {"x": 30.0, "y": -3.0, "speed": 5.0, "u_max": 1.0},
+            ],
+            "obstacles": [
+                {"coeffs_x": [10.0, -0.3], "coeffs_y": [3.0, -0.2]},
+                {"coeffs_x": [20.0], "coeffs_y": [-2.0]},
+                {"coeffs_x": [28.0, -1.0, 0.02], "coeffs_y": [5.0, 0.0, -0.03]},
+                {"coeffs_x": [35.0, -2.0], "coeffs_y": [-6.0, 0.5]},
+            ],
+            "wind_x": 0.3,
+            "wind_y": -0.2,
+        },
+        base=aacas.preset("paper-v2"),
+    )
+    rng = np.random.default_rng(3)
+    n = 400
+    setup = aacas.build_setup(
+        base,
+        {
+            "pursuers[0].x": rng.uniform(5, 20, n),
+            "pursuers[1].y": rng.uniform(-10, 10, n),
+            "obstacles[0].coeffs_y[0]": rng.uniform(-5, 5, n),
+            "wind_x": rng.uniform(-1, 1, n),
+        },
+    )
+    assert resolve_engine("auto", setup) == "numba"
+    a = aacas.simulate(setup, engine="numba")
+    b = aacas.simulate(setup, engine="numpy")
+    assert np.array_equal(a.outcome, b.outcome)
+    assert np.array_equal(a.steps, b.steps)
+    assert np.array_equal(a.collided_with, b.collided_with)
+    assert set(np.unique(a.outcome)) >= {0}
+    np.testing.assert_allclose(a.agent_min_separation, b.agent_min_separation, atol=1e-7)
+    np.testing.assert_allclose(a.min_separation, a.agent_min_separation.min(axis=1))

@@ -1,0 +1,475 @@
+"""Components of the game: evaders and pursuers as plug-in controllers, and their registry.
+
+An agent of the game is a unicycle (:mod:`aacas.kinematics`) steered by a
+*component*: a class with a ``kind`` (the name configs choose it by), a parameter
+model (pydantic, unknown keys rejected, units in the field descriptions), optional
+per-episode memory, and a batched numpy rule that maps what the agent observes to a
+command for every episode of a batch at once. A component may also carry a
+compiled rule (:class:`CompiledRule`) that the numba engine inlines into its fused
+step; components without one run on the numpy engine.
+
+Writing one::
+
+    class TurnAway(aacas.Evader):
+        kind = "turn_away"
+
+        class Config(aacas.EvaderConfig):
+            radius: float = Field(6.0, gt=0, description="turn away within this (m)")
+
+        def command(self, view, params, memory):
+            ...  # (B,) desired headings (rad), and the new memory
+            return heading, memory
+
+    aacas.register(TurnAway)
+
+A config then names it, ``[scenario.evader] kind = "turn_away"``, or names the
+class by import path without registering, ``kind = "mypackage.module:TurnAway"``.
+
+Rules see the world through views (:class:`EvaderView`, :class:`PursuerView`) and
+return either a desired heading (``steers = "heading"``: the engine applies the
+agent's heading controller ``u = gain * wrap(desired - heading)``) or a turn rate
+(``steers = "turn_rate"``, rad/s); the engine clips it to the agent's ``u_max``.
+Random components draw from ``view.rng``: numbers keyed by (seed, episode, step,
+stream), so an episode gives the same bytes whatever the batch it runs in.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, fields, replace
+from typing import Annotated, Any, ClassVar, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field
+
+from aacas.errors import ConfigError
+from aacas.kinematics import Array, Unicycle
+
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+#: The model settings of every config: unknown keys, NaN and infinities are errors.
+STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+Memory = dict[str, Array]
+Params = Mapping[str, Array]
+
+
+# ---- parameter models ------------------------------------------------------------------
+class AgentConfig(BaseModel):
+    """Fields every agent has: its kind, start pose, speed and heading controller."""
+
+    model_config = STRICT
+
+    kind: str = Field(description="which component steers this agent")
+    x: float = Field(0.0, description="start x (m)")
+    y: float = Field(0.0, description="start y (m)")
+    speed: Positive = Field(4.0, description="constant speed (m/s)")
+    gain: Positive = Field(
+        2.0, description="heading-controller gain (1/s), for kinds that steer by heading"
+    )
+    u_max: Positive | None = Field(None, description="turn-rate bound (rad/s); none = unbounded")
+
+
+class EvaderConfig(AgentConfig):
+    """Fields every evader has: an agent with a goal."""
+
+    heading: float = Field(0.0, description="start heading (rad)")
+    goal_x: float = Field(20.0, description="goal x (m)")
+    goal_y: float = Field(0.0, description="goal y (m)")
+
+
+class PursuerConfig(AgentConfig):
+    """Fields every pursuer has."""
+
+    enabled: bool = Field(True, description="false: leave this pursuer out of the game")
+    x: float = Field(10.0, description="start x (m)")
+    heading: float | Literal["aim"] = Field(
+        "aim", description="start heading (rad), or 'aim' to point it by its kind's first aim"
+    )
+
+
+#: Fields of :class:`AgentConfig` and its role bases that the engine itself reads.
+BASE_FIELDS = frozenset({"kind", "x", "y", "heading", "speed", "gain", "u_max", "enabled"})
+EVADER_BASE_FIELDS = BASE_FIELDS | {"goal_x", "goal_y"}
+
+
+# ---- what a rule sees ------------------------------------------------------------------
+@dataclass(frozen=True)
+class Goal:
+    """Where the goal lies from each evader, ``(B,)``: ``goal - p`` (m) and its length (m)."""
+
+    dx: Array
+    dy: Array
+    distance: Array
+
+
+@dataclass(frozen=True)
+class Obstacles:
+    """What the evader observes of ``K`` obstacles in each of ``B`` episodes, ``(B, K)``.
+
+    The obstacles are the pursuers in order, then the scripted obstacles.
+
+    Attributes:
+        ex: x of ``p_evader - p_obstacle`` (m).
+        ey: y of ``p_evader - p_obstacle`` (m).
+        distance_sq: ``ex^2 + ey^2`` (m^2).
+        distance: ``sqrt(distance_sq)`` (m).
+        vx: obstacle ground velocity x (m/s).
+        vy: obstacle ground velocity y (m/s).
+        speed: obstacle speed (m/s): a pursuer's airspeed, a scripted obstacle's ``|v|``.
+    """
+
+    ex: Array
+    ey: Array
+    distance_sq: Array
+    distance: Array
+    vx: Array
+    vy: Array
+    speed: Array
+
+
+_M1 = np.uint64(0x9E3779B97F4A7C15)
+_M2 = np.uint64(0xBF58476D1CE4E5B9)
+_M3 = np.uint64(0x94D049BB133111EB)
+_STEP = np.uint64(0xD1B54A32D192ED03)
+_STREAM = np.uint64(0x8CB92BA72F3D8DD7)
+
+
+def _mix(z: NDArray[np.uint64]) -> NDArray[np.uint64]:
+    """SplitMix64's finaliser (wrapping uint64 arithmetic)."""
+    z = (z ^ (z >> np.uint64(30))) * _M2
+    z = (z ^ (z >> np.uint64(27))) * _M3
+    return z ^ (z >> np.uint64(31))
+
+
+def episode_keys(
+    seed: int | NDArray[np.integer[Any]], episodes: NDArray[np.integer[Any]]
+) -> NDArray[np.uint64]:
+    """Per-episode random keys from seeds and episode indices (SplitMix64 of both)."""
+    with np.errstate(over="ignore"):
+        e = np.asarray(episodes).astype(np.uint64)
+        s = np.asarray(seed).astype(np.uint64)
+        return np.asarray(_mix(_mix(e * _M1 + s) + _M1), dtype=np.uint64)
+
+
+def uniform(
+    key: NDArray[np.uint64], step: NDArray[np.integer[Any]], stream: int
+) -> NDArray[np.float64]:
+    """Counter-based uniform numbers in [0, 1): one per episode for (step, stream).
+
+    A pure function of its arguments, in integer arithmetic, so that every engine
+    draws the same bits for an episode whatever the batch it runs in.
+    """
+    with np.errstate(over="ignore"):
+        z = key + np.asarray(step).astype(np.uint64) * _STEP + np.uint64(stream) * _STREAM
+        return (_mix(z) >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
+
+
+@dataclass(frozen=True)
+class Randoms:
+    """A rule's random numbers this step: ``(B,)`` per call, streams kept apart per agent."""
+
+    key: NDArray[np.uint64]
+    step: NDArray[np.int64]
+    base: int
+
+    def uniform(self, stream: int = 0) -> Array:
+        """Uniform numbers in [0, 1), one per episode; ``stream`` < 64 picks independent ones."""
+        return uniform(self.key, self.step, self.base * 64 + stream)
+
+    def normal(self, stream: int = 0) -> Array:
+        """Standard normal numbers, one per episode (Box-Muller on streams 2s and 2s + 1)."""
+        u1 = 1.0 - self.uniform(2 * stream)  # (0, 1]
+        u2 = self.uniform(2 * stream + 1)
+        return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * math.pi * u2)
+
+
+@dataclass(frozen=True)
+class EvaderView:
+    """What an evader's rule sees at the start of a step, for ``B`` episodes.
+
+    Attributes:
+        agent: the evader itself (its ``speed`` is also the AACAS planner's ``vmax``).
+        goal: its goal relative to it.
+        obstacles: every other agent relative to it, ``(B, K)``.
+        t: each episode's clock (s) before it advances this step.
+        rng: random numbers for this step.
+    """
+
+    agent: Unicycle
+    goal: Goal
+    obstacles: Obstacles
+    t: Array
+    rng: Randoms
+
+
+@dataclass(frozen=True)
+class PursuerView:
+    """What a pursuer's rule sees, for ``B`` episodes: itself and the evader after its move.
+
+    Attributes:
+        agent: the pursuer.
+        target: the evader, already moved this step.
+        target_vx: the evader's ground velocity x (m/s), wind included.
+        target_vy: the evader's ground velocity y (m/s).
+        t: each episode's clock (s) before it advances this step.
+        rng: random numbers for this step.
+    """
+
+    agent: Unicycle
+    target: Unicycle
+    target_vx: Array
+    target_vy: Array
+    t: Array
+    rng: Randoms
+
+
+# ---- components ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class CompiledRule:
+    """A component's rule for the compiled engine: numba functions it inlines.
+
+    Each function works on one working row ``i`` of the engine's flat state ``s``
+    (float64) and ``ints`` (int64); the engine passes the offsets of the fields the
+    rule reads and writes as tuples of integer constants (see
+    :mod:`aacas.engines.compiled`, which documents each tuple).
+
+    Attributes:
+        row: ``row(s, ints, i, W, A, P, M, X)`` -> ``(tx, ty)`` for a rule that
+            steers by heading (the engine takes ``atan2(ty, tx)``), or the turn rate.
+        params: names of the per-episode parameters (keys of :meth:`Component.prepare`'s
+            result) in the order of the tuple ``P``.
+        memory: names of per-episode memory fields in the order of ``M``, each with
+            its initial value; per obstacle for evaders if ``per_obstacle``.
+        per_obstacle: the memory fields repeat for every obstacle (``M`` is then a
+            tuple of such tuples, one per obstacle).
+        rare: optional ``rare(s, ints, i, W, A, P, M, X)`` run, after ``row`` and only
+            where ``row`` set the field ``M[...]``-independent flag ``W[FLAG]`` to 1,
+            for work too rare to vectorise; it returns what ``row`` does.
+        prep: optional vector pass ``prep(s, rows, P, M, X)`` before the row loop.
+    """
+
+    row: Callable[..., Any]
+    params: tuple[str, ...] = ()
+    memory: tuple[tuple[str, float], ...] = ()
+    per_obstacle: bool = False
+    rare: Callable[..., Any] | None = None
+    prep: Callable[..., Any] | None = None
+
+
+class Component:
+    """Base of every component: a kind, a parameter model, memory and a batched rule.
+
+    Subclass :class:`Evader` or :class:`Pursuer`, not this class.
+    """
+
+    kind: ClassVar[str]
+    role: ClassVar[Literal["evader", "pursuer"]]
+    Config: ClassVar[type[AgentConfig]]
+    #: ``"heading"``: the rule returns a desired heading (rad); ``"turn_rate"``: rad/s.
+    steers: ClassVar[Literal["heading", "turn_rate"]] = "heading"
+    #: Config fields that change the code path: one batch per value (never per episode).
+    static_fields: ClassVar[frozenset[str]] = frozenset()
+    #: The compiled engine's rule, if the component has one.
+    compiled: ClassVar[CompiledRule | None] = None
+
+    def prepare(self, columns: Mapping[str, NDArray[Any]]) -> dict[str, Array]:
+        """Turn per-episode config columns into the arrays the rule reads.
+
+        ``columns`` holds every field of :attr:`Config` but ``kind`` as a ``(B,)``
+        array: floats for numbers (``inf`` for an unbounded ``u_max``), objects for
+        names and flags. The default keeps the numeric fields that are not base
+        fields (pose, speed, gain, ``u_max``: the engine reads those itself).
+        """
+        return {
+            k: np.asarray(v, dtype=float)
+            for k, v in columns.items()
+            if k not in EVADER_BASE_FIELDS and v.dtype != object
+        }
+
+    def memory(self, n: int, n_obstacles: int) -> Memory:
+        """Per-episode memory at the start of ``n`` episodes (default: none)."""
+        return {}
+
+    def describe(self) -> str:
+        """A one-line description (the class docstring's first line)."""
+        return (type(self).__doc__ or self.kind).strip().splitlines()[0]
+
+
+class Evader(Component):
+    """An evader: reaches its goal while it avoids the other agents."""
+
+    role = "evader"
+    Config = EvaderConfig
+
+    def command(self, view: EvaderView, params: Params, memory: Memory) -> tuple[Array, Memory]:
+        """Desired heading (rad) or turn rate (rad/s), ``(B,)``, and the new memory."""
+        raise NotImplementedError
+
+
+class Pursuer(Component):
+    """A pursuer: steers into the evader."""
+
+    role = "pursuer"
+    Config = PursuerConfig
+
+    def command(self, view: PursuerView, params: Params, memory: Memory) -> tuple[Array, Memory]:
+        """Desired heading (rad) or turn rate (rad/s), ``(B,)``, and the new memory."""
+        raise NotImplementedError
+
+    def initial_heading(
+        self, agent: Unicycle, target: Unicycle, params: Params
+    ) -> Array:  # pragma: no cover - overridden where it matters
+        """Start heading (rad) for ``heading = "aim"``: by default, straight at the evader."""
+        return np.arctan2(target.y - agent.y, target.x - agent.x)
+
+
+# ---- registry --------------------------------------------------------------------------
+EVADERS: dict[str, type[Evader]] = {}
+PURSUERS: dict[str, type[Pursuer]] = {}
+
+
+def _registry(role: str) -> dict[str, Any]:
+    return EVADERS if role == "evader" else PURSUERS
+
+
+def register(cls: type[Component]) -> type[Component]:
+    """Register a component class under its ``kind`` (usable as a class decorator)."""
+    if not (isinstance(cls, type) and issubclass(cls, Evader | Pursuer)):
+        raise TypeError(f"{cls!r} is not an Evader or Pursuer subclass")
+    kind = getattr(cls, "kind", None)
+    if not isinstance(kind, str) or not kind or ":" in kind:
+        raise TypeError(f"{cls.__name__}.kind must be a name without ':', got {kind!r}")
+    if cls.Config.model_fields["kind"].default not in (None, kind):
+        raise TypeError(f"{cls.__name__}.Config.kind defaults to another kind")
+    _registry(cls.role)[kind] = cls
+    _instances.pop((cls.role, kind), None)
+    return cls
+
+
+_instances: dict[tuple[str, str], Component] = {}
+
+
+def component(role: str, kind: str) -> Any:
+    """The component instance for ``kind``: a registered name or ``"module:Class"``.
+
+    Raises:
+        ConfigError: unknown kind, a path that does not import, or a class of the
+            wrong role.
+    """
+    key = (role, kind)
+    _load_builtins()
+    if key in _instances:
+        return _instances[key]
+    registry = _registry(role)
+    if kind in registry:
+        cls: Any = registry[kind]
+    elif ":" in kind:
+        module, _, name = kind.partition(":")
+        try:
+            cls = getattr(importlib.import_module(module), name)
+        except (ImportError, AttributeError) as exc:
+            raise ConfigError(f"cannot import {kind!r}: {exc}") from None
+        base = Evader if role == "evader" else Pursuer
+        if not (isinstance(cls, type) and issubclass(cls, base)):
+            raise ConfigError(f"{kind!r} is not an aacas.{base.__name__} subclass")
+    else:
+        known = ", ".join(sorted(registry)) or "none"
+        raise ConfigError(
+            f"unknown {role} kind {kind!r}; kinds are: {known} (or 'module:Class' to import one)"
+        )
+    instance = cls()
+    _instances[key] = instance
+    return instance
+
+
+def kinds(role: str) -> list[str]:
+    """The registered kinds of a role."""
+    _load_builtins()
+    return sorted(_registry(role))
+
+
+def _load_builtins() -> None:
+    import aacas.agents  # noqa: F401  (registers the built-in kinds)
+
+
+# ---- an agent of a batch ---------------------------------------------------------------
+@dataclass(frozen=True)
+class Agent:
+    """One agent in each of ``B`` episodes: its component, state and parameters.
+
+    Attributes:
+        component: the component that steers it (shared by the batch).
+        state: start states, ``(B,)`` arrays.
+        gain: heading-controller gain (1/s).
+        u_max: turn-rate bound (rad/s), ``inf`` for unbounded.
+        params: the rule's per-episode parameters (:meth:`Component.prepare`).
+    """
+
+    component: Any
+    state: Unicycle
+    gain: Array
+    u_max: Array
+    params: Mapping[str, Array]
+
+    @property
+    def kind(self) -> str:
+        """The component's kind."""
+        return str(self.component.kind)
+
+    def take(self, index: NDArray[np.intp]) -> Agent:
+        """Rows ``index``."""
+        return replace(
+            self,
+            state=self.state.take(index),
+            gain=self.gain[index],
+            u_max=self.u_max[index],
+            params={k: v[index] for k, v in self.params.items()},
+        )
+
+    @staticmethod
+    def concat(agents: list[Agent]) -> Agent:
+        """One agent over the episodes of ``agents`` (same component and parameter names)."""
+        first = agents[0]
+        if any(type(a.component) is not type(first.component) for a in agents):
+            raise ValueError("cannot merge agents of different kinds")
+        if any(a.params.keys() != first.params.keys() for a in agents):
+            raise ValueError("cannot merge agents with different parameters")
+        return Agent(
+            first.component,
+            Unicycle(
+                *(
+                    np.concatenate([getattr(a.state, f.name) for a in agents])
+                    for f in fields(first.state)
+                )
+            ),
+            np.concatenate([a.gain for a in agents]),
+            np.concatenate([a.u_max for a in agents]),
+            {k: np.concatenate([a.params[k] for a in agents]) for k in first.params},
+        )
+
+
+__all__ = [
+    "Agent",
+    "AgentConfig",
+    "CompiledRule",
+    "Component",
+    "EVADERS",
+    "Evader",
+    "EvaderConfig",
+    "EvaderView",
+    "Goal",
+    "Obstacles",
+    "PURSUERS",
+    "Pursuer",
+    "PursuerConfig",
+    "PursuerView",
+    "Randoms",
+    "component",
+    "episode_keys",
+    "kinds",
+    "register",
+    "uniform",
+]

@@ -1,0 +1,178 @@
+"""The engines that run a batch, and how one is chosen.
+
+Each engine declares what it runs: ``supports(setup)`` returns ``None`` or the
+reason it cannot run the batch (naming the component or setting). ``"auto"`` takes
+the compiled engine wherever it supports the batch and the numpy engine elsewhere;
+:func:`resolve` says which ran and why.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from aacas.errors import ConfigError
+from aacas.kinematics import Array, Unicycle
+from aacas.schema import Outcomes
+from aacas.setup import GameSetup
+
+#: Engine names a user can ask for.
+ENGINES = ("auto", "numpy", "numba")
+
+
+def _compiled() -> Any:
+    import aacas.engines.compiled
+
+    return aacas.engines.compiled
+
+
+def numba_available() -> bool:
+    """Whether the compiled engine can be imported (numba installed and working)."""
+    try:
+        _compiled()
+    except ImportError:
+        return False
+    return True
+
+
+@dataclass(frozen=True)
+class Choice:
+    """The engine that runs a batch, and why ``auto`` did not take the compiled one."""
+
+    engine: str
+    reason: str | None = None
+
+
+def check_engine_name(engine: str) -> None:
+    """Raise :class:`ConfigError` for an unknown engine name."""
+    if engine not in ENGINES:
+        raise ConfigError(f"engine: unknown engine {engine!r}; choose from {', '.join(ENGINES)}")
+
+
+def choose(engine: str, setup: GameSetup) -> Choice:
+    """The engine that runs ``setup`` (``"numpy"`` or ``"numba"``) and, for a fallback, why.
+
+    Raises:
+        ConfigError: for an unknown engine, or ``"numba"`` where it cannot run.
+    """
+    check_engine_name(engine)
+    if engine == "numpy":
+        return Choice("numpy")
+    if not numba_available():
+        if engine == "numba":
+            raise ConfigError("engine: numba is not installed (pip install numba)")
+        return Choice("numpy", "numba is not installed")
+    reason = _compiled().supports(setup)
+    if reason is None:
+        return Choice("numba")
+    if engine == "numba":
+        raise ConfigError(f"engine: the numba engine cannot run this game: {reason}")
+    return Choice("numpy", reason)
+
+
+def resolve(engine: str, setup: GameSetup) -> str:
+    """The name of the engine that runs ``setup`` (see :func:`choose`)."""
+    return choose(engine, setup).engine
+
+
+def simulate(
+    setup: GameSetup,
+    *,
+    chunk_size: int | None = None,
+    workers: int = 1,
+    progress: Callable[[int], None] | None = None,
+    engine: str = "auto",
+) -> Outcomes:
+    """Roll out every episode of ``setup`` to its end and return the outcomes.
+
+    Args:
+        setup: the batch.
+        chunk_size: rows of the working batch (episodes simulated together); the
+            engine's default if ``None`` (8,192 for numpy; 128 per thread, also the
+            most, for the compiled engine).
+        workers: how many CPUs to split the episodes over: threads for the compiled
+            engine (its kernel releases the GIL), processes for numpy. Results do not
+            depend on it.
+        progress: called with the number of episodes that just finished.
+        engine: ``"numpy"``, ``"numba"`` (the compiled engine) or ``"auto"`` (numba
+            where it is installed and supports every component of the game).
+    """
+    if chunk_size is not None and chunk_size < 1:
+        raise ConfigError(f"chunk_size = {chunk_size}: must be at least 1")
+    if workers < 1:
+        raise ConfigError(f"workers = {workers}: must be at least 1")
+    name = resolve(engine, setup)
+    if name == "numba":
+        return _compiled().run(setup, chunk_size, workers, progress)
+    from aacas.engines import numpy as numpy_engine
+
+    return numpy_engine.run(setup, chunk_size, workers, progress)
+
+
+@dataclass(frozen=True)
+class Trajectories:
+    """Recorded states, ``(T + 1, B)`` arrays, NaN after an episode has ended.
+
+    Attributes:
+        t: times (s), ``(T + 1,)``.
+        evader: evader states over time.
+        pursuers: each pursuer's states over time.
+        obstacles_x: scripted obstacles' x (m), ``(T + 1, B, K)``.
+        obstacles_y: scripted obstacles' y (m), ``(T + 1, B, K)``.
+    """
+
+    t: Array
+    evader: Unicycle
+    pursuers: tuple[Unicycle, ...]
+    obstacles_x: Array
+    obstacles_y: Array
+
+    @property
+    def pursuer(self) -> Unicycle | None:
+        """The first pursuer's states (``None`` without a pursuer)."""
+        return self.pursuers[0] if self.pursuers else None
+
+
+def record(setup: GameSetup) -> tuple[Outcomes, Trajectories]:
+    """Roll out a (small) batch on the numpy engine and keep every state; for plots."""
+    from aacas.engines.batch import clock_table
+    from aacas.engines.numpy import rollout
+
+    frames: list[tuple[Any, ...]] = []
+    out = rollout(setup, max(1, setup.n), None, frames=frames)
+    steps = np.arange(len(frames))[:, None]
+    ended = steps > out.steps[None, :]
+
+    def stack(cols: list[Array]) -> Array:
+        a = np.stack(cols)
+        a[ended if a.ndim == 2 else np.broadcast_to(ended[..., None], a.shape)] = np.nan
+        return a
+
+    def states(poses: list[tuple[Array, Array, Array]], speed: Array) -> Unicycle:
+        x, y, h = (stack([p[i] for p in poses]) for i in range(3))
+        return Unicycle(x, y, h, np.broadcast_to(speed, x.shape), np.cos(h), np.sin(h))
+
+    evader = states([f[0] for f in frames], setup.evader.state.speed)
+    pursuers = tuple(
+        states([f[1][j] for f in frames], p.state.speed) for j, p in enumerate(setup.pursuers)
+    )
+    ox = stack([f[2] for f in frames])
+    oy = stack([f[3] for f in frames])
+    t = clock_table(setup.dt, float(np.max(setup.t_max)))[: len(frames)]
+    return out, Trajectories(t, evader, pursuers, ox, oy)
+
+
+__all__ = [
+    "ENGINES",
+    "Choice",
+    "Trajectories",
+    "check_engine_name",
+    "choose",
+    "numba_available",
+    "record",
+    "resolve",
+    "simulate",
+]

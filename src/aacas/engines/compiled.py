@@ -1,0 +1,870 @@
+"""The compiled engine: the game step fused into numba loops, composed from the components' rules.
+
+For each *game signature* (the evader's kind, the pursuers' kinds, the number and
+degree of scripted obstacles) the engine writes a small kernel module once, from
+one template (:data:`_TEMPLATE`): the step loop, the Euler moves, the clock, the
+end checks and the refill of finished rows, around the components' compiled rules
+(:class:`aacas.components.CompiledRule`), which it imports and numba inlines. The
+module is written to the user cache directory under a hash of its text and of the
+component modules' sources, and numba caches its machine code beside it, so a game
+compiles once per install.
+
+Layout: the working rows (at most :data:`ROWS` episodes simulated together) live in
+one flat float64 array, field ``k`` of row ``i`` at ``k * ROWS + i``, and one int64
+array (episode id, step, step limit, alive, random key). Each episode's parameters
+are copied next to its state when it starts, and every rule is written as a
+select, so that LLVM vectorises the loops over rows without runtime alias checks.
+The tuples a rule receives hold field offsets (already times ``ROWS``), integer
+constants of the kernel:
+
+- ``W = (T, GX, GY, GD, WX, WY, STEP, KEY)``: the clock, the goal and its distance,
+  the wind (float fields), then the step counter and random key (int fields);
+- ``A = (X, Y, H, C, S, V)``: the agent's pose, ``cos``/``sin`` of its heading, speed;
+- ``P``: the rule's parameters, in the order of ``CompiledRule.params``;
+- ``M``: its memory fields (a tuple per obstacle for ``per_obstacle`` memory);
+- ``X``: for an evader, one ``(OX, OY, OVX, OVY, OSPD, D)`` per obstacle (position,
+  ground velocity, speed, distance from the evader); for a pursuer, the evader's
+  ``(X, Y, H, C, S, V, VX, VY)`` after its move (``VX``, ``VY``: ground velocity).
+
+A row rule returns ``(a, b, rare)``: the target vector ``(a, b)`` whose direction is
+the desired heading (``steers = "heading"``), or the turn rate ``a`` (rad/s,
+``"turn_rate"``); ``rare = 1`` asks for the component's scalar ``rare`` pass on
+that row. Results agree with the numpy engine outcome for outcome; trajectories
+differ in the last bits because ``sin``, ``cos``, ``atan2`` and ``exp`` are the
+polynomial approximations of :mod:`aacas.trig`.
+
+The kernel returns every few hundred thousand episode-steps so that progress is
+reported and Ctrl-C is honoured; its state lives in arrays the caller keeps. It
+releases the GIL, so threads run it in parallel.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import inspect
+import math
+import os
+import sys
+import threading
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor, wait
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numba as nb
+import numpy as np
+
+from aacas.engines.batch import Results, clock_table, step_limits
+from aacas.kinematics import Unicycle
+from aacas.schema import Outcomes
+from aacas.setup import GameSetup
+
+#: Working rows per thread (a compile-time constant of the kernels). On the development
+#: machine 32-512 rows ran within 11 % of each other; at 128 the working state of the
+#: paper's game stays in the L1 cache.
+ROWS = 128
+DEFAULT_ROWS = ROWS
+#: Episode-steps per call of the kernel (about 20-50 ms): progress and Ctrl-C granularity.
+STEPS_PER_CALL = 1 << 19
+#: Fewest episodes worth a thread of their own.
+MIN_EPISODES_PER_THREAD = 256
+#: Most pursuers and scripted obstacles a kernel is built for.
+MAX_PURSUERS = 8
+MAX_OBSTACLES = 8
+# Integer fields of a working row.
+ID, STEP, LIM, ALIVE, KEY = range(5)
+N_INTS = 5
+
+_TWO_PI = 2.0 * math.pi
+_B = ROWS
+
+
+# ---- what the engine runs ------------------------------------------------------------------
+def supports(setup: GameSetup) -> str | None:
+    """Why the compiled engine cannot run ``setup`` (``None`` if it can), naming the cause."""
+    agents = [("evader", setup.evader)] + [
+        (f"pursuers[{j}]", p) for j, p in enumerate(setup.pursuers)
+    ]
+    for name, agent in agents:
+        comp = agent.component
+        if comp.compiled is None:
+            return (
+                f"{name} (kind {comp.kind!r}, {type(comp).__module__}.{type(comp).__name__}) "
+                "has no compiled rule"
+            )
+        if comp.steers == "heading":
+            if float(np.max(agent.gain, initial=0.0)) * math.pi * setup.dt >= math.pi:
+                return f"{name}: a turn step can reach pi (gain * pi * dt >= pi)"
+        elif not float(np.max(agent.u_max, initial=0.0)) * setup.dt < math.pi:
+            return f"{name}: a turn-rate rule needs u_max * dt < pi"
+    if not setup.pursuers and setup.paths is None:
+        return "a game without other agents (nothing to avoid)"
+    if len(setup.pursuers) > MAX_PURSUERS:
+        return f"more than {MAX_PURSUERS} pursuers"
+    if setup.paths is not None:
+        if setup.paths.count > MAX_OBSTACLES:
+            return f"more than {MAX_OBSTACLES} scripted obstacles"
+        if setup.paths.coeffs.shape[2] > 3:
+            return "scripted paths of degree above 2"
+    return None
+
+
+# ---- rules the template uses -----------------------------------------------------------------
+@nb.njit(inline="always", error_model="numpy")
+def wrap_near(a: float) -> float:
+    """``aacas.kinematics.wrap_near`` for one angle (bit for bit), branch-free."""
+    r = a + math.pi
+    r = r + _TWO_PI if r < 0.0 else (r - _TWO_PI if r >= _TWO_PI else r)
+    return r - math.pi
+
+
+@nb.njit(inline="always", error_model="numpy")
+def clip(u: float, u_max: float) -> float:
+    """``u`` clipped to ``[-u_max, u_max]``."""
+    return -u_max if u < -u_max else (u_max if u > u_max else u)
+
+
+@nb.njit(inline="always", error_model="numpy")
+def move(s, rows, dt, swept, heading, A, G, W, ang, start):  # type: ignore[no-untyped-def]
+    """Turn-rate command and one Euler step for one agent (position with the old heading).
+
+    ``heading``: the command in ``ang`` is a desired heading (else a turn rate);
+    ``G = (GAIN, UMAX)``; ``start = (X0, Y0)`` keeps the start for the swept check.
+    """
+    x, y, h, c, sn, v = A
+    if swept:
+        for i in range(rows):
+            s[start[0] + i] = s[x + i]
+            s[start[1] + i] = s[y + i]
+    for i in range(rows):
+        head = s[h + i]
+        if heading:
+            u = clip(wrap_near(s[ang + i] - head) * s[G[0] + i], s[G[1] + i])
+        else:
+            u = clip(s[ang + i], s[G[1] + i])
+        speed = s[v + i]
+        s[x + i] = s[x + i] + (speed * s[c + i] + s[W[4] + i]) * dt
+        s[y + i] = s[y + i] + (speed * s[sn + i] + s[W[5] + i]) * dt
+        s[h + i] = wrap_near(head + u * dt)
+
+
+# ---- the kernel template -------------------------------------------------------------------
+_TEMPLATE = '''"""Generated by aacas.engines.compiled for one game signature; do not edit."""
+import math
+import numba as nb
+import numpy as np
+from numpy import inf, nan
+from aacas.engines.compiled import move
+from aacas.trig import atan2_array, sincos_array
+{imports}
+
+_B = {B}
+TABLE_FIELDS = np.array({table_fields}, dtype=np.int64)
+MEM_FIELDS = np.array({mem_fields}, dtype=np.int64)
+MEM_INIT = np.array({mem_init}, dtype=np.float64)
+N_FIELDS = {n_fields}
+N_FINAL = {n_final}
+N_AGENTS = {n_agents}
+ID, STEP, LIM, ALIVE, KEY = 0, {B}, {B2}, {B3}, {B4}
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _observe(s, clock, i, t):
+    """Positions, velocities and distances of the other agents at time t."""
+{observe}
+
+
+@nb.njit(error_model="numpy", cache=True)
+def _load(table, keys, limit, clock, e, i, s, ints):
+    for k in range(TABLE_FIELDS.shape[0]):
+        s[TABLE_FIELDS[k] + i] = table[e, k]
+    for k in range(MEM_FIELDS.shape[0]):
+        s[MEM_FIELDS[k] + i] = MEM_INIT[k]
+    t = clock[0]
+    s[{T} + i] = t
+    _observe(s, clock, i, t)
+{load_seps}
+    ints[ID + i] = e
+    ints[STEP + i] = 0
+    ints[LIM + i] = limit[e]
+    ints[ALIVE + i] = 1
+    ints[KEY + i] = keys[e]
+
+
+@nb.njit(error_model="numpy", cache=True)
+def _compact(s, ints, rows):
+    k = 0
+    for i in range(rows):
+        if ints[ALIVE + i] != 0:
+            if k != i:
+                for f in range(N_FIELDS):
+                    s[f * _B + k] = s[f * _B + i]
+                for f in range(5):
+                    ints[f * _B + k] = ints[f * _B + i]
+            k += 1
+    return k
+
+
+@nb.njit(error_model="numpy", cache=True, nogil=True)
+def top_up(table, keys, limit, clock, order, s, ints, ctl):
+    rows = _compact(s, ints, ctl[1])
+    nxt = ctl[0]
+    while rows < ctl[5] and nxt < ctl[3]:
+        _load(table, keys, limit, clock, order[nxt], rows, s, ints)
+        rows += 1
+        nxt += 1
+    ctl[0] = nxt
+    ctl[1] = rows
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _measure(s, ints, clock, rows, swept):
+    """End checks, vector passes: clock, separations, goal distance, outcome code."""
+    for i in range(rows):
+        k = ints[STEP + i] + ints[ALIVE + i]  # a finished row keeps its clock
+        ints[STEP + i] = k
+        t = clock[k]
+        s[{T} + i] = t
+{measure}
+    if swept:  # closest approach within the step (hypot: a libm call, scalar)
+        for i in range(rows):
+{swept}
+    for i in range(rows):
+{finish}
+
+
+@nb.njit(error_model="numpy", cache=True, nogil=True)
+def advance(table, keys, limit, clock, order, dt, swept, s, ints, ctl, max_steps,
+            outcome, steps_out, msep_out, final, ams, hit):
+    n = ctl[3]
+    more = ctl[4] != 0
+    hungry = False
+    nxt = ctl[0]
+    rows = ctl[1]
+    finished = 0
+    for _ in range(max_steps):
+        if rows == 0:
+            break
+{step}
+        _measure(s, ints, clock, rows, swept)
+        dead = 0
+        for i in range(rows):
+            if ints[ALIVE + i] == 0:
+                dead += 1
+                continue
+            code = s[{CODE} + i]
+            if code < 0.0:
+                continue
+            e = ints[ID + i]
+            outcome[e] = int(code)
+            steps_out[e] = ints[STEP + i]
+            msep_out[e] = s[{MSEP} + i]
+            hit[e] = int(s[{HIT} + i])
+{store}
+            finished += 1
+            if nxt < n:
+                _load(table, keys, limit, clock, order[nxt], i, s, ints)
+                nxt += 1
+            else:
+                ints[ALIVE + i] = 0
+                dead += 1
+                hungry = more
+        if dead > 0 and (dead * 8 >= rows or dead == rows):
+            rows = _compact(s, ints, rows)
+        if hungry:
+            break
+    ctl[0] = nxt
+    ctl[1] = rows
+    ctl[2] = finished
+'''
+
+
+@dataclass
+class _Fields:
+    """Allocates the flat state's fields; ``table`` fields are copied in at an episode's start."""
+
+    count: int = 0
+
+    def __post_init__(self) -> None:
+        self.table: list[int] = []
+        self.memory: list[tuple[int, float]] = []
+
+    def new(self, table: bool = False) -> int:
+        k = self.count * ROWS
+        self.count += 1
+        if table:
+            self.table.append(k)
+        return k
+
+
+def _ref(fn: Callable[..., Any], alias: str, imports: list[str]) -> str:
+    """Import line for a component's numba function under ``alias``."""
+    py = getattr(fn, "py_func", fn)
+    imports.append(f"from {py.__module__} import {py.__name__} as {alias}")
+    return alias
+
+
+def _sources(setup: GameSetup) -> str:
+    """Hash input: the source of every module whose rules a kernel inlines."""
+    mods = {type(setup.evader.component).__module__}
+    mods |= {type(p.component).__module__ for p in setup.pursuers}
+    mods |= {"aacas.trig", __name__}
+    parts = []
+    for m in sorted(mods):
+        try:
+            parts.append(inspect.getsource(sys.modules[m]))
+        except (OSError, TypeError, KeyError):
+            parts.append(m)
+    return "\n".join(parts)
+
+
+@dataclass
+class Kernel:
+    """A built kernel for one game signature and how to fill its table."""
+
+    module: Any
+    columns: list[tuple[str, Any]]  # table column k: (what, how) for _table
+    n_final: int
+    n_agents: int
+
+
+def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
+    """The kernel source for ``setup``'s signature, its table columns and output sizes."""
+    f = _Fields()
+    cols: list[tuple[str, Any]] = []
+
+    def tab(what: str, how: Any) -> int:
+        k = f.new(table=True)
+        cols.append((what, how))
+        return k
+
+    T = f.new()
+    GX, GY = tab("goal_x", None), tab("goal_y", None)
+    GD = f.new()
+    WX, WY = tab("wind_x", None), tab("wind_y", None)
+    CRAD, GRAD = tab("collision_radius", None), tab("goal_radius", None)
+    TX, TY, ANG, NEAR, CODE, RARE, MSEP, HIT = (f.new() for _ in range(8))
+    W = (T, GX, GY, GD, WX, WY, STEP * ROWS, KEY * ROWS)
+    imports: list[str] = []
+
+    def agent(prefix: str, which: Any) -> tuple[tuple[int, ...], tuple[int, int], tuple[int, int]]:
+        A = tuple(tab(f"{prefix}.{q}", which) for q in ("x", "y", "heading", "cos", "sin", "speed"))
+        G = (tab(f"{prefix}.gain", which), tab(f"{prefix}.u_max", which))
+        start = (f.new(), f.new())
+        return A, G, start
+
+    def params(prefix: str, rule: Any, which: Any) -> tuple[int, ...]:
+        return tuple(tab(f"{prefix}.params.{p}", which) for p in rule.params)
+
+    def memory(rule: Any, per: int) -> Any:
+        def one() -> tuple[int, ...]:
+            out = []
+            for _, init in rule.memory:
+                k = f.new()
+                f.memory.append((k, init))
+                out.append(k)
+            return tuple(out)
+
+        return tuple(one() for _ in range(per)) if rule.per_obstacle else one()
+
+    n_p = len(setup.pursuers)
+    n_o = setup.paths.count if setup.paths is not None else 0
+    degree = setup.paths.coeffs.shape[2] if setup.paths is not None else 0
+    K = n_p + n_o
+    erule = setup.evader.component.compiled
+    AE, GE, SE = agent("evader", None)
+    PE = params("evader", erule, None)
+    ME = memory(erule, K)
+    EVX, EVY = f.new(), f.new()
+    E = (*AE, EVX, EVY)
+    obs: list[tuple[int, ...]] = []
+    pursuers = []
+    for j, p in enumerate(setup.pursuers):
+        rule = p.component.compiled
+        A, G, S0 = agent(f"pursuers[{j}]", j)
+        P = params(f"pursuers[{j}]", rule, j)
+        M = memory(rule, 1)
+        VX, VY, D, AMS = f.new(), f.new(), f.new(), f.new()
+        obs.append((A[0], A[1], VX, VY, A[5], D))
+        pursuers.append((p, rule, A, G, S0, P, M, VX, VY, D, AMS))
+    paths = []
+    for m in range(n_o):
+        C = tuple(tab(f"path{m}.{q}{d}", (m, d, qi)) for qi, q in enumerate("xy") for d in range(3))
+        OX, OY, OVX, OVY, OSPD, D, AMS, OX0, OY0 = (f.new() for _ in range(9))
+        obs.append((OX, OY, OVX, OVY, OSPD, D))
+        paths.append((C, OX, OY, OVX, OVY, OSPD, D, AMS, OX0, OY0))
+    XO = tuple(obs)
+    agent_ams = [p[-1] for p in pursuers] + [q[7] for q in paths]
+    dists = [p[9] for p in pursuers] + [q[6] for q in paths]
+    nears = [f.new() for _ in dists]  # each agent's separation this step (swept: within it)
+    del degree
+
+    def ind(lines: list[str], n: int) -> str:
+        return "\n".join(" " * n + line for line in lines) if lines else " " * n + "pass"
+
+    # observe: positions, velocities, distances at time t (load, and after each step)
+    ob = [f"x = s[{AE[0]} + i]", f"y = s[{AE[1]} + i]"]
+    ob.append(f"wx = s[{WX} + i]")
+    ob.append(f"wy = s[{WY} + i]")
+    for _p, _r, A, _G, _S, _P, _M, VX, VY, D, _AMS in pursuers:
+        ob += [
+            f"s[{VX} + i] = s[{A[5]} + i] * s[{A[3]} + i] + wx",
+            f"s[{VY} + i] = s[{A[5]} + i] * s[{A[4]} + i] + wy",
+            f"ex = x - s[{A[0]} + i]",
+            f"ey = y - s[{A[1]} + i]",
+            f"s[{D} + i] = math.sqrt(ex * ex + ey * ey)",
+        ]
+    for C, OX, OY, OVX, OVY, OSPD, D, _AMS, _X0, _Y0 in paths:
+        cx, cy = C[:3], C[3:]
+        ob += [
+            f"s[{OX} + i] = s[{cx[0]} + i] + s[{cx[1]} + i] * t + s[{cx[2]} + i] * (t * t)",
+            f"s[{OY} + i] = s[{cy[0]} + i] + s[{cy[1]} + i] * t + s[{cy[2]} + i] * (t * t)",
+            f"vx = s[{cx[1]} + i] + 2.0 * s[{cx[2]} + i] * t",
+            f"vy = s[{cy[1]} + i] + 2.0 * s[{cy[2]} + i] * t",
+            f"s[{OVX} + i] = vx",
+            f"s[{OVY} + i] = vy",
+            f"s[{OSPD} + i] = math.sqrt(vx * vx + vy * vy)",
+            f"ex = x - s[{OX} + i]",
+            f"ey = y - s[{OY} + i]",
+            f"s[{D} + i] = math.sqrt(ex * ex + ey * ey)",
+        ]
+    ob += [
+        f"gx = s[{GX} + i] - x",
+        f"gy = s[{GY} + i] - y",
+        f"s[{GD} + i] = math.sqrt(gx * gx + gy * gy)",
+    ]
+    load_seps = [f"s[{a} + i] = s[{d} + i]" for a, d in zip(agent_ams, dists, strict=True)]
+    load_seps.append(f"s[{MSEP} + i] = " + _min_expr([f"s[{d} + i]" for d in dists]))
+
+    # the step
+    st: list[str] = []
+    e_row = _ref(erule.row, "E_ROW", imports)
+    if erule.prep is not None:
+        st.append(f"{_ref(erule.prep, 'E_PREP', imports)}(s, rows, {PE}, {ME}, {XO})")
+    st += [
+        "for i in range(rows):",
+        f"    a, b, r = {e_row}(s, ints, i, {W}, {AE}, {PE}, {ME}, {XO})",
+        f"    s[{TX} + i] = a",
+        f"    s[{TY} + i] = b",
+        f"    s[{RARE} + i] = r",
+    ]
+    if erule.rare is not None:
+        e_rare = _ref(erule.rare, "E_RARE", imports)
+        st += [
+            "for i in range(rows):",
+            f"    if s[{RARE} + i] != 0.0:",
+            f"        a, b, r = {e_rare}(s, ints, i, {W}, {AE}, {PE}, {ME}, {XO})",
+            f"        s[{TX} + i] = a",
+            f"        s[{TY} + i] = b",
+        ]
+    heading = setup.evader.component.steers == "heading"
+    if heading:
+        st.append(f"atan2_array(s[{TY}:{TY} + rows], s[{TX}:{TX} + rows], s[{ANG}:{ANG} + rows])")
+    cmd = ANG if heading else TX
+    st.append(f"move(s, rows, dt, swept, {heading}, {AE}, {GE}, {W}, {cmd}, {SE})")
+    st.append(
+        f"sincos_array(s[{AE[2]}:{AE[2]} + rows], s[{AE[4]}:{AE[4]} + rows], "
+        f"s[{AE[3]}:{AE[3]} + rows])"
+    )
+    if pursuers:
+        st += [
+            "for i in range(rows):",
+            f"    s[{EVX} + i] = s[{AE[5]} + i] * s[{AE[3]} + i] + s[{WX} + i]",
+            f"    s[{EVY} + i] = s[{AE[5]} + i] * s[{AE[4]} + i] + s[{WY} + i]",
+        ]
+    for j, (p, rule, A, G, S0, P, M, *_rest) in enumerate(pursuers):
+        row = _ref(rule.row, f"P{j}_ROW", imports)
+        st += [
+            "for i in range(rows):",
+            f"    a, b, r = {row}(s, ints, i, {W}, {A}, {P}, {M}, {E})",
+            f"    s[{TX} + i] = a",
+            f"    s[{TY} + i] = b",
+        ]
+        ph = p.component.steers == "heading"
+        if ph:
+            st.append(
+                f"atan2_array(s[{TY}:{TY} + rows], s[{TX}:{TX} + rows], s[{ANG}:{ANG} + rows])"
+            )
+        st.append(f"move(s, rows, dt, swept, {ph}, {A}, {G}, {W}, {ANG if ph else TX}, {S0})")
+        st.append(
+            f"sincos_array(s[{A[2]}:{A[2]} + rows], s[{A[4]}:{A[4]} + rows], "
+            f"s[{A[3]}:{A[3]} + rows])"
+        )
+
+    # measure: positions at the new time, then nearest, min separations and codes
+    me: list[str] = []
+    for _C, _OX, _OY, _OVX, _OVY, _OSPD, _D, _AMS, OX0, OY0 in paths:
+        me += ["if swept:", f"    s[{OX0} + i] = s[{_OX} + i]", f"    s[{OY0} + i] = s[{_OY} + i]"]
+    me.append("_observe(s, clock, i, t)")
+    me += [f"s[{n} + i] = s[{d} + i]" for n, d in zip(nears, dists, strict=True)]
+    me += [f"s[{NEAR} + i] = " + _min_expr([f"s[{d} + i]" for d in dists])]
+    sw: list[str] = [f"x0 = s[{SE[0]} + i]", f"y0 = s[{SE[1]} + i]"]
+    sw += [f"x1 = s[{AE[0]} + i]", f"y1 = s[{AE[1]} + i]"]
+    pairs = [(q[4][0], q[4][1], q[2][0], q[2][1]) for q in pursuers]
+    pairs += [(q[8], q[9], q[1], q[2]) for q in paths]
+    for (ox0, oy0, ox1, oy1), D in zip(pairs, nears, strict=True):
+        sw += [
+            f"rx0 = x0 - s[{ox0} + i]",
+            f"ry0 = y0 - s[{oy0} + i]",
+            f"drx = (x1 - s[{ox1} + i]) - rx0",
+            f"dry = (y1 - s[{oy1} + i]) - ry0",
+            "dd = drx * drx + dry * dry",
+            "tau = -(rx0 * drx + ry0 * dry) / dd if dd > 0.0 else 0.0",
+            "tau = 0.0 if tau < 0.0 else (1.0 if tau > 1.0 else tau)",
+            "within = math.hypot(rx0 + tau * drx, ry0 + tau * dry)",
+            f"if within < s[{D} + i]:",
+            f"    s[{D} + i] = within",
+            f"if within < s[{NEAR} + i]:",
+            f"    s[{NEAR} + i] = within",
+        ]
+    fin = [f"nearest = s[{NEAR} + i]", f"msep = s[{MSEP} + i]"]
+    fin.append(f"s[{MSEP} + i] = nearest if nearest < msep else msep")
+    for a, d in zip(agent_ams, nears, strict=True):
+        fin.append(f"s[{a} + i] = s[{d} + i] if s[{d} + i] < s[{a} + i] else s[{a} + i]")
+    fin.append(f"crad = s[{CRAD} + i]")
+    fin.append("h = -1.0")
+    for k, d in reversed(list(enumerate(nears))):
+        fin.append(f"h = {float(k)} if s[{d} + i] < crad else h")
+    fin.append(f"s[{HIT} + i] = h")
+    fin += [
+        "code = 2.0 if ints[STEP + i] >= ints[LIM + i] else -1.0",
+        f"code = 1.0 if s[{GD} + i] < s[{GRAD} + i] else code",
+        "code = 0.0 if nearest < crad else code",
+        f"s[{CODE} + i] = code",
+    ]
+    finals = [AE[0], AE[1], AE[2]] + [q for p in pursuers for q in p[2][:3]]
+    store = [f"final[e, {k}] = s[{q} + i]" for k, q in enumerate(finals)]
+    store += [f"ams[e, {k}] = s[{a} + i]" for k, a in enumerate(agent_ams)]
+    src = _TEMPLATE.format(
+        imports="\n".join(imports),
+        B=ROWS,
+        B2=2 * ROWS,
+        B3=3 * ROWS,
+        B4=4 * ROWS,
+        table_fields=f.table,
+        mem_fields=[k for k, _ in f.memory] or "[0][:0]",
+        mem_init=[v for _, v in f.memory] or "[0.0][:0]",
+        n_fields=f.count,
+        n_final=len(finals),
+        n_agents=K,
+        T=T,
+        CODE=CODE,
+        MSEP=MSEP,
+        HIT=HIT,
+        observe=ind(ob, 4),
+        load_seps=ind(load_seps, 4),
+        measure=ind(me, 8),
+        swept=ind(sw, 12),
+        finish=ind(fin, 8),
+        step=ind(st, 8),
+        store=ind(store, 12),
+    )
+    return src, cols, len(finals), K
+
+
+def _min_expr(terms: list[str]) -> str:
+    """``min`` of the terms as nested selects (``inf`` for none)."""
+    if not terms:
+        return "math.inf"
+    expr = terms[0]
+    for t in terms[1:]:
+        expr = f"({t} if {t} < {expr} else {expr})"
+    return expr
+
+
+_KERNELS: dict[tuple[Any, ...], Kernel] = {}
+_LOCK = threading.Lock()
+
+
+def cache_dir() -> Path:
+    """Where generated kernels (and numba's cache of them) live."""
+    root = os.environ.get("AACAS_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "aacas"
+    )
+    return Path(root) / "kernels"
+
+
+def _signature(setup: GameSetup) -> tuple[Any, ...]:
+    return (
+        type(setup.evader.component),
+        tuple(type(p.component) for p in setup.pursuers),
+        setup.paths.count if setup.paths is not None else 0,
+    )
+
+
+def kernel(setup: GameSetup) -> Kernel:
+    """The kernel for ``setup``'s game signature (generated and compiled once, then cached)."""
+    sig = _signature(setup)
+    with _LOCK:
+        if sig in _KERNELS:
+            return _KERNELS[sig]
+        src, cols, n_final, n_agents = _build(setup)
+        digest = hashlib.sha256((src + _sources(setup)).encode()).hexdigest()[:20]
+        folder = cache_dir()
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f"k_{digest}.py"
+        if not path.exists() or path.read_text() != src:
+            tmp = folder / f".k_{digest}.{os.getpid()}.tmp"
+            tmp.write_text(src)
+            os.replace(tmp, path)
+        name = f"aacas_kernel_{digest}"
+        spec = importlib.util.spec_from_file_location(name, path)
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+        k = Kernel(module, cols, n_final, n_agents)
+        _KERNELS[sig] = k
+        return k
+
+
+def _table(setup: GameSetup, k: Kernel) -> np.ndarray:
+    """Per-episode table ``(n, columns)``: initial state, then parameters."""
+    table = np.zeros((setup.n, len(k.columns)))
+    for c, (what, how) in enumerate(k.columns):
+        if how is None and "." not in what:
+            table[:, c] = getattr(setup, what)
+            continue
+        if isinstance(how, tuple):  # a path coefficient (m, degree, x or y)
+            assert setup.paths is not None
+            m, d, q = how
+            if d < setup.paths.coeffs.shape[2]:
+                table[:, c] = setup.paths.coeffs[:, m, d, q]
+            continue
+        agent = setup.evader if how is None else setup.pursuers[how]
+        field = what.split(".", 1)[1]
+        if field.startswith("params."):
+            table[:, c] = agent.params[field[len("params.") :]]
+        elif field in ("gain", "u_max"):
+            table[:, c] = getattr(agent, field)
+        else:
+            table[:, c] = getattr(agent.state, field)
+    return table
+
+
+def warm_up(setup: GameSetup | None = None) -> None:
+    """Load (or compile) a kernel now (the paper's game by default), e.g. before forking."""
+    if setup is None:
+        from aacas.scenarios import build_setup, preset
+
+        setup = build_setup(preset("paper-v1"))
+    k = kernel(setup).module
+    table = np.zeros((0, len(kernel(setup).columns)))
+    z = np.zeros(0, dtype=np.int64)
+    s = np.zeros(k.N_FIELDS * ROWS)
+    ints = np.zeros(N_INTS * ROWS, dtype=np.int64)
+    ctl = np.zeros(6, dtype=np.int64)
+    clock = np.zeros(1)
+    k.top_up(table, z, z, clock, z, s, ints, ctl)
+    for swept in (False, True):
+        k.advance(
+            table, z, z, clock, z, 0.01, swept, s, ints, ctl, 0,
+            np.zeros(0, dtype=np.int8), np.zeros(0, dtype=np.int32), np.zeros(0),
+            np.zeros((0, k.N_FINAL)), np.zeros((0, k.N_AGENTS)), np.zeros(0, dtype=np.int8),
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _Job:
+    """What every thread of one rollout shares: the kernel, tables and result arrays."""
+
+    k: Any
+    table: np.ndarray
+    keys: np.ndarray
+    limit: np.ndarray
+    clock: np.ndarray
+    dt: float
+    swept: bool
+    rows: int
+    block: int
+    outcome: np.ndarray
+    steps: np.ndarray
+    msep: np.ndarray
+    final: np.ndarray
+    ams: np.ndarray
+    hit: np.ndarray
+
+    def drive(
+        self,
+        claim: Callable[[int], tuple[int, int]],
+        report: Callable[[int], None],
+        stop: threading.Event,
+    ) -> None:
+        """Roll out episodes taken from ``claim`` in blocks until it runs dry.
+
+        ``claim(k)`` hands out ``(start, stop)``: episodes ``start..stop-1``, at most
+        ``k`` of them, not yet taken (none when none are left). The kernel releases
+        the GIL; a set ``stop`` ends the loop within one call.
+        """
+        n = self.table.shape[0]
+        b = max(1, min(self.rows, n, ROWS))
+        block = max(b, self.block)
+        queue = np.empty(b + block, dtype=np.int64)
+        s = np.zeros(self.k.N_FIELDS * ROWS)
+        ints = np.zeros(N_INTS * ROWS, dtype=np.int64)
+        # ctl: next in queue, working rows, finished by the call, queued, more to come, most rows
+        ctl = np.array([0, 0, 0, 0, 1, b], dtype=np.int64)
+        while not stop.is_set():
+            queued = int(ctl[3] - ctl[0])
+            if ctl[4] and queued < b:
+                queue[:queued] = queue[ctl[0] : ctl[3]]
+                start, stop_ = claim(len(queue) - queued)
+                queue[queued : queued + stop_ - start] = np.arange(start, stop_)
+                ctl[0], ctl[3] = 0, queued + stop_ - start
+                ctl[4] = stop_ > start
+            self.k.top_up(self.table, self.keys, self.limit, self.clock, queue, s, ints, ctl)
+            if ctl[1] == 0:
+                break
+            max_steps = max(1, STEPS_PER_CALL // int(ctl[1]))
+            self.k.advance(
+                self.table, self.keys, self.limit, self.clock, queue, self.dt, self.swept, s,
+                ints, ctl, max_steps, self.outcome, self.steps, self.msep, self.final, self.ams,
+                self.hit,
+            )  # fmt: skip
+            if ctl[2]:
+                report(int(ctl[2]))
+
+
+class _Claims:
+    """Episode indices ``0..n-1`` handed out in blocks to the threads that ask (thread-safe)."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.next = 0
+        self.lock = threading.Lock()
+
+    def __call__(self, k: int) -> tuple[int, int]:
+        with self.lock:
+            start = self.next
+            self.next = min(self.n, start + k)
+            return start, self.next
+
+
+def _run_threads(job: _Job, threads: int, progress: Callable[[int], None] | None) -> None:
+    """Every thread takes blocks of episodes until none are left; this thread is one."""
+    claims = _Claims(job.table.shape[0])
+    done = [0] * threads
+    reported = 0
+    stop = threading.Event()
+
+    def forward() -> None:
+        nonlocal reported
+        total = sum(done)
+        if progress is not None and total > reported:
+            progress(total - reported)
+        reported = total
+
+    def counter(w: int) -> Callable[[int], None]:
+        def count(k: int) -> None:
+            done[w] += k  # each thread its own slot
+
+        return count
+
+    def own(k: int) -> None:
+        done[0] += k
+        forward()
+
+    with ThreadPoolExecutor(threads - 1) as pool:
+        futures = [pool.submit(job.drive, claims, counter(w), stop) for w in range(1, threads)]
+        try:
+            job.drive(claims, own, stop)
+            pending = set(futures)
+            while pending:
+                _, pending = wait(pending, timeout=0.05)
+                forward()
+        finally:
+            stop.set()  # on an error or Ctrl-C here, the others stop within one call
+        for f in futures:
+            f.result()
+    forward()
+
+
+def rollout(
+    setup: GameSetup,
+    rows: int = DEFAULT_ROWS,
+    progress: Callable[[int], None] | None = None,
+    threads: int = 1,
+) -> Outcomes:
+    """Roll out every episode of ``setup`` with the compiled kernel.
+
+    Args:
+        setup: the batch; :func:`supports` must return ``None`` for it.
+        rows: working rows per thread (episodes simulated together), at most
+            :data:`ROWS`.
+        progress: called (in this thread) with the number of episodes that just finished.
+        threads: threads to split the episodes over; the kernel releases the GIL, so
+            they run in parallel. Results do not depend on it.
+    """
+    reason = supports(setup)
+    if reason is not None:
+        raise ValueError(f"the numba engine cannot run this game: {reason}")
+    n = setup.n
+    k = kernel(setup)
+    clock = clock_table(setup.dt, float(np.max(setup.t_max, initial=setup.dt)))
+    threads = max(1, min(threads, n))
+    job = _Job(
+        k.module, _table(setup, k), setup.key.view(np.int64), step_limits(clock, setup.t_max),
+        clock, setup.dt, setup.swept, rows, _block(n, threads),
+        np.full(n, -1, dtype=np.int8), np.zeros(n, dtype=np.int32), np.full(n, np.nan),
+        np.full((n, k.n_final), np.nan), np.full((n, k.n_agents), np.nan),
+        np.full(n, -1, dtype=np.int8),
+    )  # fmt: skip
+    if threads == 1 and n:
+        job.drive(_Claims(n), progress or _ignore, threading.Event())
+    elif n:
+        _run_threads(job, threads, progress)
+    results = Results(setup)
+    a = results.arrays
+    a["outcome"][:] = job.outcome
+    a["steps"][:] = job.steps
+    a["min_separation"][:] = job.msep
+    a["agent_min_separation"][:] = job.ams
+    a["collided_with"][:] = job.hit
+    results.store(np.arange(n), {}, clock)
+    final = job.final
+    e = setup.evader.state
+    out = results.outcomes()
+    pursuers = tuple(
+        Unicycle.at(final[:, 3 + 3 * j], final[:, 4 + 3 * j], final[:, 5 + 3 * j], p.state.speed)
+        for j, p in enumerate(setup.pursuers)
+    )
+    return Outcomes(
+        **{name: getattr(out, name) for name in a},
+        evader=Unicycle.at(final[:, 0], final[:, 1], final[:, 2], e.speed.copy()),
+        pursuers=pursuers,
+    )
+
+
+def run(
+    setup: GameSetup,
+    chunk_size: int | None,
+    workers: int,
+    progress: Callable[[int], None] | None,
+) -> Outcomes:
+    """Run ``setup`` on ``workers`` threads (fewer for small batches)."""
+    threads = max(1, min(workers, setup.n // MIN_EPISODES_PER_THREAD))
+    return rollout(setup, DEFAULT_ROWS if chunk_size is None else chunk_size, progress, threads)
+
+
+def _block(n: int, threads: int) -> int:
+    """Episodes a thread claims at a time: all of them alone, else about 1/64 of its share."""
+    return n if threads <= 1 else max(1, n // (64 * threads))
+
+
+def _ignore(k: int) -> None:
+    pass
+
+
+__all__ = [
+    "DEFAULT_ROWS",
+    "MIN_EPISODES_PER_THREAD",
+    "ROWS",
+    "cache_dir",
+    "kernel",
+    "rollout",
+    "run",
+    "supports",
+    "warm_up",
+]

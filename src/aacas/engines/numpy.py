@@ -1,0 +1,470 @@
+"""The numpy engine: the game step as array operations over a working batch; runs every game.
+
+One step, for every live episode at once (the original's order):
+
+1. the evader observes the other agents' current states (the pursuers, then the
+   scripted obstacles at its current time); its component's rule gives a command;
+   it moves;
+2. each pursuer observes the evader's *new* state; its rule gives a command; it moves;
+3. ``t += dt``;
+4. end checks (:mod:`aacas.engines.batch`).
+
+Episodes run in a working batch of ``chunk_size`` rows. When enough of them have
+finished, their rows are refilled with episodes not yet started (each episode has
+its own step counter, so rows need not be in step); once none are left, finished
+rows are compacted away. ``workers > 1`` splits the episodes over processes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, wait
+from dataclasses import dataclass, fields, is_dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from aacas.components import Agent, EvaderView, Goal, Memory, Obstacles, PursuerView, Randoms
+from aacas.engines.batch import (
+    COMPACT_FRACTION,
+    REFILL_FRACTION,
+    Results,
+    clock_table,
+    end_codes,
+    first_hit,
+    merge_parts,
+    step_limits,
+    store_pose,
+)
+from aacas.kinematics import Array, Unicycle, euler_step, heading_rate, wrap_angle
+from aacas.obstacles import PolynomialPaths
+from aacas.processes import process_context
+from aacas.schema import Outcomes
+from aacas.setup import GameSetup
+
+Mask = NDArray[np.bool_]
+
+#: Default number of episodes simulated together (keeps the working set in cache).
+DEFAULT_CHUNK = 8192
+#: Fewest episodes worth a process of their own in :func:`simulate`.
+MIN_EPISODES_PER_WORKER = 2048
+
+
+def supports(setup: GameSetup) -> str | None:
+    """The numpy engine runs every game."""
+    return None
+
+
+@dataclass(frozen=True)
+class _Geometry:
+    """The evader relative to the other agents, ``(B, K)``, and to its goal."""
+
+    ex: Array
+    ey: Array
+    distance_sq: Array
+    distance: Array
+    goal: Goal
+
+    def take(self, rows: NDArray[np.intp]) -> _Geometry:
+        g = self.goal
+        return _Geometry(
+            self.ex[rows],
+            self.ey[rows],
+            self.distance_sq[rows],
+            self.distance[rows],
+            Goal(g.dx[rows], g.dy[rows], g.distance[rows]),
+        )
+
+
+def _geometry(evader: Unicycle, ox: Array, oy: Array, goal_x: Array, goal_y: Array) -> _Geometry:
+    """Separations from agents at ``(ox, oy)`` and the goal (computed once per step)."""
+    ex = evader.x[:, None] - ox
+    ey = evader.y[:, None] - oy
+    d2 = ex * ex + ey * ey
+    gx = goal_x - evader.x
+    gy = goal_y - evader.y
+    return _Geometry(ex, ey, d2, np.sqrt(d2), Goal(gx, gy, np.sqrt(gx * gx + gy * gy)))
+
+
+def _closest_approach(
+    x0: Array, y0: Array, x1: Array, y1: Array, ox0: Array, oy0: Array, ox1: Array, oy1: Array
+) -> Array:
+    """Smallest separation (m) within a step when both move linearly, ``(B, K)``."""
+    rx0 = x0[:, None] - ox0
+    ry0 = y0[:, None] - oy0
+    drx = (x1[:, None] - ox1) - rx0
+    dry = (y1[:, None] - oy1) - ry0
+    dd = drx * drx + dry * dry
+    tau = np.clip(np.where(dd > 0.0, -(rx0 * drx + ry0 * dry) / dd, 0.0), 0.0, 1.0)
+    return np.hypot(rx0 + tau * drx, ry0 + tau * dry)
+
+
+def _positions(
+    pursuers: list[Unicycle], paths: PolynomialPaths | None, t: Array
+) -> tuple[Array, Array]:
+    """Other agents' positions (m) at each episode's time ``t``, ``(B, K)``."""
+    xs: list[Array] = [p.x[:, None] for p in pursuers]
+    ys: list[Array] = [p.y[:, None] for p in pursuers]
+    if paths is not None:
+        px, py = paths.position(t)
+        xs.append(px)
+        ys.append(py)
+    if not xs:
+        return np.zeros((len(t), 0)), np.zeros((len(t), 0))
+    if len(xs) == 1:
+        return xs[0], ys[0]
+    return np.concatenate(xs, axis=1), np.concatenate(ys, axis=1)
+
+
+def _nearest(sep: Array) -> Array:
+    if sep.shape[1] == 1:
+        return sep[:, 0]
+    return sep.min(axis=1) if sep.shape[1] else np.full(sep.shape[0], np.inf)
+
+
+def _wind(s: GameSetup) -> tuple[Array, Array, Array] | None:
+    """The disturbance rates of every aircraft (``None`` where the batch has no wind)."""
+    if not (np.any(s.wind_x != 0.0) or np.any(s.wind_y != 0.0)):
+        return None
+    return s.wind_x, s.wind_y, np.zeros_like(s.wind_x)
+
+
+class _Batch:
+    """The working rows of a rollout: episode ids, their state, memory and parameters."""
+
+    def __init__(self, setup: GameSetup, rows: NDArray[np.intp], clock: Array) -> None:
+        self.setup = setup
+        self.ids = rows.copy()
+        self.s = setup.take(rows)
+        self.evader = self.s.evader.state
+        self.pursuers = [p.state for p in self.s.pursuers]
+        k = setup.n_obstacles
+        self.emem = self.s.evader.component.memory(len(rows), k)
+        self.pmem = [p.component.memory(len(rows), 1) for p in self.s.pursuers]
+        self.steps = np.zeros(len(rows), dtype=np.int64)
+        self.limit = step_limits(clock, self.s.t_max)
+        self.finished = np.zeros(len(rows), dtype=bool)
+        self.geo = self._start(self.evader, self.pursuers, self.s, float(clock[0]))
+        self.agent_sep = self.geo.distance.copy()
+
+    @staticmethod
+    def _start(evader: Unicycle, pursuers: list[Unicycle], s: GameSetup, t: float) -> _Geometry:
+        ox, oy = _positions(pursuers, s.paths, np.full(evader.x.shape, t))
+        return _geometry(evader, ox, oy, s.goal_x, s.goal_y)
+
+    def refill(self, rows: NDArray[np.intp], ids: NDArray[np.intp], clock: Array) -> None:
+        """Start the episodes ``ids`` in the working rows ``rows``."""
+        new = self.setup.take(ids)
+        _put(self.s, rows, new)
+        _put(self.evader, rows, new.evader.state)
+        for p, q in zip(self.pursuers, new.pursuers, strict=True):
+            _put(p, rows, q.state)
+        k = self.setup.n_obstacles
+        _put_memory(self.emem, rows, new.evader.component.memory(len(rows), k))
+        for mem, q in zip(self.pmem, new.pursuers, strict=True):
+            _put_memory(mem, rows, q.component.memory(len(rows), 1))
+        self.ids[rows] = ids
+        self.steps[rows] = 0
+        self.limit[rows] = step_limits(clock, new.t_max)
+        self.finished[rows] = False
+        geo = self._start(new.evader.state, [q.state for q in new.pursuers], new, float(clock[0]))
+        _put(self.geo, rows, geo)
+        self.agent_sep[rows] = geo.distance
+
+    def keep(self, rows: NDArray[np.intp]) -> None:
+        """Drop every working row not in ``rows``."""
+        self.ids = self.ids[rows]
+        self.s = self.s.take(rows)
+        self.evader = self.evader.take(rows)
+        self.pursuers = [p.take(rows) for p in self.pursuers]
+        self.emem = {k: v[rows] for k, v in self.emem.items()}
+        self.pmem = [{k: v[rows] for k, v in m.items()} for m in self.pmem]
+        self.steps = self.steps[rows]
+        self.limit = self.limit[rows]
+        self.finished = self.finished[rows]
+        self.geo = self.geo.take(rows)
+        self.agent_sep = self.agent_sep[rows]
+
+
+def _put(target: Any, rows: NDArray[np.intp], source: Any) -> None:
+    """Write ``source``'s rows into ``target[rows]``, field by field (in place)."""
+    if isinstance(target, Agent):
+        _put(target.state, rows, source.state)
+        target.gain[rows] = source.gain
+        target.u_max[rows] = source.u_max
+        for k, v in target.params.items():
+            v[rows] = source.params[k]
+        return
+    for f in fields(target):
+        a = getattr(target, f.name)
+        b = getattr(source, f.name)
+        if isinstance(a, np.ndarray):
+            a[rows] = b
+        elif isinstance(a, tuple):
+            for x, y in zip(a, b, strict=True):
+                _put(x, rows, y)
+        elif is_dataclass(a):
+            _put(a, rows, b)
+
+
+def _put_memory(target: Memory, rows: NDArray[np.intp], source: Memory) -> None:
+    for k, v in target.items():
+        v[rows] = source[k]
+
+
+def _observe(b: _Batch, t: Array, wind: tuple[Array, Array, Array] | None) -> Obstacles:
+    """What the evader sees of the other agents at the start of the step, ``(B, K)``."""
+    vxs: list[Array] = []
+    vys: list[Array] = []
+    speeds: list[Array] = []
+    for p in b.pursuers:
+        vx, vy = p.speed * p.cos, p.speed * p.sin
+        if wind is not None:
+            vx, vy = vx + wind[0], vy + wind[1]
+        vxs.append(vx[:, None])
+        vys.append(vy[:, None])
+        speeds.append(p.speed[:, None])
+    if b.s.paths is not None:
+        vx, vy = b.s.paths.velocity(t)
+        vxs.append(vx)
+        vys.append(vy)
+        speeds.append(np.sqrt(vx * vx + vy * vy))
+    if not vxs:
+        empty = np.zeros((len(t), 0))
+        vxs, vys, speeds = [empty], [empty], [empty]
+
+    def cat(parts: list[Array]) -> Array:
+        return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
+
+    g = b.geo
+    return Obstacles(g.ex, g.ey, g.distance_sq, g.distance, cat(vxs), cat(vys), cat(speeds))
+
+
+@dataclass(frozen=True)
+class _Flags:
+    """What holds for a whole setup and lets a step skip work without changing any result."""
+
+    small_turn: bool
+
+    @staticmethod
+    def of(s: GameSetup) -> _Flags:
+        gains = [s.evader.gain] + [p.gain for p in s.pursuers]
+        steers = [s.evader.component.steers] + [p.component.steers for p in s.pursuers]
+        max_turn = max(float(np.max(g, initial=0.0)) for g in gains) * math.pi * s.dt
+        # A bounded turn per step keeps headings within [-2 pi, 2 pi] before the wrap,
+        # where the cheaper wrap is the original's bit for bit.
+        return _Flags(small_turn=max_turn < math.pi and all(x == "heading" for x in steers))
+
+
+def _command(agent: Agent, heading: Array, value: Array) -> Array:
+    """The agent's turn rate (rad/s) from its rule's output, clipped to its ``u_max``."""
+    comp = agent.component
+    clip = agent.u_max if bool(np.isfinite(agent.u_max).any()) else None
+    if comp.steers == "heading":
+        if not getattr(comp, "bounded_heading", True):
+            value = wrap_angle(value)
+        return heading_rate(value, heading, agent.gain, clip)
+    u = np.asarray(value, dtype=float)
+    return u if clip is None else np.clip(u, -clip, clip)
+
+
+def _step(b: _Batch, clock: Array, dt: float, flags: _Flags) -> tuple[Mask, Mask, Mask, Array]:
+    """Advance every working row one step; return (collided, reached, timed out, separations)."""
+    s = b.s
+    t = clock.take(b.steps, mode="clip")
+    wind = _wind(s)
+    evader = b.evader
+    view = EvaderView(evader, b.geo.goal, _observe(b, t, wind), t, Randoms(s.key, b.steps, 0))
+    value, b.emem = s.evader.component.command(view, s.evader.params, b.emem)
+    u = _command(s.evader, evader.heading, value)
+    new_evader = euler_step(evader, u, dt, wind, small_turn=flags.small_turn)
+    evx = new_evader.speed * new_evader.cos
+    evy = new_evader.speed * new_evader.sin
+    if wind is not None:
+        evx, evy = evx + wind[0], evy + wind[1]
+    old = b.pursuers
+    new: list[Unicycle] = []
+    for j, (agent, p) in enumerate(zip(s.pursuers, old, strict=True)):
+        pview = PursuerView(p, new_evader, evx, evy, t, Randoms(s.key, b.steps, j + 1))
+        value, b.pmem[j] = agent.component.command(pview, agent.params, b.pmem[j])
+        up = _command(agent, p.heading, value)
+        new.append(euler_step(p, up, dt, wind, small_turn=flags.small_turn))
+    b.steps += 1
+    t_new = clock.take(b.steps, mode="clip")
+
+    ox, oy = _positions(new, s.paths, t_new)
+    geo = _geometry(new_evader, ox, oy, s.goal_x, s.goal_y)
+    sep = geo.distance
+    if s.swept:
+        ox0, oy0 = _positions(old, s.paths, t)
+        within = _closest_approach(evader.x, evader.y, new_evader.x, new_evader.y, ox0, oy0, ox, oy)
+        sep = np.minimum(sep, within)
+    b.evader, b.pursuers, b.geo = new_evader, new, geo
+    np.minimum(b.agent_sep, sep, out=b.agent_sep)
+    collided = _nearest(sep) < s.collision_radius
+    reached = geo.goal.distance < s.goal_radius
+    return collided, reached, b.steps >= b.limit, sep
+
+
+def _store(
+    results: Results, b: _Batch, done: Mask, code: NDArray[np.int8], sep: Array, clock: Array
+) -> None:
+    ids = b.ids[done]
+    agent_sep = b.agent_sep[done]
+    results.store(
+        ids,
+        {
+            "outcome": code[done],
+            "steps": b.steps[done],
+            "min_separation": _nearest(agent_sep),
+            "agent_min_separation": agent_sep,
+            "collided_with": first_hit(sep[done], b.s.collision_radius[done]),
+        },
+        clock,
+    )
+    store_pose(results.evader, ids, b.evader, done)
+    for target, p in zip(results.pursuers, b.pursuers, strict=True):
+        store_pose(target, ids, p, done)
+
+
+def rollout(
+    setup: GameSetup,
+    chunk_size: int,
+    progress: Callable[[int], None] | None,
+    frames: list[tuple[Any, ...]] | None = None,
+) -> Outcomes:
+    """Run every episode of ``setup`` in one working batch of at most ``chunk_size`` rows."""
+    clock = clock_table(setup.dt, float(np.max(setup.t_max, initial=setup.dt)))
+    flags = _Flags.of(setup)
+    results = Results(setup)
+    n = setup.n
+    if n == 0:
+        return results.outcomes()
+    first = min(n, chunk_size) if frames is None else n
+    b = _Batch(setup, np.arange(first), clock)
+    pending = first
+    refill_at = max(1, len(b.ids) // REFILL_FRACTION)
+    if frames is not None:
+        frames.append(_frame(b, clock))
+    with np.errstate(all="ignore"):
+        while len(b.ids):
+            collided, reached, timeout, sep = _step(b, clock, setup.dt, flags)
+            if frames is not None:
+                frames.append(_frame(b, clock))
+            done = (collided | reached | timeout) & ~b.finished
+            if not done.any():
+                continue
+            _store(results, b, done, end_codes(collided, reached, timeout), sep, clock)
+            b.finished |= done
+            if progress is not None:
+                progress(int(done.sum()))
+            n_finished = int(b.finished.sum())
+            if frames is not None:
+                if n_finished == len(b.ids):
+                    break
+                continue
+            if pending < n and n_finished >= refill_at:
+                rows = np.flatnonzero(b.finished)[: n - pending]
+                b.refill(rows, np.arange(pending, pending + len(rows)), clock)
+                pending += len(rows)
+            elif pending >= n and (
+                n_finished * COMPACT_FRACTION >= len(b.ids) or n_finished == len(b.ids)
+            ):
+                b.keep(np.flatnonzero(~b.finished))
+    return results.outcomes()
+
+
+def _frame(b: _Batch, clock: Array) -> tuple[Any, ...]:
+    n = len(b.ids)
+    ox, oy = (
+        (np.zeros((n, 0)), np.zeros((n, 0)))
+        if b.s.paths is None
+        else b.s.paths.position(clock[b.steps])
+    )
+    e = b.evader
+    return (
+        (e.x.copy(), e.y.copy(), e.heading.copy()),
+        tuple((p.x.copy(), p.y.copy(), p.heading.copy()) for p in b.pursuers),
+        ox,
+        oy,
+    )
+
+
+# ---- processes ----------------------------------------------------------------------------
+
+_COUNTER: Any = None
+
+
+def _init_worker(counter: Any) -> None:
+    global _COUNTER
+    _COUNTER = counter
+    from aacas.processes import die_with_parent
+
+    die_with_parent()
+
+
+def _count(k: int) -> None:
+    with _COUNTER.get_lock():
+        _COUNTER.value += k
+
+
+def _work(setup: GameSetup, chunk_size: int) -> Outcomes:
+    return rollout(setup, chunk_size, _count if _COUNTER is not None else None)
+
+
+def run(
+    setup: GameSetup,
+    chunk_size: int | None,
+    workers: int,
+    progress: Callable[[int], None] | None,
+) -> Outcomes:
+    """Run ``setup`` on ``workers`` processes (fewer for small batches)."""
+    chunk = DEFAULT_CHUNK if chunk_size is None else chunk_size
+    # Below a few thousand episodes per process, starting processes costs more than
+    # it saves (benchmarks/throughput.py).
+    workers = max(1, min(workers, setup.n // MIN_EPISODES_PER_WORKER))
+    if workers == 1:
+        return rollout(setup, chunk, progress)
+    return _parallel(setup, chunk, workers, progress)
+
+
+def _parallel(
+    setup: GameSetup,
+    chunk_size: int,
+    workers: int,
+    progress: Callable[[int], None] | None,
+) -> Outcomes:
+    """Split the episodes over this process and ``workers - 1`` forked ones.
+
+    The split is interleaved (episode ``i`` goes to part ``i % workers``) for balance.
+    """
+    ctx = process_context()
+    counter = ctx.Value("q", 0)
+    parts = [np.arange(w, setup.n, workers) for w in range(workers)]
+    reported = [0]
+
+    def forward(k: int) -> None:
+        # Episodes finished here, plus those the other processes have counted so far.
+        if progress is None:
+            return
+        others = counter.value
+        progress(k + others - reported[0])
+        reported[0] = others
+
+    with ProcessPoolExecutor(
+        workers - 1, mp_context=ctx, initializer=_init_worker, initargs=(counter,)
+    ) as pool:
+        futures = [pool.submit(_work, setup.take(idx), chunk_size) for idx in parts[1:]]
+        outs = [rollout(setup.take(parts[0]), chunk_size, forward)]
+        pending = set(futures)
+        while pending:
+            _, pending = wait(pending, timeout=0.05)
+            forward(0)
+        outs += [f.result() for f in futures]
+    forward(0)
+    return merge_parts(Results(setup), list(zip(parts, outs, strict=True)))
+
+
+__all__ = ["DEFAULT_CHUNK", "rollout", "run", "supports"]

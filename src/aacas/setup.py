@@ -1,0 +1,122 @@
+"""A batch of episodes as arrays: what every engine takes (:class:`GameSetup`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from aacas.components import Agent
+from aacas.kinematics import Array, Unicycle
+from aacas.obstacles import PolynomialPaths
+
+
+@dataclass(frozen=True)
+class GameSetup:
+    """Everything a batch of ``B`` episodes needs; numeric fields are ``(B,)`` arrays.
+
+    Attributes:
+        evader: the evader (component, start states, parameters).
+        goal_x: goal x (m).
+        goal_y: goal y (m).
+        pursuers: the pursuers, in order (none for a game without one).
+        paths: scripted obstacles, or ``None``.
+        wind_x: constant wind x (m/s), added to every aircraft's velocity.
+        wind_y: constant wind y (m/s).
+        key: per-episode random keys (from the seed and the episode's index).
+        collision_radius: collision when the separation is strictly below this (m).
+        goal_radius: goal reached when the distance is strictly below this (m).
+        t_max: time limit (s).
+        dt: step (s), shared by the batch.
+        swept: also test the closest approach within each step for collision.
+    """
+
+    evader: Agent
+    goal_x: Array
+    goal_y: Array
+    pursuers: tuple[Agent, ...]
+    paths: PolynomialPaths | None
+    wind_x: Array
+    wind_y: Array
+    key: NDArray[np.uint64]
+    collision_radius: Array
+    goal_radius: Array
+    t_max: Array
+    dt: float
+    swept: bool = False
+
+    @property
+    def n(self) -> int:
+        """Number of episodes ``B``."""
+        return int(self.goal_x.shape[0])
+
+    @property
+    def n_obstacles(self) -> int:
+        """Number of obstacles the evader sees: the pursuers, then the scripted obstacles."""
+        return len(self.pursuers) + (self.paths.count if self.paths is not None else 0)
+
+    @property
+    def pursuer(self) -> Unicycle | None:
+        """The first pursuer's start states (``None`` without a pursuer)."""
+        return self.pursuers[0].state if self.pursuers else None
+
+    def agent_names(self) -> list[str]:
+        """Labels of the obstacles the evader sees, in order (``pursuers[0]``, ...)."""
+        k = self.paths.count if self.paths is not None else 0
+        return [f"pursuers[{j}]" for j in range(len(self.pursuers))] + [
+            f"obstacles[{j}]" for j in range(k)
+        ]
+
+    def static_key(self) -> tuple[Any, ...]:
+        """What must agree for two setups to run as one batch."""
+        return (
+            self.dt,
+            self.swept,
+            type(self.evader.component),
+            tuple(sorted(self.evader.params)),
+            tuple((type(p.component), tuple(sorted(p.params))) for p in self.pursuers),
+            None if self.paths is None else self.paths.coeffs.shape[1:],
+        )
+
+    @staticmethod
+    def concat(setups: list[GameSetup]) -> GameSetup:
+        """One batch of the episodes of ``setups`` (their static fields must agree)."""
+        if len(setups) == 1:
+            return setups[0]
+        first = setups[0]
+        if any(s.static_key() != first.static_key() for s in setups):
+            raise ValueError("cannot merge batches that differ in static settings")
+        values: dict[str, Any] = {}
+        for f in fields(first):
+            parts = [getattr(s, f.name) for s in setups]
+            v = parts[0]
+            if isinstance(v, np.ndarray):
+                values[f.name] = np.concatenate(parts)
+            elif isinstance(v, Agent):
+                values[f.name] = Agent.concat(parts)
+            elif isinstance(v, tuple):
+                values[f.name] = tuple(Agent.concat(list(a)) for a in zip(*parts, strict=True))
+            elif isinstance(v, PolynomialPaths):
+                values[f.name] = PolynomialPaths(np.concatenate([p.coeffs for p in parts]))
+            else:
+                values[f.name] = v
+        return GameSetup(**values)
+
+    def take(self, index: NDArray[np.intp]) -> GameSetup:
+        """The episodes ``index`` of this batch."""
+        values: dict[str, Any] = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.ndarray):
+                v = v[index]
+            elif isinstance(v, tuple):
+                v = tuple(a.take(index) for a in v)
+            elif hasattr(v, "take"):
+                v = v.take(index)
+            values[f.name] = v
+        return GameSetup(**values)
+
+
+__all__ = ["GameSetup"]
