@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import json
 import os
+import signal
 import sys
 import time
 import tomllib
@@ -33,6 +34,39 @@ err_console = Console(stderr=True)
 F = TypeVar("F", bound=Callable[..., Any])
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C: stop, keep what is written, exit 143 (128 + 15)."""
+
+
+def _interrupt_status(exc: KeyboardInterrupt) -> int:
+    return 143 if isinstance(exc, Terminated) else 130
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
+@contextmanager
+def _writer_signals() -> Iterator[None]:
+    """Signals while a command writes files: SIGTERM acts like Ctrl-C, SIGXFSZ is ignored.
+
+    With SIGXFSZ ignored, a write past ``ulimit -f`` fails with EFBIG (reported in one
+    line) instead of killing the process. The previous handlers are restored after.
+    """
+    saved: dict[int, Any] = {}
+    try:
+        saved[signal.SIGTERM] = signal.signal(signal.SIGTERM, _raise_terminated)
+        if hasattr(signal, "SIGXFSZ"):
+            saved[signal.SIGXFSZ] = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    except ValueError:  # not the main thread: leave the signals alone
+        pass
+    try:
+        yield
+    finally:
+        for signum, handler in saved.items():
+            signal.signal(signum, handler)
+
+
 def _guarded(fn: F) -> F:
     """Turn user errors into one line on stderr and exit status 2."""
 
@@ -45,9 +79,20 @@ def _guarded(fn: F) -> F:
                 f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True
             )
             raise typer.Exit(2) from None
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
             err_console.print("[bold red]interrupted[/]")
-            raise typer.Exit(130) from None
+            raise typer.Exit(_interrupt_status(exc)) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def _writes(fn: F) -> F:
+    """Run the command under :func:`_writer_signals`."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        with _writer_signals():
+            return fn(*args, **kwargs)
 
     return wrapper  # type: ignore[return-value]
 
@@ -298,6 +343,7 @@ def _print_rates(ds: Any, by: list[str] | None, title: str) -> None:
 
 @app.command()
 @_guarded
+@_writes
 def sweep(
     config: Annotated[Path, typer.Argument(help="Sweep TOML: preset, [scenario], [[axes]].")],
     out: Annotated[
@@ -358,14 +404,15 @@ def sweep(
                 try:
                     if executor is not None:
                         store.run(executor, progress=advance)
-                except KeyboardInterrupt:
+                except KeyboardInterrupt as exc:
                     left = len(store.missing())
+                    how = "interrupted by SIGTERM" if isinstance(exc, Terminated) else "interrupted"
                     err_console.print(
-                        f"interrupted: {store.tiling.count - left} of {store.tiling.count} "
+                        f"{how}: {store.tiling.count - left} of {store.tiling.count} "
                         f"tiles are written to {out}; run the same command to resume",
                         soft_wrap=True,
                     )
-                    raise typer.Exit(130) from None
+                    raise typer.Exit(_interrupt_status(exc)) from None
         finally:
             if executor is not None and hasattr(executor, "close"):
                 executor.close()

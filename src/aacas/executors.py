@@ -7,6 +7,7 @@ tiles per worker are in flight, so memory stays bounded whatever the sweep size.
 
 from __future__ import annotations
 
+import os
 import signal
 from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -15,7 +16,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from aacas.errors import AacasError
-from aacas.processes import process_context
+from aacas.processes import die_with_parent, process_context
 from aacas.sweep import SweepConfig
 from aacas.tiles import Tiling, compute_tile
 
@@ -61,9 +62,13 @@ def prepare(engine: str) -> None:
         warm_up()
 
 
-def _ignore_sigint() -> None:
-    # Ctrl-C is the parent's to handle: it stops submitting and keeps what is written.
+def _init_worker(parent: int) -> None:
+    # A worker ends with its parent, however the parent ends (kill -9 included).
+    die_with_parent(parent)
+    # Ctrl-C and SIGTERM are the parent's to handle: it stops submitting and keeps
+    # what is written; the workers end with it.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 class LocalProcesses:
@@ -77,7 +82,10 @@ class LocalProcesses:
         """Keep ``2 * workers`` tiles in flight; yield them as they finish."""
         prepare(self.engine)
         pool = ProcessPoolExecutor(
-            self.workers, mp_context=process_context(), initializer=_ignore_sigint
+            self.workers,
+            mp_context=process_context(),
+            initializer=_init_worker,
+            initargs=(os.getpid(),),
         )
         todo = list(reversed(tiles))
         running: dict[Future[dict[str, np.ndarray]], int] = {}
