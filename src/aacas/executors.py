@@ -15,7 +15,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from aacas.errors import AacasError
+from aacas.errors import AacasError, ConfigError
 from aacas.processes import die_with_parent, process_context
 from aacas.sweep import SweepConfig
 from aacas.tiles import Tiling, compute_tile
@@ -101,6 +101,27 @@ class LocalProcesses:
             pool.shutdown(wait=not running, cancel_futures=True)
 
 
+def _local_cluster(workers: int) -> Any:
+    """A Dask LocalCluster of single-threaded worker processes that ignore Ctrl-C.
+
+    The workers are started with SIGINT ignored (a disposition they keep), so that
+    Ctrl-C in the terminal reaches only this process, which stops the sweep and
+    closes the cluster; otherwise each worker prints its own traceback.
+    """
+    from distributed import LocalCluster
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        return LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+        )
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 class DaskExecutor:
     """Tiles as tasks on a Dask distributed cluster (``pip install 'aacas[dask]'``)."""
 
@@ -114,24 +135,30 @@ class DaskExecutor:
                 "Dask is not installed: pip install 'aacas[dask]' (dask and distributed)"
             ) from None
 
+    #: Seconds to wait for a scheduler to answer before giving up.
+    CONNECT_TIMEOUT = 3.0
+
     def __init__(
         self, address: str | None = None, local_workers: int | None = None, engine: str = "auto"
     ) -> None:
         self.check_installed()
         self.engine = engine
-        from distributed import Client, LocalCluster
+        from distributed import Client
 
         self._cluster: Any = None
         if address is not None:
-            self.client = Client(address)
+            try:
+                self.client = Client(address, timeout=self.CONNECT_TIMEOUT)
+            except (OSError, ValueError, TypeError, TimeoutError) as exc:
+                reason = str(exc).strip().splitlines()[0] if str(exc).strip() else "no answer"
+                raise ConfigError(
+                    f"--dask {address}: cannot connect to a Dask scheduler ({reason})"
+                ) from None
         else:
-            self._cluster = LocalCluster(
-                n_workers=local_workers or 1,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=None,
-            )
+            self._cluster = _local_cluster(local_workers or 1)
             self.client = Client(self._cluster)
+            # The workers end with this process, however it ends.
+            self.client.run(die_with_parent, os.getpid())
         self.client.run(prepare, engine)
 
     @property
