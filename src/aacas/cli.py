@@ -377,6 +377,10 @@ def sweep(
 
     cfg = _load_sweep(config, sets)
     _check_engine(engine, cfg.scenario)
+    if out.suffix == ".nc":
+        _check_output_file(out)
+    if figure is not None:
+        _check_output_file(figure, "--figure")
     if dask is not None or dask_local is not None:
         from aacas.executors import DaskExecutor
 
@@ -386,37 +390,24 @@ def sweep(
             ds = run_sweep(
                 cfg, progress=advance, workers=workers or default_workers(), engine=engine
             )
-        out.parent.mkdir(parents=True, exist_ok=True)
-        ds.to_netcdf(out, engine="h5netcdf")
+        _write_file(out, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
     else:
-        store = SweepStore.create_or_resume(out, cfg, tile_size)
-        missing = store.missing()
-        todo = sum(store.tile_cells(t) for t in missing)
-        done_before = cfg.size - todo
-        if done_before:
-            console.print(
-                f"resuming {out}: {store.tiling.count - len(missing)} of "
-                f"{store.tiling.count} tiles already written"
-            )
-        executor = _executor(workers, dask, dask_local, engine) if todo else None
+        _check_output_folder(out)
+        executor = _executor(workers, dask, dask_local, engine)  # Dask connects here
         try:
-            with _progress(todo, cfg.name) as advance:
-                try:
-                    if executor is not None:
-                        store.run(executor, progress=advance)
-                except KeyboardInterrupt as exc:
-                    left = len(store.missing())
-                    how = "interrupted by SIGTERM" if isinstance(exc, Terminated) else "interrupted"
-                    err_console.print(
-                        f"{how}: {store.tiling.count - left} of {store.tiling.count} "
-                        f"tiles are written to {out}; run the same command to resume",
-                        soft_wrap=True,
+            with SweepStore.create_or_resume(out, cfg, tile_size, engine) as store:
+                missing = store.missing()
+                todo = sum(store.tile_cells(t) for t in missing)
+                if cfg.size - todo:
+                    console.print(
+                        f"resuming {out}: {store.tiling.count - len(missing)} of "
+                        f"{store.tiling.count} tiles already written"
                     )
-                    raise typer.Exit(_interrupt_status(exc)) from None
+                _run_store(store, executor if todo else None, todo, cfg.name, str(out))
+                ds = store.dataset()
         finally:
-            if executor is not None and hasattr(executor, "close"):
+            if hasattr(executor, "close"):
                 executor.close()
-        ds = store.dataset()
     first = cfg.grid_axes[0].dim if cfg.grid_axes else None
     _print_rates(ds, [first] if first else None, f"{cfg.name}: {cfg.size:,} episodes")
     console.print(f"wrote {out}")
@@ -425,8 +416,139 @@ def sweep(
         if len(dims) < 2:
             raise ConfigError("--figure needs two grid axes; use 'aacas plot' for samples")
         fig = failure_map(ds, dims[0], dims[1], title=cfg.name)
-        fig.savefig(figure, dpi=110)
+        _save_figure(fig, figure, "--figure")
         console.print(f"wrote {figure}")
+
+
+def _check_output_folder(out: Path, option: str = "--out") -> None:
+    """Fail before any work if ``out``'s folder is missing or not writable."""
+    parent = out.parent
+    if not parent.is_dir():
+        what = "not a folder" if parent.exists() else "no such folder"
+        raise ConfigError(f"{option} {out}: {what}: {parent}")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"{option} {out}: cannot write in {parent} (permission denied)")
+
+
+def _check_output_file(out: Path, option: str = "--out") -> None:
+    """Fail before any work if the file ``out`` cannot be written."""
+    _check_output_folder(out, option)
+    if out.is_dir():
+        raise ConfigError(f"{option} {out}: a folder, not a file")
+    if out.exists() and not os.access(out, os.W_OK):
+        raise ConfigError(f"{option} {out}: cannot overwrite it (permission denied)")
+
+
+def _write_file(out: Path, write: Callable[[Path], Any], option: str = "--out") -> None:
+    """Write ``out`` whole or not at all: into a hidden sibling, then renamed into place."""
+    tmp = out.with_name(f".{out.name}.writing-{os.getpid()}{out.suffix}")
+    try:
+        write(tmp)
+        os.replace(tmp, out)
+    except OSError as exc:
+        raise ConfigError(f"{option} {out}: cannot write it: {exc.strerror or exc}") from None
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _save_figure(fig: Any, out: Path, option: str = "--out") -> None:
+    fmt = out.suffix.lstrip(".").lower() or "png"
+    supported = fig.canvas.get_supported_filetypes()
+    if fmt not in supported:
+        raise ConfigError(f"{option} {out}: unknown image format {fmt!r}; use .png, .pdf or .svg")
+    _write_file(out, lambda tmp: fig.savefig(tmp, dpi=110, format=fmt), option)
+
+
+def _run_store(store: Any, executor: Any, todo: int, label: str, out: str) -> None:
+    """Compute a store's missing tiles; on Ctrl-C or SIGTERM, one line and exit 130/143."""
+    interrupted: KeyboardInterrupt | None = None
+    with _progress(todo, label) as advance:
+        try:
+            if executor is not None:
+                store.run(executor, progress=advance)
+        except KeyboardInterrupt as exc:
+            interrupted = exc
+    if interrupted is not None:
+        left = len(store.missing())
+        how = "interrupted by SIGTERM" if isinstance(interrupted, Terminated) else "interrupted"
+        err_console.print(
+            f"{how}: {store.tiling.count - left} of {store.tiling.count} "
+            f"tiles are written to {out}; run the same command to resume",
+            soft_wrap=True,
+            highlight=False,
+        )
+        raise typer.Exit(_interrupt_status(interrupted))
+
+
+@app.command()
+@_guarded
+@_writes
+def verify(
+    store: Annotated[Path, typer.Argument(help="Zarr store written by 'aacas sweep'.")],
+    repair: Annotated[
+        bool, typer.Option(help="Recompute the damaged tiles (and rebuild damaged metadata).")
+    ] = False,
+    workers: Annotated[
+        int | None, typer.Option(min=1, help="Local processes for --repair, one tile each.")
+    ] = None,
+) -> None:
+    """Check every finished tile of a store against its checksums.
+
+    Prints one line per damaged tile or metadata file; exit status 1 if any, 0 if
+    none. With --repair, recomputes only what is damaged (with the store's engine).
+    """
+    from aacas.store import SweepStore
+
+    s = SweepStore.open(store)
+    if not repair:
+        bad_meta = s.verify_metadata()
+        try:
+            damaged = s.verify()
+        except AacasError:
+            if not bad_meta:
+                raise
+            damaged = {}  # the tiles cannot be read until the metadata is rebuilt
+        for line in bad_meta:
+            console.print(f"damaged metadata {line}", highlight=False, soft_wrap=True)
+        for tile, why in damaged.items():
+            console.print(f"damaged tile {tile}: {why}", highlight=False, soft_wrap=True)
+        if bad_meta or damaged:
+            console.print(
+                f"{store}: {len(bad_meta)} metadata files and {len(damaged)} tiles damaged; "
+                f"run 'aacas verify {store} --repair' to recompute them",
+                highlight=False,
+                soft_wrap=True,
+            )
+            raise typer.Exit(1)
+        console.print(
+            f"{store}: all {int(s.done().sum())} finished tiles intact",
+            highlight=False,
+            soft_wrap=True,
+        )
+        return
+    from aacas.store import resolve_store_engine
+
+    engine = s.engine or "auto"
+    if s.engine is not None and resolve_store_engine(s.config, "auto") == s.engine:
+        engine = "auto"  # as the sweep ran it, group by group
+    executor = _executor(workers, None, None, engine)
+    with s:
+        s.lock()
+        fixed_meta, fixed = s.repair(executor)
+    for line in fixed_meta:
+        console.print(f"rebuilt metadata {line}", highlight=False, soft_wrap=True)
+    for tile, why in fixed.items():
+        console.print(f"recomputed tile {tile}: {why}", highlight=False, soft_wrap=True)
+    console.print(
+        f"{store}: {len(fixed_meta)} metadata files rebuilt, {len(fixed)} tiles recomputed",
+        highlight=False,
+        soft_wrap=True,
+    )
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{exc.__class__.__name__}: {text[0]}" if text else exc.__class__.__name__
 
 
 def _open_result(store: Path) -> Any:
@@ -434,11 +556,24 @@ def _open_result(store: Path) -> Any:
 
     if not store.exists():
         raise ConfigError(f"no such store or file: {store}")
-    if store.suffix == ".nc":
-        return xr.open_dataset(store, engine="h5netcdf")
+    if store.suffix == ".nc" and store.is_file():
+        try:
+            return xr.open_dataset(store, engine="h5netcdf").load()
+        except Exception as exc:  # noqa: BLE001 - h5py's many ways to fail
+            raise ConfigError(f"{store} is not a NetCDF file ({exc.__class__.__name__})") from None
     from aacas.store import SweepStore
 
-    return SweepStore.open(store).dataset().load()
+    result = SweepStore.open(store)
+    try:
+        ds = result.dataset().load()
+    except Exception as exc:  # noqa: BLE001 - damaged chunks or metadata
+        raise ConfigError(
+            f"{store}: cannot read its results ({_first_line(exc)}); "
+            f"check it with 'aacas verify {store}'"
+        ) from None
+    if "outcome" not in ds:
+        raise ConfigError(f"{store} is not an aacas sweep store (no outcome array)")
+    return ds
 
 
 @app.command()
@@ -491,6 +626,7 @@ def plot(
     """
     from aacas.plots import failure_map, sample_map
 
+    _check_output_file(out)
     ds = _open_result(store)
     sel = _parse_where(where)
     for key in sel:
@@ -503,7 +639,7 @@ def plot(
             fig = sample_map(ds, x, y, bins=bins, where=sel, title=ds.attrs.get("title"))
     except (ValueError, KeyError) as exc:
         raise ConfigError(f"cannot draw that map: {exc}") from None
-    fig.savefig(out, dpi=110)
+    _save_figure(fig, out)
     console.print(f"wrote {out}")
 
 
