@@ -18,6 +18,8 @@ rows are compacted away. ``workers > 1`` splits the episodes over processes.
 from __future__ import annotations
 
 import math
+import os
+import signal
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, wait
 from dataclasses import dataclass, fields, is_dataclass
@@ -40,7 +42,7 @@ from aacas.engines.batch import (
 )
 from aacas.kinematics import Array, Unicycle, euler_step, heading_rate, wrap_angle
 from aacas.obstacles import PolynomialPaths
-from aacas.processes import process_context
+from aacas.processes import die_with_parent, process_context
 from aacas.schema import Outcomes
 from aacas.setup import GameSetup
 
@@ -397,12 +399,12 @@ def _frame(b: _Batch, clock: Array) -> tuple[Any, ...]:
 _COUNTER: Any = None
 
 
-def _init_worker(counter: Any) -> None:
+def _init_worker(counter: Any, parent: int) -> None:
     global _COUNTER
     _COUNTER = counter
-    from aacas.processes import die_with_parent
-
-    die_with_parent()
+    die_with_parent(parent)
+    # A forked worker must not run the CLI's SIGTERM handler: the parent reports.
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _count(k: int) -> None:
@@ -454,7 +456,7 @@ def _parallel(
         reported[0] = others
 
     with ProcessPoolExecutor(
-        workers - 1, mp_context=ctx, initializer=_init_worker, initargs=(counter,)
+        workers - 1, mp_context=ctx, initializer=_init_worker, initargs=(counter, os.getpid())
     ) as pool:
         futures = [pool.submit(_work, setup.take(idx), chunk_size) for idx in parts[1:]]
         outs = [rollout(setup.take(parts[0]), chunk_size, forward)]
