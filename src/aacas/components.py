@@ -167,6 +167,19 @@ def uniform(
         return (_mix(z) >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
 
 
+def uniform_scalar(key: int, step: int, stream: int) -> float:
+    """:func:`uniform` for one episode, in numba-compilable form (wrapping uint64 arithmetic).
+
+    Compiled rules call ``numba.njit(uniform_scalar)`` with the row's key and step
+    (``ints[W[7] + i]``, ``ints[W[6] + i]``) and get the bits the numpy rule gets.
+    """
+    z = np.uint64(key) + np.uint64(step) * _STEP + np.uint64(stream) * _STREAM
+    z = (z ^ (z >> np.uint64(30))) * _M2
+    z = (z ^ (z >> np.uint64(27))) * _M3
+    z = z ^ (z >> np.uint64(31))
+    return float(z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
 @dataclass(frozen=True)
 class Randoms:
     """A rule's random numbers this step: ``(B,)`` per call, streams kept apart per agent."""
@@ -342,8 +355,9 @@ def register(cls: type[Component]) -> type[Component]:
     kind = getattr(cls, "kind", None)
     if not isinstance(kind, str) or not kind or ":" in kind:
         raise TypeError(f"{cls.__name__}.kind must be a name without ':', got {kind!r}")
-    if cls.Config.model_fields["kind"].default not in (None, kind):
-        raise TypeError(f"{cls.__name__}.Config.kind defaults to another kind")
+    default = cls.Config.model_fields["kind"].default
+    if isinstance(default, str) and default != kind:
+        raise TypeError(f"{cls.__name__}.Config.kind defaults to another kind ({default!r})")
     _registry(cls.role)[kind] = cls
     _instances.pop((cls.role, kind), None)
     return cls
@@ -472,4 +486,5 @@ __all__ = [
     "kinds",
     "register",
     "uniform",
+    "uniform_scalar",
 ]

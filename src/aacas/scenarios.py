@@ -135,7 +135,7 @@ class Scenario(BaseModel):
     collision_radius: Positive = Field(2.0, description="collision when separation < this (m)")
     goal_radius: Positive = Field(1.0, description="goal reached when distance < this (m)")
     collision_check: Literal["endpoint", "swept"] = Field(
-        "endpoint", description="test separations at step ends only (original) or also within steps"
+        "endpoint", description="test separations at step ends only, as the original, or also within steps"
     )
     wind_x: float = Field(0.0, description="constant wind x, moves every aircraft (m/s)")
     wind_y: float = Field(0.0, description="constant wind y, moves every aircraft (m/s)")
@@ -359,11 +359,12 @@ class FieldSpec:
     @property
     def units(self) -> str:
         """Units, read from the description (``""`` if none)."""
-        match = _UNIT.search(self.description.split(";")[0])
+        match = _UNIT.search(self.description)
         return match.group(1) if match else ""
 
 
-_UNIT = re.compile(r"\(([^()]*)\)\s*$")
+#: Units: the first parenthesised group that ends a clause ("gain (1/s), for ...").
+_UNIT = re.compile(r"\(([^()]*)\)(?=\s*(?:$|[,;]))")
 #: Scenario-level fields shared by a whole batch; sweeping them runs one batch per value.
 STATIC_FIELDS = frozenset({"dt", "collision_check"})
 

@@ -1,7 +1,15 @@
-"""The built-in components: each module holds one kind (parameters, numpy and compiled rules).
+"""The built-in components: each module of this package holds one kind.
+
+A module defines its kind's parameter model, numpy rule and (optionally) compiled
+rule, and registers the kind with :func:`aacas.components.register`; every module
+here is imported when the registry is first used, so a new kind is one new module.
 
 - :mod:`aacas.agents.aacas`: the AACAS evader (``"aacas"``);
 - :mod:`aacas.agents.lead_point`: the paper's lead-point pursuer (``"lead_point"``).
 """
 
-from aacas.agents import aacas, lead_point  # noqa: F401  (register the kinds)
+import importlib
+import pkgutil
+
+for _info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
+    importlib.import_module(f"{__name__}.{_info.name}")

@@ -77,11 +77,11 @@ class AacasConfig(EvaderConfig):
     variant: Variant = Field("original", description="AACAS variant")
     rules: Rules = Field("v1", description="which code version's adaptive rules the variant uses")
     radius_law: str | None = Field(
-        None, description="override the variant's radius law (a name in fields.RADIUS_LAWS)"
+        None, description="override the variant's radius law: a name in fields.RADIUS_LAWS"
     )
     convergence_law: str | None = Field(
         None,
-        description="override the variant's convergence law (a name in fields.CONVERGENCE_LAWS)",
+        description="override the variant's convergence law: a name in fields.CONVERGENCE_LAWS",
     )
     r_min: Positive = Field(5.0, description="minimum / constant safety radius (m)")
     k_conv: NonNegative = Field(0.01, description="constant convergence gain (1/m^2)")
@@ -92,7 +92,7 @@ class AacasConfig(EvaderConfig):
     orbit_change_wait: NonNegative = Field(0.1, description="wait before a new orbit decision (s)")
     refresh_last_close: bool = Field(
         True,
-        description="refresh the last-close time on every close step (original) or only "
+        description="refresh the last-close time on every close step, as the original, or only "
         "when a decision is made",
     )
 

@@ -1,0 +1,1 @@
+"""Example plug-in controllers for the AACAS game (run each module with ``python -m``)."""
