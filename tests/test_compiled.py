@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 import pytest
 
 import aacas
 import aacas.engines.compiled
+from aacas.engines.compiled import uniform_row
 from aacas.game import resolve_engine
 from conftest import hard_scenario
 
@@ -196,3 +198,72 @@ def test_several_pursuers_and_scripted_obstacles_match_the_numpy_engine(swept: b
     assert set(np.unique(a.outcome)) >= {0}
     np.testing.assert_allclose(a.agent_min_separation, b.agent_min_separation, atol=1e-7)
     np.testing.assert_allclose(a.min_separation, a.agent_min_separation.min(axis=1))
+
+
+# ---- a random component with both rules: the same draws on either engine -----------------
+class Jitter(aacas.Pursuer):
+    """Pursues the evader's position with a random turn-rate kick each step (a test kind)."""
+
+    kind = "test_jitter"
+    steers = "turn_rate"
+    compiled = None  # set below, once the numba rule exists
+
+    def command(self, view, params, memory):
+        p, e = view.agent, view.target
+        bearing = np.arctan2(e.y - p.y, e.x - p.x)
+        err = np.mod(bearing - p.heading + np.pi, 2 * np.pi) - np.pi
+        kick = 2.0 * view.rng.uniform(3) - 1.0
+        return 2.0 * err + kick, memory
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _jitter_row(s, ints, i, W, A, P, M, E):  # type: ignore[no-untyped-def]
+    dx = s[E[0] + i] - s[A[0] + i]
+    dy = s[E[1] + i] - s[A[1] + i]
+    err = math.atan2(dy, dx) - s[A[2] + i] + math.pi
+    err = err - 2.0 * math.pi * math.floor(err / (2.0 * math.pi)) - math.pi
+    kick = 2.0 * uniform_row(ints[W[7] + i], ints[W[6] + i], A[6] + 3) - 1.0
+    return 2.0 * err + kick, 0.0, 0.0
+
+
+Jitter.compiled = aacas.components.CompiledRule(row=_jitter_row)
+
+
+def test_random_draws_are_the_same_bits_on_both_engines() -> None:
+    keys = aacas.components.episode_keys(11, np.arange(2000))
+    steps = np.arange(2000) * 7
+
+    @nb.njit
+    def draw(k, s, stream):  # type: ignore[no-untyped-def]
+        out = np.empty(len(k))
+        for i in range(len(k)):
+            out[i] = uniform_row(k[i], s[i], stream)
+        return out
+
+    u = aacas.components.uniform(keys, steps, 130)
+    assert np.array_equal(draw(keys.view(np.int64), steps, 130), u)
+    assert ((u >= 0) & (u < 1)).all() and abs(u.mean() - 0.5) < 0.02
+
+
+def test_a_random_pursuer_does_not_depend_on_batching_or_engine() -> None:
+    sc = aacas.preset("paper-v1", evader__variant="both").with_values(
+        {"pursuer.kind": "test_compiled:Jitter", "pursuer.u_max": 3.0, "seed": 5}
+    )
+    xs, ys = np.meshgrid(np.linspace(2, 18, 12), np.linspace(-8, 8, 12), indexing="ij")
+    over = {"pursuer.x": xs.ravel(), "pursuer.y": ys.ravel()}
+    setup = aacas.build_setup(sc, over, episodes=np.arange(144) + 1000)
+    assert resolve_engine("auto", setup) == "numba"
+    a = aacas.simulate(setup, engine="numba")
+    b = aacas.simulate(setup, engine="numpy")
+    assert np.array_equal(a.outcome, b.outcome) and np.array_equal(a.steps, b.steps)
+    np.testing.assert_allclose(a.min_separation, b.min_separation, atol=1e-7)
+    # The same episode alone, among others, and in another order: the same bytes.
+    for engine, ref in (("numba", a), ("numpy", b)):
+        alone = aacas.simulate(setup.take(np.array([37])), engine=engine)
+        assert alone.min_separation.tobytes() == ref.min_separation[37:38].tobytes()
+        order = np.random.default_rng(0).permutation(144)
+        shuffled = aacas.simulate(setup.take(order), engine=engine, chunk_size=16)
+        assert shuffled.min_separation.tobytes() == ref.min_separation[order].tobytes()
+    # Another seed, or other episode indices, draw other numbers.
+    other = aacas.simulate(aacas.build_setup(sc.with_values({"seed": 6}), over), engine="numba")
+    assert not np.array_equal(other.min_separation, a.min_separation)

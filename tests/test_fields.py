@@ -83,3 +83,22 @@ def test_lead_point_geometry() -> None:
     assert th[0] == math.pi  # head-on: aim at (10, 0) from (20, 0)
     th = lead_point_heading(evader, np.array([0.0]), np.array([-4.0]), np.array([0.4]))
     assert math.isclose(th[0], math.atan2(4.0, 1.6))
+
+
+def test_a_registered_law_is_accepted_by_the_config_and_runs() -> None:
+    import aacas
+    from aacas.fields import RADIUS_LAWS
+
+    with pytest.raises(aacas.ConfigError, match="unknown radius law"):
+        aacas.preset("paper-v1", evader__radius_law="double")
+    # r_safe = max(2 r_min, 0): a constant radius of 10 m, as the constant law with r_min = 10.
+    RADIUS_LAWS["double"] = lambda r_min, u_max: (2.0 * r_min, np.zeros_like(r_min))
+    try:
+        mine = aacas.preset("paper-v1", evader__radius_law="double", pursuer__y=4.0)
+        same = aacas.preset("paper-v1", evader__r_min=10.0, pursuer__y=4.0)
+        for engine in ("numpy", "numba"):
+            a = aacas.simulate(aacas.build_setup(mine), engine=engine)
+            b = aacas.simulate(aacas.build_setup(same), engine=engine)
+            assert a.steps[0] == b.steps[0] and a.min_separation[0] == b.min_separation[0]
+    finally:
+        del RADIUS_LAWS["double"]

@@ -135,7 +135,8 @@ class Scenario(BaseModel):
     collision_radius: Positive = Field(2.0, description="collision when separation < this (m)")
     goal_radius: Positive = Field(1.0, description="goal reached when distance < this (m)")
     collision_check: Literal["endpoint", "swept"] = Field(
-        "endpoint", description="test separations at step ends only, as the original, or also within steps"
+        "endpoint",
+        description="test separations at step ends only, as the original, or also within steps",
     )
     wind_x: float = Field(0.0, description="constant wind x, moves every aircraft (m/s)")
     wind_y: float = Field(0.0, description="constant wind y, moves every aircraft (m/s)")

@@ -22,7 +22,7 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from aacas.engines import simulate
+from aacas.engines import Choice, choose, simulate
 from aacas.errors import ConfigError
 from aacas.sampling import Method, unit_points
 from aacas.scenarios import (
@@ -335,6 +335,7 @@ def simulate_groups(
     progress: Callable[[int], None] | None = None,
     chunk_size: int | None = None,
     engine: str = "auto",
+    choices: list[list[Choice]] | None = None,
 ) -> list[dict[str, np.ndarray]]:
     """Simulate the cell groups of several sweeps, merging compatible batches.
 
@@ -342,10 +343,20 @@ def simulate_groups(
     count) run as one batch, whichever sweep they come from, so that small sweeps
     share the working batch and the CPUs.
 
+    Args:
+        jobs: each sweep's cell groups.
+        workers: CPUs to use.
+        progress: called with the number of episodes that just finished.
+        chunk_size: episodes simulated together (default: the engine's).
+        engine: ``"auto"``, ``"numpy"`` or ``"numba"``.
+        choices: if given, gets one list per job of the engines that ran its batches.
+
     Returns:
         For each job, the result variables (:data:`RESULT_VARIABLES`) aligned with the
         concatenation of its groups' cells.
     """
+    if choices is not None:
+        choices[:] = [[] for _ in jobs]
     setups = [
         [build_setup(g.scenario, g.overrides, len(g.cells), episodes=g.cells) for g in job]
         for job in jobs
@@ -365,6 +376,10 @@ def simulate_groups(
             batches.setdefault(setup.static_key(), []).append((j, g, setup))
     for members in batches.values():
         merged = GameSetup.concat([m[2] for m in members])
+        if choices is not None:
+            choice = choose(engine, merged)
+            for j in {m[0] for m in members}:
+                choices[j].append(choice)
         out = simulate(
             merged, workers=workers, progress=progress, chunk_size=chunk_size, engine=engine
         )
@@ -410,11 +425,25 @@ def empty_dataset(config: SweepConfig) -> xr.Dataset:
     return ds
 
 
+def engine_attrs(choices: list[Choice]) -> dict[str, str]:
+    """Result attributes: the engine(s) that ran a sweep and why ``auto`` fell back."""
+    names = sorted({c.engine for c in choices})
+    reasons = sorted({c.reason for c in choices if c.reason is not None})
+    attrs = {"engine": "+".join(names)}
+    if reasons:
+        attrs["engine_reason"] = "; ".join(reasons)
+    return attrs
+
+
 def _dataset(
-    config: SweepConfig, groups: list[CellGroup], values: dict[str, np.ndarray]
+    config: SweepConfig,
+    groups: list[CellGroup],
+    values: dict[str, np.ndarray],
+    choices: list[Choice],
 ) -> xr.Dataset:
     cells = np.concatenate([g.cells for g in groups])
     ds = empty_dataset(config)
+    ds.attrs.update(engine_attrs(choices))
     for key, dtype in RESULT_VARIABLES.items():
         grid: np.ndarray = np.zeros(config.size, dtype=dtype)
         grid[cells] = values[key]
@@ -442,10 +471,18 @@ def run_sweeps(
     for config in configs:
         config.check_values()
     jobs = [cell_groups(c) for c in configs]
+    choices: list[list[Choice]] = []
     values = simulate_groups(
-        jobs, workers=workers, progress=progress, chunk_size=chunk_size, engine=engine
+        jobs,
+        workers=workers,
+        progress=progress,
+        chunk_size=chunk_size,
+        engine=engine,
+        choices=choices,
     )
-    return [_dataset(c, g, v) for c, g, v in zip(configs, jobs, values, strict=True)]
+    return [
+        _dataset(c, g, v, ch) for c, g, v, ch in zip(configs, jobs, values, choices, strict=True)
+    ]
 
 
 def run_sweep(

@@ -19,7 +19,10 @@ constants of the kernel:
 
 - ``W = (T, GX, GY, GD, WX, WY, STEP, KEY)``: the clock, the goal and its distance,
   the wind (float fields), then the step counter and random key (int fields);
-- ``A = (X, Y, H, C, S, V)``: the agent's pose, ``cos``/``sin`` of its heading, speed;
+- ``A = (X, Y, H, C, S, V, R)``: the agent's pose, ``cos``/``sin`` of its heading, speed,
+  and (a constant, not an offset) the base of its random streams: a rule draws
+  ``uniform_row(ints[W[7] + i], ints[W[6] + i], A[6] + stream)``, the numbers its
+  numpy rule gets from ``view.rng.uniform(stream)``;
 - ``P``: the rule's parameters, in the order of ``CompiledRule.params``;
 - ``M``: its memory fields (a tuple per obstacle for ``per_obstacle`` memory);
 - ``X``: for an evader, one ``(OX, OY, OVX, OVY, OSPD, D)`` per obstacle (position,
@@ -56,6 +59,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
+from aacas.components import uniform_scalar
 from aacas.engines.batch import Results, clock_table, step_limits
 from aacas.kinematics import Unicycle
 from aacas.schema import Outcomes
@@ -120,6 +124,10 @@ def wrap_near(a: float) -> float:
     return r - math.pi
 
 
+#: :func:`aacas.components.uniform_scalar` compiled, for rules: the same bits as numpy's draws.
+uniform_row = nb.njit(inline="always")(uniform_scalar)
+
+
 @nb.njit(inline="always", error_model="numpy")
 def clip(u: float, u_max: float) -> float:
     """``u`` clipped to ``[-u_max, u_max]``."""
@@ -133,7 +141,7 @@ def move(s, rows, dt, swept, heading, A, G, W, ang, start):  # type: ignore[no-u
     ``heading``: the command in ``ang`` is a desired heading (else a turn rate);
     ``G = (GAIN, UMAX)``; ``start = (X0, Y0)`` keeps the start for the swept check.
     """
-    x, y, h, c, sn, v = A
+    x, y, h, c, sn, v = A[:6]
     if swept:
         for i in range(rows):
             s[start[0] + i] = s[x + i]
@@ -351,6 +359,7 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
 
     def agent(prefix: str, which: Any) -> tuple[tuple[int, ...], tuple[int, int], tuple[int, int]]:
         A = tuple(tab(f"{prefix}.{q}", which) for q in ("x", "y", "heading", "cos", "sin", "speed"))
+        A = (*A, 64 * (0 if which is None else which + 1))  # random stream base
         G = (tab(f"{prefix}.gain", which), tab(f"{prefix}.u_max", which))
         start = (f.new(), f.new())
         return A, G, start
@@ -378,7 +387,7 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
     PE = params("evader", erule, None)
     ME = memory(erule, K)
     EVX, EVY = f.new(), f.new()
-    E = (*AE, EVX, EVY)
+    E = (*AE[:6], EVX, EVY)
     obs: list[tuple[int, ...]] = []
     pursuers = []
     for j, p in enumerate(setup.pursuers):
@@ -866,5 +875,6 @@ __all__ = [
     "rollout",
     "run",
     "supports",
+    "uniform_row",
     "warm_up",
 ]
