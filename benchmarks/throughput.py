@@ -14,7 +14,10 @@ Prints, side by side:
    SIMD atan2/exp/sqrt) and (b) compiled, with the functions the numba engine uses
    (``aacas.trig``'s vectorised sin/cos, atan2 and exp, hardware sqrt); each engine
    as a fraction of its own kernel;
-4. scaling: throughput and peak memory from 2,500 to 1,000,000 episodes in one sweep
+4. the open game: a user's numpy evader (``examples/turn_away.py``) and games with
+   1, 2 and 4 pursuers on the position test's grid (variant both), on both engines,
+   with the cost of each extra pursuer;
+5. scaling: throughput and peak memory from 2,500 to 1,000,000 episodes in one sweep
    (position x heading grids), each size in a fresh process.
 
 Timings are the best of ``--repeat`` runs. Not part of the test suite.
@@ -38,7 +41,7 @@ import numpy as np
 
 import aacas
 from aacas import trig
-from aacas.fused import DEFAULT_ROWS
+from aacas.engines.compiled import DEFAULT_ROWS
 from aacas.game import DEFAULT_CHUNK, GameSetup, simulate
 from aacas.processes import default_workers
 from aacas.reference import RefScenario, run_episode
@@ -159,6 +162,49 @@ def limit(
     return {"w1": one, f"w{workers}": best}
 
 
+def _position_setup(scenario: aacas.Scenario, n: int = 50) -> GameSetup:
+    xs, ys = np.meshgrid(np.linspace(0, 20, n), np.linspace(-10, 10, n), indexing="ij")
+    return build_setup(scenario, {"pursuer.x": xs.ravel(), "pursuer.y": ys.ravel()})
+
+
+#: Pursuers beyond the first, for the open-game rows: start far off, each a chaser.
+EXTRA_PURSUERS = [{"x": 20.0, "y": 10.0}, {"x": 20.0, "y": -10.0}, {"x": 30.0, "y": 0.0}]
+
+
+def open_game(repeat: int, workers: int) -> list[dict[str, object]]:
+    """Throughput of a user's numpy evader and of games with 1, 2 and 4 pursuers."""
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[1]))
+    from examples import turn_away  # noqa: F401  (registers the "turn_away" kind)
+
+    base = aacas.preset("paper-v1", evader__variant="both")
+    cases: list[tuple[str, aacas.Scenario, tuple[str, ...]]] = [
+        (
+            "user evader turn_away (numpy rule) vs lead_point",
+            base.with_values({"evader.kind": "turn_away"}),
+            ("numpy",),
+        ),
+    ]
+    for k in (1, 2, 4):
+        extra = EXTRA_PURSUERS[: k - 1]
+        sc = aacas.Scenario.from_dict(
+            {"pursuers": [base.model_dump()["pursuers"][0], *extra]}, base=base
+        )
+        cases.append((f"AACAS both vs {k} lead_point pursuer(s)", sc, ENGINES))
+    rows = []
+    for name, sc, engines in cases:
+        setup = _position_setup(sc)
+        for eng in engines:
+            simulate(setup.take(np.arange(10)), engine=eng)  # load the kernel
+            t, out = _best(lambda e=eng, s=setup: simulate(s, workers=workers, engine=e), repeat)
+            steps = int(out.steps.sum())  # type: ignore[union-attr]
+            pursuers = len(setup.pursuers)
+            rows.append(
+                {"case": name, "engine": eng, "steps": steps, "rate": steps / t,
+                 "pursuers": pursuers, "ns": t / steps * 1e9 * workers}
+            )  # fmt: skip
+    return rows
+
+
 def _scaling_point(n_side: int, headings: int, workers: int) -> dict[str, float]:
     """Run in a fresh process: one sweep of n_side^2 * headings episodes."""
     axes = [
@@ -254,6 +300,24 @@ def main() -> None:
         print(
             f"limit kernel ({eng_name}): {lim['w1'] / 1e6:.1f} M/s in 1 process, "
             f"{lim[f'w{workers}'] / 1e6:.1f} M/s in {workers}"
+        )
+
+    print(f"\n## Open game (position test grid, 2,500 episodes, {workers} CPUs)\n")
+    print("| case | engine | episode-steps | M episode-steps/s | ns per episode-step per CPU |")
+    print("|---|---|---|---|---|")
+    game = open_game(args.repeat, workers)
+    for row in game:
+        print(
+            f"| {row['case']} | {row['engine']} | {row['steps']:,} | "
+            f"{float(row['rate']) / 1e6:.2f} | {float(row['ns']):.1f} |"  # type: ignore[arg-type]
+        )
+    for eng in ENGINES:
+        one = next(r for r in game if r["engine"] == eng and r["pursuers"] == 1)
+        four = next(r for r in game if r["engine"] == eng and r["pursuers"] == 4)
+        per = (float(four["ns"]) - float(one["ns"])) / 3  # type: ignore[arg-type]
+        print(
+            f"\n{eng}: each extra pursuer costs {per:.1f} ns per episode-step per CPU "
+            f"({per / float(one['ns']):.0%} of the one-pursuer game)"  # type: ignore[arg-type]
         )
 
     max_eps = 10_000 * 10 if args.quick else args.max_episodes
