@@ -1,9 +1,33 @@
 from __future__ import annotations
 
+from dataclasses import dataclass
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import aacas
+
+
+@dataclass(frozen=True)
+class Reproduced:
+    """An ``aacas reproduce`` run: its output folder and what it printed."""
+
+    out: Path
+    stdout: str
+
+
+@pytest.fixture(scope="session")
+def reproduced(tmp_path_factory: pytest.TempPathFactory) -> Reproduced:
+    """``aacas reproduce --out DIR --workers 2``, run once per session (about 3 s)."""
+    from typer.testing import CliRunner
+
+    from aacas.cli import app
+
+    out = tmp_path_factory.mktemp("reproduce") / "results"
+    r = CliRunner().invoke(app, ["reproduce", "--out", str(out), "--workers", "2"])
+    assert r.exit_code == 0, r.output
+    return Reproduced(out, r.stdout)
 
 
 @pytest.fixture(scope="session", params=["numpy", "numba"])

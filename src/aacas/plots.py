@@ -6,7 +6,10 @@ when one is given); nothing here runs a simulation.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import os
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import matplotlib
@@ -17,8 +20,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
+from matplotlib.colors import Colormap, ListedColormap  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.patches import Circle  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Circle, Patch  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from aacas.game import Trajectories  # noqa: E402
 
@@ -33,6 +39,8 @@ _LABELS = {
 
 
 def _edges(centres: np.ndarray) -> np.ndarray:
+    if len(centres) == 1:
+        return np.array([centres[0] - 0.5, centres[0] + 0.5])
     mid = (centres[1:] + centres[:-1]) / 2
     return np.concatenate([[2 * centres[0] - mid[0]], mid, [2 * centres[-1] - mid[-1]]])
 
@@ -51,6 +59,89 @@ def select(data: Any, where: Mapping[str, Any] | None) -> Any:
     return data
 
 
+def describe_selection(ds: xr.Dataset, where: Mapping[str, Any] | None) -> list[str]:
+    """What :func:`select` picks for each ``where`` entry, e.g. ``"u_max = 1 (nearest to 1.2)"``."""
+    parts = []
+    for key, value in (where or {}).items():
+        picked = select(ds[key], {key: value}).item()
+        text = f"{key} = {_fmt(picked)}"
+        if isinstance(picked, float | int) and not np.isclose(float(picked), float(value)):
+            text += f" (nearest to {_fmt(value)})"
+        parts.append(text)
+    return parts
+
+
+def _fmt(value: Any) -> str:
+    return f"{value:.4g}" if isinstance(value, float | np.floating) else str(value)
+
+
+#: Colours of the three outcome classes (0 collision, 1 goal, 2 time-out).
+OUTCOME_COLOURS = ("black", "white", "#c6dbef")
+OUTCOME_LABELS = ("collision", "goal reached", "time-out (counts as success)")
+_NOT_COMPUTED = "#f4b6b6"
+
+
+def _ticks(values: np.ndarray) -> np.ndarray:
+    """About five round ticks across ``values``, always with both ends of the grid."""
+    lo, hi = float(values[0]), float(values[-1])
+    if lo == hi:
+        return np.array([lo])
+    for count in (5, 6, 7, 4, 3):
+        step = abs(hi - lo) / (count - 1)
+        mantissa = step / 10 ** np.floor(np.log10(step))
+        offset = (2 * lo / step) % 1  # both ends on multiples of half a step
+        round_ends = np.isclose(offset, 0, atol=1e-6) or np.isclose(offset, 1, atol=1e-6)
+        if round_ends and any(np.isclose(mantissa, m) for m in (1.0, 2.0, 2.5, 5.0)):
+            return np.linspace(lo, hi, count)
+    ticks = MaxNLocator(nbins=5).tick_values(min(lo, hi), max(lo, hi))
+    step = float(ticks[1] - ticks[0])
+    inside = [t for t in ticks if min(lo, hi) - 1e-9 <= t <= max(lo, hi) + 1e-9]
+    kept = [t for t in inside if abs(t - lo) > 0.4 * step and abs(t - hi) > 0.4 * step]
+    return np.array(sorted({lo, hi, *kept}))
+
+
+def _axis_values(ds: xr.Dataset, dim: str) -> tuple[np.ndarray, list[str] | None]:
+    """Positions of a dim's cells and, for a categorical dim, the tick labels."""
+    values = ds[dim].values
+    if np.issubdtype(values.dtype, np.number):
+        return np.asarray(values, dtype=float), None
+    return np.arange(len(values), dtype=float), [str(v) for v in values]
+
+
+def _mark_handles(marks: Mapping[str, Any]) -> list[Any]:
+    handles: list[Any] = []
+    if "evader" in marks:
+        handles.append(Line2D([], [], marker="o", ls="", color="tab:orange", label="evader start"))
+    if "goal" in marks:
+        handles.append(Line2D([], [], marker="o", ls="", color="tab:blue", label="goal"))
+    if "collision_radius" in marks and "evader" in marks:
+        r = float(marks["collision_radius"])
+        handles.append(Line2D([], [], color="red", ls=":", lw=2, label=f"collision radius {r:g} m"))
+    return handles
+
+
+def outcome_handles(counts: Sequence[int] | None = None, missing: int = 0) -> list[Any]:
+    """Legend patches of the three outcome classes (with counts when given)."""
+    handles: list[Any] = []
+    for k, (colour, label) in enumerate(zip(OUTCOME_COLOURS, OUTCOME_LABELS, strict=True)):
+        text = label if counts is None else f"{label}: {counts[k]:,}"
+        handles.append(Patch(facecolor=colour, edgecolor="0.4", linewidth=0.6, label=text))
+    if missing:
+        handles.append(
+            Patch(facecolor=_NOT_COMPUTED, edgecolor="0.4", label=f"not computed: {missing:,}")
+        )
+    return handles
+
+
+def position_marks(scenario: Any) -> dict[str, Any]:
+    """Map marks (evader start, goal, collision radius) of a scenario."""
+    return {
+        "evader": (float(scenario.evader.x), float(scenario.evader.y)),
+        "goal": (float(scenario.evader.goal_x), float(scenario.evader.goal_y)),
+        "collision_radius": float(scenario.collision_radius),
+    }
+
+
 def failure_map(
     ds: xr.Dataset,
     x: str,
@@ -60,15 +151,20 @@ def failure_map(
     ax: Axes | None = None,
     title: str | None = None,
     marks: Mapping[str, Any] | None = None,
+    var: str = "auto",
+    y_down: bool = False,
+    legend: bool = True,
 ) -> Figure:
-    """Draw the collision set over two swept dims (black = collision).
+    """Draw the collision set over two swept dims, with a key.
 
-    Dims other than ``x`` and ``y`` are first selected by ``where`` and the rest
-    averaged, so the shade is the collision fraction (black = always). Like the
-    paper, ``y`` grows downward.
+    Dims other than ``x`` and ``y`` are first selected by ``where`` (nearest value);
+    the rest are averaged, and the map then shows the collision fraction (black =
+    always; a colour bar says over which dims). With one episode per cell the map
+    shows the three outcome classes (collision black, goal white, time-out light
+    blue) and the key counts them.
 
     Args:
-        ds: a sweep result with a ``collided`` variable.
+        ds: a sweep result with ``collided`` (and usually ``outcome``) variables.
         x: dim along the horizontal axis.
         y: dim along the vertical axis.
         where: ``{dim: value}`` selections (nearest value) of other dims.
@@ -77,35 +173,78 @@ def failure_map(
         marks: ``{"evader": (x, y), "goal": (x, y), "collision_radius": r}`` to mark
             the evader start (orange), goal (blue) and collision circle (red dotted),
             for maps over the pursuer's start position.
+        var: ``"collided"`` (collision or not; the fraction when averaged),
+            ``"outcome"`` (the three classes; needs one episode per cell), any other
+            numeric result variable (``min_separation``, ``collision_time``, ...: its
+            mean), or ``"auto"``: ``outcome`` where it applies, else ``collided``.
+        y_down: the paper's orientation, ``y`` growing downward (default: upward).
+        legend: draw the key below the axes.
     """
     for dim in (x, y):
         if dim not in ds["collided"].dims:
             raise ValueError(f"{dim!r} is not a dim of the result; dims: {list(ds.dims)}")
-    da = ds["collided"].where(ds["outcome"] >= 0)  # NaN where not computed yet
-    da = select(da, where)
-    rest = [d for d in da.dims if d not in (x, y)]
-    frac = da.mean(dim=rest).transpose(y, x)
+    sel = select(ds, where)
+    rest = [str(d) for d in sel["collided"].dims if d not in (x, y)]
+    has_outcome = "outcome" in sel
+    if var == "auto":
+        var = "outcome" if has_outcome and not rest else "collided"
+    if var not in sel:
+        raise ValueError(f"no variable {var!r} in the result")
+    if var == "outcome" and rest:
+        raise ValueError(
+            f"outcome needs one episode per cell: select {', '.join(rest)} with where/--where"
+        )
+    done = sel["outcome"] >= 0 if has_outcome else xr.ones_like(sel["collided"], dtype=bool)
+    da = sel[var].where(done)  # NaN where not computed yet
+    values = da.mean(dim=rest).transpose(y, x).values if rest else da.transpose(y, x).values
     if ax is None:
         # Fixed margins: a layout engine would cost more than drawing the map.
-        new_fig, ax = plt.subplots(figsize=(5.6, 5.0))
-        new_fig.subplots_adjust(left=0.14, right=0.97, bottom=0.11, top=0.92)
+        new_fig, ax = plt.subplots(figsize=(5.6, 5.6 if legend else 5.0))
+        bottom = 0.22 if legend else 0.11
+        new_fig.subplots_adjust(left=0.14, right=0.97, bottom=bottom, top=0.92)
     fig = ax.get_figure()
     assert isinstance(fig, Figure)
-    xs = np.asarray(ds[x].values, dtype=float)
-    ys = np.asarray(ds[y].values, dtype=float)
-    mesh = ax.pcolormesh(
-        _edges(xs),
-        _edges(ys),
-        frac.values,
-        cmap="gray_r",
-        vmin=0,
-        vmax=1,
-        shading="flat",
-        rasterized=True,
-    )
-    if rest:
-        fig.colorbar(mesh, ax=ax, label=f"collision fraction over {', '.join(map(str, rest))}")
+    xs, xnames = _axis_values(sel, x)
+    ys, ynames = _axis_values(sel, y)
+    handles: list[Any] = []
+    missing = int((~done).sum()) if not rest else 0
+    if var == "outcome":
+        cmap: Colormap = ListedColormap(list(OUTCOME_COLOURS)).with_extremes(bad=_NOT_COMPUTED)
+        mesh = ax.pcolormesh(
+            _edges(xs), _edges(ys), values, cmap=cmap, vmin=-0.5, vmax=2.5, rasterized=True
+        )
+        counts = [int(np.sum(values == k)) for k in range(3)]
+        handles = outcome_handles(counts, missing)
+    elif var == "collided":
+        cmap = plt.get_cmap("gray_r").with_extremes(bad=_NOT_COMPUTED)
+        mesh = ax.pcolormesh(
+            _edges(xs), _edges(ys), values, cmap=cmap, vmin=0, vmax=1, rasterized=True
+        )
+        if rest:
+            fig.colorbar(mesh, ax=ax, label=f"collision fraction over {', '.join(rest)}")
+        else:
+            hit = int(np.nansum(values))
+            free = int(np.sum(values == 0))
+            handles = [
+                Patch(facecolor="black", edgecolor="0.4", label=f"collision: {hit:,}"),
+                Patch(facecolor="white", edgecolor="0.4", label=f"no collision: {free:,}"),
+            ]
+            if missing:
+                handles += outcome_handles(None, missing)[3:]
+    else:
+        cmap = plt.get_cmap("viridis").with_extremes(bad="white")
+        mesh = ax.pcolormesh(_edges(xs), _edges(ys), values, cmap=cmap, rasterized=True)
+        attrs = ds[var].attrs
+        label = str(attrs.get("long_name", var))
+        if attrs.get("units"):
+            label += f" ({attrs['units']})"
+        if rest:
+            label = f"mean {label} over {', '.join(rest)}"
+        fig.colorbar(mesh, ax=ax, label=label)
+        if np.isnan(values).any():
+            handles = [Patch(facecolor="white", edgecolor="0.4", label="no value (NaN)")]
     if marks:
+        handles += _mark_handles(marks)
         if "collision_radius" in marks and "evader" in marks:
             ax.add_patch(
                 Circle(
@@ -117,19 +256,37 @@ def failure_map(
                     linewidth=2,
                 )
             )
+        # Unclipped: a mark on the grid's edge is drawn whole.
         if "evader" in marks:
-            ax.plot(*marks["evader"], "o", color="tab:orange", label="evader start")
+            ax.plot(*marks["evader"], "o", color="tab:orange", clip_on=False, zorder=5)
         if "goal" in marks:
-            ax.plot(*marks["goal"], "o", color="tab:blue", label="goal")
+            ax.plot(*marks["goal"], "o", color="tab:blue", clip_on=False, zorder=5)
         ax.set_aspect("equal")
-        ax.autoscale()
-    _finish(ax, ds, x, y, title)
+    ex, ey = _edges(xs), _edges(ys)
+    ax.set_xlim(ex[0], ex[-1])
+    ax.set_ylim(ey[0], ey[-1])
+    for set_ticks, centres, names in ((ax.set_xticks, xs, xnames), (ax.set_yticks, ys, ynames)):
+        if names is None:
+            ticks = _ticks(centres)
+            set_ticks(ticks, [f"{t:.4g}" for t in ticks])
+        else:
+            set_ticks(centres, names)
+    if legend and handles:
+        ax.legend(
+            handles=handles,
+            loc="upper center",
+            bbox_to_anchor=(0.5, -0.12),
+            ncol=min(2, len(handles)),
+            fontsize="small",
+            frameon=False,
+        )
+    _finish(ax, ds, x, y, title, y_down)
     return fig
 
 
-def _finish(ax: Axes, ds: xr.Dataset, x: str, y: str, title: str | None) -> None:
-    """Paper orientation (y grows downward), axis labels with units, title."""
-    if not ax.yaxis_inverted():
+def _finish(ax: Axes, ds: xr.Dataset, x: str, y: str, title: str | None, y_down: bool) -> None:
+    """Orientation (``y_down``: the paper's), axis labels with units, title."""
+    if y_down != ax.yaxis_inverted():
         ax.invert_yaxis()
     ax.set_xlabel(_label(ds, x))
     ax.set_ylabel(_label(ds, y))
@@ -145,10 +302,12 @@ def sample_map(
     bins: int = 40,
     where: Mapping[str, Any] | None = None,
     title: str | None = None,
+    y_down: bool = False,
 ) -> Figure:
     """Collision fraction of a sampled sweep, binned over two sampled coordinates.
 
-    Grid dims are selected by ``where`` (nearest value) or pooled.
+    Grid dims are selected by ``where`` (nearest value) or pooled; ``y_down`` gives
+    the paper's orientation.
     """
     for name in (x, y):
         if name not in ds.coords or ds[name].dims != ("sample",):
@@ -170,7 +329,7 @@ def sample_map(
     fig.subplots_adjust(left=0.14, right=0.95, bottom=0.11, top=0.92)
     mesh = ax.pcolormesh(edges_x, edges_y, frac.T, cmap="gray_r", vmin=0, vmax=1)
     fig.colorbar(mesh, ax=ax, label="collision fraction (samples per bin pooled)")
-    _finish(ax, ds, x, y, title)
+    _finish(ax, ds, x, y, title, y_down)
     return fig
 
 
@@ -184,17 +343,33 @@ def panel(
     marks: Mapping[str, Any] | None = None,
     ncols: int = 2,
     suptitle: str | None = None,
+    y_down: bool = False,
 ) -> Figure:
-    """One failure map per value of dim ``by`` (the paper's Fig. 9 layout)."""
+    """One failure map per value of dim ``by`` (the paper's Fig. 9 layout), one key."""
     values = list(ds[by].values)
     nrows = -(-len(values) // ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(5.0 * ncols, 4.6 * nrows), squeeze=False)
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.07, top=0.92, wspace=0.25, hspace=0.3)
+    height = 4.6 * nrows + 0.6
+    fig, axes = plt.subplots(nrows, ncols, figsize=(5.0 * ncols, height), squeeze=False)
+    bottom = (0.65 + 0.6) / height  # x labels, then a two-row key
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=bottom, top=0.92, wspace=0.25, hspace=0.3)
     for i, value in enumerate(values):
         title = titles[i] if titles else f"{by} = {value}"
-        failure_map(ds.sel({by: value}), x, y, ax=axes.flat[i], title=title, marks=marks)
+        failure_map(
+            ds.sel({by: value}),
+            x,
+            y,
+            ax=axes.flat[i],
+            title=title,
+            marks=marks,
+            y_down=y_down,
+            legend=False,
+        )
     for ax in axes.flat[len(values) :]:
         ax.set_visible(False)
+    handles = outcome_handles() if "outcome" in ds else []
+    handles += _mark_handles(marks or {})
+    if handles:
+        fig.legend(handles=handles, loc="lower center", ncol=3, frameon=False)
     if suptitle:
         fig.suptitle(suptitle)
     return fig
@@ -208,7 +383,11 @@ def trajectories(
     goal: tuple[float, float] | None = None,
     collision_radius: float | None = None,
 ) -> Figure:
-    """Paths of the evader, the pursuer and scripted obstacles in one episode."""
+    """Paths of the evader, the pursuer and scripted obstacles in one episode.
+
+    The red dotted circle (``collision_radius``) is drawn around the evader's last
+    position.
+    """
     fig, ax = plt.subplots(figsize=(6.4, 5.0), layout="constrained")
     ex = traj.evader.x[:, episode]
     ey = traj.evader.y[:, episode]
@@ -219,11 +398,16 @@ def trajectories(
         px = traj.pursuer.x[:, episode]
         py = traj.pursuer.y[:, episode]
         ax.plot(px, py, color="tab:red", label="pursuer")
-        ax.plot(px[0], py[0], "s", color="tab:red")
+        ax.plot(px[0], py[0], "s", color="tab:red", label="pursuer start")
         if collision_radius is not None:
             ax.add_patch(
                 Circle(
-                    (ex[last], ey[last]), collision_radius, fill=False, color="red", linestyle=":"
+                    (ex[last], ey[last]),
+                    collision_radius,
+                    fill=False,
+                    color="red",
+                    linestyle=":",
+                    label=f"collision radius {collision_radius:g} m (at the end)",
                 )
             )
     for k in range(traj.obstacles_x.shape[2]):
@@ -235,10 +419,135 @@ def trajectories(
         )
     if goal is not None:
         ax.plot(*goal, "*", color="gold", markersize=14, markeredgecolor="k", label="goal")
-    ax.set_aspect("equal")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.margins(0.06)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.legend(loc="best", fontsize="small")
+    fig.legend(loc="outside lower center", ncol=4, fontsize="small", frameon=False)
     if title:
         ax.set_title(title)
     return fig
+
+
+def frame_indices(last: int, max_frames: int = 150) -> np.ndarray:
+    """At most ``max_frames`` evenly spaced steps from 0 to ``last``, both included."""
+    count = max(1, min(last + 1, max_frames))
+    return np.unique(np.round(np.linspace(0, last, count)).astype(int))
+
+
+@dataclass
+class EpisodeAnimation:
+    """The frames of an episode's animation: a figure and how to draw each frame.
+
+    Attributes:
+        figure: the figure the frames are drawn on.
+        frames: the steps shown, one per frame.
+        update: ``update(step)`` redraws the figure at ``step``.
+    """
+
+    figure: Figure
+    frames: np.ndarray
+    update: Callable[[int], None]
+
+
+def animation(
+    traj: Trajectories,
+    episode: int = 0,
+    *,
+    title: str | None = None,
+    goal: tuple[float, float] | None = None,
+    collision_radius: float | None = None,
+    max_frames: int = 150,
+) -> EpisodeAnimation:
+    """An animation of one episode: both agents, their trails, the collision circle, the clock.
+
+    At most ``max_frames`` frames, at evenly spaced steps, the last step included.
+    Write it with :func:`save_animation`.
+    """
+    ex = traj.evader.x[:, episode]
+    ey = traj.evader.y[:, episode]
+    last = int(np.flatnonzero(~np.isnan(ex))[-1])
+    px = traj.pursuer.x[:, episode] if traj.pursuer is not None else None
+    py = traj.pursuer.y[:, episode] if traj.pursuer is not None else None
+    frames = frame_indices(last, max_frames)
+
+    xs = [ex[: last + 1], *([] if px is None else [px[: last + 1]])]
+    ys = [ey[: last + 1], *([] if py is None else [py[: last + 1]])]
+    if goal is not None:
+        xs.append(np.array([goal[0]]))
+        ys.append(np.array([goal[1]]))
+    pad = (collision_radius or 0.0) + 1.0
+    x0, x1 = min(np.nanmin(a) for a in xs) - pad, max(np.nanmax(a) for a in xs) + pad
+    y0, y1 = min(np.nanmin(a) for a in ys) - pad, max(np.nanmax(a) for a in ys) + pad
+    # The figure's shape follows the scene's (equal axes), the key sits below.
+    aspect = float(np.clip((y1 - y0) / (x1 - x0), 0.3, 1.2))
+    width = 6.0
+    height = 0.8 * width * aspect + 1.6
+    fig, ax = plt.subplots(figsize=(width, height))
+    fig.subplots_adjust(left=0.1, right=0.97, bottom=1.0 / height, top=1 - 0.45 / height)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    if title:
+        ax.set_title(title)
+    if goal is not None:
+        ax.plot(*goal, "*", color="gold", markersize=14, markeredgecolor="k", label="goal")
+    (e_trail,) = ax.plot([], [], color="tab:blue", label="evader")
+    (e_dot,) = ax.plot([], [], "o", color="tab:blue")
+    circle = None
+    if collision_radius is not None:
+        circle = Circle(
+            (ex[0], ey[0]),
+            collision_radius,
+            fill=False,
+            color="red",
+            linestyle=":",
+            label=f"collision radius {collision_radius:g} m",
+        )
+        ax.add_patch(circle)
+    p_trail = p_dot = None
+    if px is not None and py is not None:
+        (p_trail,) = ax.plot([], [], color="tab:red", label="pursuer")
+        (p_dot,) = ax.plot([], [], "s", color="tab:red")
+    clock = ax.text(0.02, 0.96, "", transform=ax.transAxes, va="top", family="monospace")
+    fig.legend(loc="lower center", ncol=4, fontsize="small", frameon=False)
+
+    def update(k: int) -> None:
+        e_trail.set_data(ex[: k + 1], ey[: k + 1])
+        e_dot.set_data([ex[k]], [ey[k]])
+        if circle is not None:
+            circle.center = (float(ex[k]), float(ey[k]))
+        if p_trail is not None and p_dot is not None and px is not None and py is not None:
+            p_trail.set_data(px[: k + 1], py[: k + 1])
+            p_dot.set_data([px[k]], [py[k]])
+        clock.set_text(f"t = {float(traj.t[k]):5.2f} s")
+
+    return EpisodeAnimation(fig, frames, update)
+
+
+def save_animation(
+    anim: EpisodeAnimation, path: str | os.PathLike[str], fps: int = 15, dpi: int = 80
+) -> None:
+    """Write an animation: ``.gif`` with Pillow, ``.mp4`` with ffmpeg; each frame drawn once.
+
+    Raises:
+        RuntimeError: for an ``.mp4`` where no ``ffmpeg`` is installed, or another suffix.
+    """
+    from matplotlib.animation import FFMpegWriter, PillowWriter
+
+    suffix = Path(path).suffix.lower()
+    if suffix == ".gif":
+        writer: Any = PillowWriter(fps=fps)
+    elif suffix == ".mp4":
+        if not FFMpegWriter.isAvailable():
+            raise RuntimeError("writing an MP4 needs ffmpeg on PATH; install it or use --gif")
+        writer = FFMpegWriter(fps=fps, codec="h264", extra_args=["-pix_fmt", "yuv420p"])
+    else:
+        kind = suffix or "a file without a suffix"
+        raise RuntimeError(f"cannot write an animation as {kind}: use .gif or .mp4")
+    with writer.saving(anim.figure, str(path), dpi):
+        for k in anim.frames:
+            anim.update(int(k))
+            writer.grab_frame()

@@ -240,10 +240,16 @@ def _figure_jobs(datasets: dict[str, xr.Dataset], rows: list[Row], out: Path) ->
 
 def _draw(job: _Figure) -> Path:
     if job.by is None:
-        fig = failure_map(job.data, *job.dims, title=job.title, marks=job.marks)
+        fig = failure_map(job.data, *job.dims, title=job.title, marks=job.marks, y_down=True)
     else:
         fig = panel(
-            job.data, job.by, *job.dims, titles=job.titles, marks=job.marks, suptitle=job.title
+            job.data,
+            job.by,
+            *job.dims,
+            titles=job.titles,
+            marks=job.marks,
+            suptitle=job.title,
+            y_down=True,
         )
     fig.savefig(job.path, dpi=job.dpi)
     plt.close(fig)

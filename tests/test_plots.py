@@ -1,0 +1,139 @@
+"""Figures that explain themselves: keys, orientation, ticks, marks, and the same data."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+import xarray as xr
+
+import aacas
+from aacas.plots import (
+    animation,
+    failure_map,
+    frame_indices,
+    panel,
+    position_marks,
+    save_animation,
+)
+from aacas.reproduce import POSITION_MARKS, _draw, _Figure
+from conftest import Reproduced
+
+
+@pytest.fixture(scope="module")
+def small() -> xr.Dataset:
+    """Position test, two variants, on a 9 x 7 grid."""
+    return aacas.run_sweep(aacas.experiments.position_test(("original", "both"), n=9))
+
+
+def _legend_texts(fig: plt.Figure) -> list[str]:
+    legends = [leg for ax in fig.axes if (leg := ax.get_legend())] + list(fig.legends)
+    return [t.get_text() for leg in legends for t in leg.get_texts()]
+
+
+def test_key_counts_the_three_outcomes_and_the_marks(small: xr.Dataset) -> None:
+    one = small.sel(variant="both")
+    fig = failure_map(one, "pursuer_x", "pursuer_y", marks=POSITION_MARKS)
+    texts = _legend_texts(fig)
+    counts = [int((one["outcome"] == k).sum()) for k in range(3)]
+    assert f"collision: {counts[0]:,}" in texts
+    assert f"goal reached: {counts[1]:,}" in texts
+    assert f"time-out (counts as success): {counts[2]:,}" in texts
+    assert {"evader start", "goal", "collision radius 2 m"} <= set(texts)
+    plt.close(fig)
+
+
+def test_y_points_up_by_default_ticks_at_the_ends_marks_unclipped(small: xr.Dataset) -> None:
+    one = small.sel(variant="both")
+    fig = failure_map(one, "pursuer_x", "pursuer_y", marks=POSITION_MARKS)
+    ax = fig.axes[0]
+    assert not ax.yaxis_inverted()
+    assert {0.0, 20.0} <= set(ax.get_xticks()) and {-10.0, 10.0} <= set(ax.get_yticks())
+    step = 20 / 8
+    assert ax.get_xlim() == pytest.approx((-step / 2, 20 + step / 2))  # the grid's cells
+    dots = [line for line in ax.get_lines() if line.get_marker() == "o"]
+    assert len(dots) == 2 and not any(d.get_clip_on() for d in dots)
+    plt.close(fig)
+    fig = failure_map(one, "pursuer_x", "pursuer_y", y_down=True)
+    assert fig.axes[0].yaxis_inverted()
+    plt.close(fig)
+
+
+def test_averaged_maps_say_over_what_and_variables_have_units(small: xr.Dataset) -> None:
+    fig = failure_map(small, "pursuer_x", "pursuer_y")  # averaged over variant
+    assert fig.axes[-1].get_ylabel() == "collision fraction over variant"
+    plt.close(fig)
+    with pytest.raises(ValueError, match="outcome needs one episode per cell"):
+        failure_map(small, "pursuer_x", "pursuer_y", var="outcome")
+    fig = failure_map(
+        small, "pursuer_x", "pursuer_y", var="min_separation", where={"variant": "both"}
+    )
+    assert fig.axes[-1].get_ylabel() == "smallest evader-obstacle distance (m)"
+    plt.close(fig)
+    fig = failure_map(small.sel(variant="both"), "pursuer_x", "pursuer_y", var="collided")
+    hits = int(small["collided"].sel(variant="both").sum())
+    assert f"collision: {hits:,}" in _legend_texts(fig)
+    plt.close(fig)
+
+
+def test_panel_has_one_key(small: xr.Dataset) -> None:
+    fig = panel(small, "variant", "pursuer_x", "pursuer_y", marks=POSITION_MARKS)
+    assert len(fig.legends) == 1 and all(ax.get_legend() is None for ax in fig.axes)
+    assert "time-out (counts as success)" in _legend_texts(fig)
+    plt.close(fig)
+
+
+def test_reproduce_figures_show_the_data_cell_for_cell(
+    reproduced: Reproduced, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import aacas.reproduce
+
+    drawn: list[plt.Figure] = []
+
+    def keep(*args: object, **kwargs: object) -> plt.Figure:
+        drawn.append(failure_map(*args, **kwargs))  # type: ignore[arg-type]
+        return drawn[-1]
+
+    monkeypatch.setattr(aacas.reproduce, "failure_map", keep)
+    monkeypatch.setattr(aacas.reproduce.plt, "close", lambda fig: None)
+    ds = xr.open_dataset(reproduced.out / "data" / "position.nc", engine="h5netcdf")
+    both = ds.sel(variant="both")
+    dims = ("pursuer_x", "pursuer_y")
+    _draw(_Figure(tmp_path / "f.png", both, dims, "t", dict(POSITION_MARKS)))
+    ax = drawn[0].axes[0]
+    shown = np.asarray(ax.collections[0].get_array()).reshape(50, 50)
+    assert np.array_equal(shown, both["outcome"].transpose("pursuer_y", "pursuer_x").values)
+    assert np.array_equal(shown == 0, both["collided"].values.T)
+    assert ax.yaxis_inverted()  # the paper's orientation
+    plt.close(drawn[0])
+
+
+def test_position_marks_of_a_scenario() -> None:
+    marks = position_marks(aacas.preset("paper-v1", evader__goal_x=30.0))
+    assert marks == {"evader": (0.0, 0.0), "goal": (30.0, 0.0), "collision_radius": 2.0}
+
+
+def test_frames_are_subsampled_with_both_ends() -> None:
+    frames = frame_indices(1500, 150)
+    assert len(frames) == 150 and frames[0] == 0 and frames[-1] == 1500
+    assert list(frame_indices(7, 150)) == list(range(8))
+
+
+def test_animation_writes_a_gif_with_one_frame_per_step_shown(tmp_path: Path) -> None:
+    from PIL import Image
+
+    scenario = aacas.preset("paper-v1", pursuer__x=4.0, pursuer__y=0.0, evader__variant="both")
+    out, traj = aacas.record(aacas.build_setup(scenario))
+    anim = animation(traj, goal=(20.0, 0.0), collision_radius=2.0, max_frames=20)
+    assert len(anim.frames) == min(20, int(out.steps[0]) + 1)
+    save_animation(anim, tmp_path / "a.gif", fps=10, dpi=50)
+    with Image.open(tmp_path / "a.gif") as im:
+        assert im.n_frames == len(anim.frames)
+    texts = [t.get_text() for t in anim.figure.axes[0].texts]
+    assert texts[0].startswith("t = ") and texts[0].endswith(" s")
+    assert {"evader", "pursuer", "goal", "collision radius 2 m"} <= set(_legend_texts(anim.figure))
+    with pytest.raises(RuntimeError, match="use .gif or .mp4"):
+        save_animation(anim, tmp_path / "a.avi")
+    plt.close(anim.figure)
