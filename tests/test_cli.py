@@ -11,6 +11,7 @@ import xarray as xr
 from typer.testing import CliRunner
 
 from aacas.cli import app
+from conftest import Reproduced
 
 runner = CliRunner()
 
@@ -159,10 +160,8 @@ def test_fields_lists_units() -> None:
     assert r.exit_code == 0 and "pursuer.lead" in r.stdout and "m/s" in r.stdout
 
 
-def test_reproduce_writes_tables_figures_and_data(tmp_path: Path) -> None:
-    out = tmp_path / "results"
-    r = runner.invoke(app, ["reproduce", "--out", str(out), "--workers", "2"])
-    assert r.exit_code == 0, r.output
+def test_reproduce_writes_tables_figures_and_data(reproduced: Reproduced) -> None:
+    out = reproduced.out
     rows = (out / "table1.csv").read_text().splitlines()
     assert rows[0].startswith("test,case,paper_%,ours_%,difference_pp")
     assert len(rows) == 13
@@ -175,4 +174,78 @@ def test_reproduce_writes_tables_figures_and_data(tmp_path: Path) -> None:
     ds = xr.open_dataset(out / "data" / "restricted.nc", engine="h5netcdf")
     assert ds["collided"].dims == ("u_max", "pursuer_x", "pursuer_y")
     assert '"rules":"v2"' in ds.attrs["scenario"]
-    assert "Table I" in r.stdout and "episode-steps" in r.stdout
+    assert "Table I" in reproduced.stdout and "episode-steps" in reproduced.stdout
+    assert (out / "report.html").stat().st_size > 100_000
+    assert "report.html" in reproduced.stdout
+
+
+def test_version() -> None:
+    import aacas
+
+    r = runner.invoke(app, ["--version"])
+    assert r.exit_code == 0 and r.stdout.strip() == f"aacas {aacas.__version__}"
+    p = subprocess.run(
+        [sys.executable, "-m", "aacas", "--version"], capture_output=True, text=True, timeout=120
+    )
+    assert p.returncode == 0 and p.stdout.strip() == f"aacas {aacas.__version__}"
+
+
+def test_list_fields_and_its_hidden_alias() -> None:
+    r = runner.invoke(app, ["list-fields"])
+    assert r.exit_code == 0 and "pursuer.lead" in r.stdout
+    help_text = runner.invoke(app, ["--help"]).stdout
+    commands = [line.split()[1] for line in help_text.splitlines() if line.startswith("│ ")]
+    assert "list-fields" in commands and "fields" not in commands
+    assert runner.invoke(app, ["fields"]).stdout == r.stdout
+
+
+def test_resumed_finished_sweep_has_nothing_to_do(tmp_path: Path) -> None:
+    args = ["sweep", str(_write(tmp_path, SWEEP)), "--out", str(tmp_path / "s.zarr")]
+    assert runner.invoke(app, args).exit_code == 0
+    r = runner.invoke(app, args)
+    assert r.exit_code == 0, r.output
+    assert "nothing to do: every tile of" in r.stdout
+    assert "0/0" not in r.output and "episodes" not in r.stderr  # no empty progress bar
+
+
+@pytest.fixture(scope="module")
+def three_axes(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("plot")
+    text = SWEEP.replace(
+        "[[axes]]", '[[axes]]\nfield = "pursuer.heading"\nvalues = [0.0, 1.5]\n\n[[axes]]', 1
+    )
+    out = root / "s.nc"
+    r = runner.invoke(app, ["sweep", str(_write(root, text)), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def test_plot_title_names_the_slice_and_the_rate(three_axes: Path, tmp_path: Path) -> None:
+    ds = xr.open_dataset(three_axes, engine="h5netcdf")
+    png = tmp_path / "m.png"
+    args = ["plot", str(three_axes), "--x", "pursuer_x", "--y", "pursuer_y", "--out", str(png)]
+    r = runner.invoke(app, [*args, "--where", "pursuer_heading=1.2"])
+    assert r.exit_code == 0, r.output
+    part = ds["outcome"].sel(pursuer_heading=1.5)
+    rate = float((part != 0).mean()) * 100
+    assert "demo: pursuer_heading = 1.5 (nearest to 1.2)" in r.stdout
+    assert f"{rate:.2f} % success of 30 episodes" in r.stdout and png.stat().st_size > 5000
+    r = runner.invoke(app, args)
+    assert "averaged over pursuer_heading" in r.stdout
+
+
+@pytest.mark.parametrize("var", ["min_separation", "collision_time", "outcome", "collided"])
+def test_plot_variables(three_axes: Path, tmp_path: Path, var: str) -> None:
+    png = tmp_path / f"{var}.png"
+    args = ["plot", str(three_axes), "--x", "pursuer_x", "--y", "pursuer_y", "--out", str(png)]
+    r = runner.invoke(app, [*args, "--var", var, "--where", "pursuer_heading=0", "--y-down"])
+    assert r.exit_code == 0, r.output
+    assert png.stat().st_size > 5000
+
+
+def test_plot_bad_variable_and_outcome_needing_a_slice(three_axes: Path) -> None:
+    args = ["plot", str(three_axes), "--x", "pursuer_x", "--y", "pursuer_y"]
+    r = runner.invoke(app, [*args, "--var", "steps"])
+    assert r.exit_code == 2 and "--var steps: choose from collided, outcome" in r.stderr
+    r = runner.invoke(app, [*args, "--var", "outcome"])
+    assert r.exit_code == 2 and "select pursuer_heading with where/--where" in r.stderr

@@ -9,7 +9,7 @@ import sys
 import time
 import tomllib
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
@@ -29,6 +29,27 @@ app = typer.Typer(
 )
 console = Console()
 err_console = Console(stderr=True)
+
+
+def _show_version(value: bool) -> None:
+    if value:
+        from aacas import __version__
+
+        console.print(f"aacas {__version__}", highlight=False)
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_show_version, is_eager=True, help="Print the version and exit."
+        ),
+    ] = False,
+) -> None:
+    """Safety analysis for the AACAS detect-and-avoid planner."""
+
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -153,7 +174,7 @@ def reproduce(
         f"{steps:,} episode-steps in {sim:.2f} s ({steps / sim / 1e6:.1f} M/s); "
         + ", ".join(f"{k} {v:.2f} s" for k, v in parts.items())
         + f"; total {wall:.2f} s since the process started. "
-        + f"Wrote {out}/table1.md, {out}/figures/, {out}/data/."
+        + f"Wrote {out}/table1.md, {out}/figures/, {out}/data/, {out}/report.html."
     )
 
 
@@ -164,6 +185,7 @@ def simulate(
     preset_name: Annotated[str, typer.Option("--preset", help="Base preset.")] = "paper-v1",
     sets: SetOption = None,
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("episode"),
+    gif: Annotated[Path | None, typer.Option(help="Also write an animation (GIF).")] = None,
 ) -> None:
     """Simulate one episode; write its trajectories (CSV) and a PNG of them."""
     import numpy as np
@@ -173,6 +195,10 @@ def simulate(
     from aacas.scenarios import Scenario, build_setup, preset
     from aacas.sweep import load_toml
 
+    if gif is not None:
+        from aacas.replay import check_animation_path
+
+        check_animation_path(gif)
     data = load_toml(config) if config is not None else {}
     base = preset(str(data.pop("preset", preset_name)))
     scenario = Scenario.from_dict(data, base=base).with_values(_parse_sets(sets))
@@ -219,6 +245,8 @@ def simulate(
         f"min separation {float(outcomes.min_separation[0]):.3f} m. "
         f"Wrote {out}/trajectory.csv, {out}/trajectory.png, {out}/scenario.json."
     )
+    if gif is not None:
+        _animate(scenario, traj, gif, title)
 
 
 def _load_sweep(config: Path, sets: list[str] | None) -> Any:
@@ -353,8 +381,10 @@ def sweep(
                 f"{store.tiling.count} tiles already written"
             )
         executor = _executor(workers, dask, dask_local, engine) if todo else None
+        if not todo:
+            console.print(f"nothing to do: every tile of {out} is written")
         try:
-            with _progress(todo, cfg.name) as advance:
+            with _progress(todo, cfg.name) if todo else nullcontext(None) as advance:
                 try:
                     if executor is not None:
                         store.run(executor, progress=advance)
@@ -426,6 +456,9 @@ def _parse_where(items: list[str] | None) -> dict[str, Any]:
     return out
 
 
+PLOT_VARIABLES = ("collided", "outcome", "min_separation", "collision_time")
+
+
 @app.command()
 @_guarded
 def plot(
@@ -437,32 +470,76 @@ def plot(
     ] = None,
     out: Annotated[Path, typer.Option(help="PNG to write.")] = Path("map.png"),
     bins: Annotated[int, typer.Option(min=2, help="Bins per sampled axis.")] = 40,
+    var: Annotated[
+        str,
+        typer.Option(
+            help="What to map: collided (collision or not), outcome (collision / goal / "
+            "time-out), min_separation or collision_time."
+        ),
+    ] = "collided",
+    y_down: Annotated[
+        bool, typer.Option("--y-down", help="The paper's orientation: y grows downward.")
+    ] = False,
 ) -> None:
-    """Draw a failure-set map slice: collision fraction over two axes.
+    """Draw a failure-set map slice over two axes (collisions, outcomes or a variable).
 
-    Other grid axes are selected with --where (nearest value) or averaged over.
+    Other grid axes are selected with --where (nearest value) or averaged over; the
+    title names the slice and its success rate.
     """
-    from aacas.plots import failure_map, sample_map
+    from aacas.plots import describe_selection, failure_map, sample_map, select
 
+    if var not in PLOT_VARIABLES:
+        raise ConfigError(f"--var {var}: choose from {', '.join(PLOT_VARIABLES)}")
     ds = _open_result(store)
     sel = _parse_where(where)
     for key in sel:
         if key not in ds.dims or key == "sample":
             raise ConfigError(f"--where {key}: not a grid axis; axes: {list(ds['outcome'].dims)}")
+    title = _plot_title(ds, x, y, sel, describe_selection(ds, sel), select)
     try:
         if x in ds["outcome"].dims and y in ds["outcome"].dims:
-            fig = failure_map(ds, x, y, where=sel, title=ds.attrs.get("title"))
+            fig = failure_map(
+                ds, x, y, where=sel, title=title, var=var, y_down=y_down, marks=_marks(ds, x, y)
+            )
         else:
-            fig = sample_map(ds, x, y, bins=bins, where=sel, title=ds.attrs.get("title"))
+            if var != "collided":
+                raise ConfigError("--var: a map of samples shows the collision fraction only")
+            fig = sample_map(ds, x, y, bins=bins, where=sel, title=title, y_down=y_down)
     except (ValueError, KeyError) as exc:
         raise ConfigError(f"cannot draw that map: {exc}") from None
     fig.savefig(out, dpi=110)
-    console.print(f"wrote {out}")
+    console.print(f"{title.replace(chr(10), '; ')}. Wrote {out}", highlight=False)
 
 
-@app.command()
+def _plot_title(
+    ds: Any, x: str, y: str, where: dict[str, Any], picked: list[str], select: Any
+) -> str:
+    """Sweep name; the slice (values --where picked, dims averaged); its success rate."""
+    part = select(ds[["outcome"]], where)["outcome"].values
+    done = part >= 0
+    n = int(done.sum())
+    rate = float((part[done] != 0).sum()) / n * 100 if n else float("nan")
+    dims = [str(d) for d in ds["outcome"].dims if d not in (x, y) and d not in where]
+    slice_ = list(picked) + ([f"averaged over {', '.join(dims)}"] if dims else [])
+    name = str(ds.attrs.get("title", "sweep"))
+    lines = [name + (f": {'; '.join(slice_)}" if slice_ else "")]
+    lines.append(f"{rate:.2f} % success of {n:,} episodes")
+    return "\n".join(lines)
+
+
+def _marks(ds: Any, x: str, y: str) -> dict[str, Any] | None:
+    """Evader start, goal and collision circle on a map of the pursuer's start position."""
+    from aacas.report import map_marks
+    from aacas.sweep import SweepConfig
+
+    if "config" not in ds.attrs:
+        return None
+    return map_marks(SweepConfig.model_validate_json(ds.attrs["config"]), x, y)
+
+
+@app.command("list-fields")
 @_guarded
-def fields() -> None:
+def list_fields() -> None:
     """List the scenario fields a config or an axis can set, with units and defaults."""
     from aacas.scenarios import PER_EPISODE_FIELDS, SWEEPABLE_FIELDS, preset
     from aacas.sweep import field_units
@@ -479,6 +556,88 @@ def fields() -> None:
             "yes" if path in PER_EPISODE_FIELDS else "no (one batch per value)",
         )
     console.print(table)
+
+
+app.command("fields", hidden=True, help="Alias of 'list-fields'.")(list_fields)
+
+
+@app.command()
+@_guarded
+def report(
+    results: Annotated[
+        Path,
+        typer.Argument(help="An 'aacas reproduce' folder, a sweep store (.zarr) or a .nc file."),
+    ],
+    out: Annotated[Path, typer.Option(help="HTML file to write.")] = Path("report.html"),
+) -> None:
+    """Write one self-contained HTML report (tables, maps, config) of a result."""
+    from aacas.report import write
+
+    path = write(results, out, display=str(results))
+    size = path.stat().st_size / 1e6
+    console.print(f"wrote {path} ({size:.1f} MB)", highlight=False)
+
+
+@app.command()
+@_guarded
+def replay(
+    store: Annotated[Path, typer.Argument(help="Zarr store (or .nc) written by 'aacas sweep'.")],
+    cell: Annotated[
+        list[str],
+        typer.Option(help="AXIS=VALUE[,AXIS=VALUE...]: the cell (nearest grid value)."),
+    ],
+    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("replay"),
+    gif: Annotated[Path | None, typer.Option(help="Also write an animation (GIF).")] = None,
+    mp4: Annotated[
+        Path | None, typer.Option(help="Also write an animation (MP4; needs ffmpeg).")
+    ] = None,
+) -> None:
+    """Re-simulate one cell of a sweep; check its outcome; draw (and animate) it."""
+    from aacas.replay import (
+        check_animation_path,
+        draw,
+        episode_title,
+        outcome_name,
+        parse_cell,
+    )
+    from aacas.replay import replay as run_replay
+    from aacas.report import open_result
+
+    for path in (gif, mp4):
+        if path is not None:
+            check_animation_path(path)
+    config, ds = open_result(store)
+    result = run_replay(config, ds, parse_cell(cell))
+    console.print(f"cell: {result.cell.describe()}", highlight=False)
+    stored = outcome_name(result.stored)
+    title = episode_title(result.outcomes)
+    if result.stored < 0:
+        err_console.print(f"warning: this cell is not computed yet in {store}", highlight=False)
+    elif not result.matches:
+        err_console.print(
+            f"warning: replayed outcome {outcome_name(result.outcome)} differs from the "
+            f"stored {stored}",
+            highlight=False,
+            soft_wrap=True,
+        )
+    else:
+        console.print(f"replayed: {title} (as stored)", highlight=False)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "scenario.json").write_text(result.scenario.model_dump_json(indent=2))
+    fig = draw(result.scenario, result.outcomes, result.trajectories, title)
+    fig.savefig(out / "trajectory.png", dpi=110)
+    wrote = [out / "trajectory.png", out / "scenario.json"]
+    for path in (gif, mp4):
+        if path is not None:
+            _animate(result.scenario, result.trajectories, path, title)
+    console.print("wrote " + ", ".join(map(str, wrote)), highlight=False)
+
+
+def _animate(scenario: Any, traj: Any, path: Path, title: str) -> None:
+    from aacas.replay import animate
+
+    frames = animate(scenario, traj, path, title=title)
+    console.print(f"wrote {path} ({frames} frames)", highlight=False)
 
 
 def main() -> None:

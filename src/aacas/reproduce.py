@@ -1,4 +1,4 @@
-"""``aacas reproduce``: the paper's twelve sweeps, Table I, figures and data files."""
+"""``aacas reproduce``: the paper's twelve sweeps, Table I, figures, data files, a report."""
 
 from __future__ import annotations
 
@@ -302,10 +302,14 @@ def reproduce(
 ) -> Reproduction:
     """Run the paper's sweeps and write ``table1.*``, ``figures/`` and ``data/`` under ``out``.
 
+    Also writes ``run.json`` (version, timings, episode-steps, configs) and
+    ``report.html`` (:mod:`aacas.report`; the figures just drawn, embedded).
+
     Timings: ``engine load`` (importing numba and loading the compiled kernels),
     ``simulation`` and ``outputs`` (tables, data files and figures, written
     over the worker processes together) are wall seconds; ``io (CPU)`` and
-    ``figures (CPU)`` the CPU seconds spent on each kind of output.
+    ``figures (CPU)`` the CPU seconds spent on each kind of output; ``report``
+    the wall seconds of writing the report.
 
     Args:
         out: output folder.
@@ -344,7 +348,24 @@ def reproduce(
     files += paths
     timings["outputs"] = time.perf_counter() - t0
     timings.update({f"{kind} (CPU)": seconds for kind, seconds in cpu.items()})
+    files += _write_report(out, datasets, timings)
     return Reproduction(datasets, rows, timings, files)
+
+
+def _write_report(
+    out: Path, datasets: dict[str, xr.Dataset], timings: dict[str, float]
+) -> list[Path]:
+    """Write ``run.json`` and ``report.html`` (the PNGs already drawn, embedded)."""
+    from aacas import report
+
+    t0 = time.perf_counter()
+    configs = {name: str(ds.attrs["config"]) for name, ds in datasets.items()}
+    run = report.write_run_file(
+        out, timings=timings, episode_steps=episode_steps(datasets), configs=configs
+    )
+    page = report.write(out, out / "report.html")
+    timings["report"] = time.perf_counter() - t0
+    return [run, page]
 
 
 def episode_steps(datasets: dict[str, xr.Dataset]) -> int:

@@ -1,0 +1,5 @@
+"""``python -m aacas``: the ``aacas`` command."""
+
+from aacas.cli import main
+
+main()
