@@ -484,7 +484,7 @@ def animation(
     width = 6.0
     height = 0.8 * width * aspect + 1.6
     fig, ax = plt.subplots(figsize=(width, height))
-    fig.subplots_adjust(left=0.1, right=0.97, bottom=1.0 / height, top=1 - 0.45 / height)
+    fig.subplots_adjust(left=0.14, right=0.97, bottom=1.0 / height, top=1 - 0.45 / height)
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
