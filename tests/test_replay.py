@@ -143,7 +143,8 @@ def test_replay_warns_when_the_outcome_differs(store: Path, tmp_path: Path) -> N
     ds["outcome"][1, 2] = 1  # pursuer_x = 4, pursuer_y = 0 collides; pretend it did not
     nc = tmp_path / "tampered.nc"
     ds.to_netcdf(nc, engine="h5netcdf")
-    r = runner.invoke(app, ["replay", str(nc), "--cell", "pursuer_x=4,pursuer_y=0"])
+    args = ["replay", str(nc), "--cell", "pursuer_x=4,pursuer_y=0", "--out", str(tmp_path / "d")]
+    r = runner.invoke(app, args)
     assert r.exit_code == 0
     assert "warning: replayed outcome collision differs from the stored goal" in r.stderr
 
