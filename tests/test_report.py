@@ -235,3 +235,18 @@ def test_report_renders_in_chromium(
         assert "<h2>Table I: ours vs the paper</h2>" in dom
     else:
         assert "<h2>Replay a collision</h2>" in dom
+
+
+def test_report_of_a_partial_store(tmp_path: Path) -> None:
+    from aacas.executors import InProcess
+    from aacas.store import SweepStore
+    from aacas.sweep import SweepConfig
+
+    (tmp_path / "s.toml").write_text(SWEEP)
+    cfg = SweepConfig.from_toml(tmp_path / "s.toml")
+    store = SweepStore.create_or_resume(tmp_path / "part.zarr", cfg, 20)
+    for tile, values in InProcess().run(cfg, store.tiling, [0]):
+        store.write(tile, values)  # 20 of 60 cells
+    text = build(tmp_path / "part.zarr")
+    assert "<dt>episodes computed</dt><dd>20 of 60</dd>" in text
+    assert '<td class="l">all</td><td>20</td>' in text
