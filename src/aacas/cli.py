@@ -407,7 +407,7 @@ def sweep(
         dims = [a.dim for a in cfg.grid_axes][-2:]
         if len(dims) < 2:
             raise ConfigError("--figure needs two grid axes; use 'aacas plot' for samples")
-        fig = failure_map(ds, dims[0], dims[1], title=cfg.name)
+        fig = failure_map(ds, dims[0], dims[1], title=cfg.name, marks=_marks(ds, *dims))
         fig.savefig(figure, dpi=110)
         console.print(f"wrote {figure}")
 
