@@ -1,11 +1,9 @@
 """The built-in components: each module of this package holds one kind.
 
 A module defines its kind's parameter model, numpy rule and (optionally) compiled
-rule, and registers the kind with :func:`aacas.components.register`; every module
-here is imported when the registry is first used, so a new kind is one new module.
-
-- :mod:`aacas.agents.aacas`: the AACAS evader (``"aacas"``);
-- :mod:`aacas.agents.lead_point`: the paper's lead-point pursuer (``"lead_point"``).
+rule, and registers the kind with :func:`aacas.components.register`. Every module
+here is imported when the registry is first used, so a new kind is one new module;
+``aacas list-fields`` names the registered kinds.
 """
 
 import importlib
