@@ -332,7 +332,9 @@ def test_intercept_aims_at_the_predicted_point() -> None:
     )
     params = {"horizon": np.array([2.0])}
     vx, vy = 4.0 * math.cos(0.5) + 1.0, 4.0 * math.sin(0.5)  # a wind of 1 m/s along x
-    view = aacas.PursuerView(agent, target, np.array([vx]), np.array([vy]), np.zeros(1), None)
+    wind = (np.array([1.0]), np.array([0.0]))
+    view = aacas.PursuerView(agent, target, np.zeros(1), None, wind)  # type: ignore[arg-type]
+    assert view.target_vx[0] == pytest.approx(vx) and view.target_vy[0] == pytest.approx(vy)
     heading, _ = comp.command(view, params, {})
     assert heading[0] == pytest.approx(math.atan2(2.0 * vy + 3.0, 2.0 * vx - 10.0))
     start = comp.initial_heading(agent, target, params)
@@ -359,7 +361,9 @@ def _random_views(rng: np.random.Generator, n: int, k: int) -> tuple[Any, Any]:
     goal = Goal(gx, gy, np.hypot(gx, gy))
     evader = aacas.EvaderView(me, goal, obstacles, np.zeros(n), None)
     tvx, tvy = rng.uniform(-5, 5, n), rng.uniform(-5, 5, n)
-    pursuer = aacas.PursuerView(me, other, tvx, tvy, np.zeros(n), None)
+    # A wind that gives the target these ground velocities.
+    wind = (tvx - other.speed * other.cos, tvy - other.speed * other.sin)
+    pursuer = aacas.PursuerView(me, other, np.zeros(n), None, wind)  # type: ignore[arg-type]
     return evader, pursuer
 
 

@@ -225,18 +225,28 @@ class PursuerView:
     Attributes:
         agent: the pursuer.
         target: the evader, already moved this step.
-        target_vx: the evader's ground velocity x (m/s), wind included.
-        target_vy: the evader's ground velocity y (m/s).
         t: each episode's clock (s) before it advances this step.
         rng: random numbers for this step.
+        wind: the wind (m/s, x and y), or ``None`` where the batch has none.
     """
 
     agent: Unicycle
     target: Unicycle
-    target_vx: Array
-    target_vy: Array
     t: Array
     rng: Randoms
+    wind: tuple[Array, Array] | None = None
+
+    @property
+    def target_vx(self) -> Array:
+        """The evader's ground velocity x (m/s), wind included."""
+        vx = self.target.speed * self.target.cos
+        return vx if self.wind is None else vx + self.wind[0]
+
+    @property
+    def target_vy(self) -> Array:
+        """The evader's ground velocity y (m/s), wind included."""
+        vy = self.target.speed * self.target.sin
+        return vy if self.wind is None else vy + self.wind[1]
 
 
 # ---- components ------------------------------------------------------------------------

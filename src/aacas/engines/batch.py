@@ -56,6 +56,8 @@ def first_hit(sep: Array, radius: Array) -> NDArray[np.int8]:
     """Index of the first agent strictly inside ``radius`` (per row of ``(B, K)``), -1 if none."""
     if sep.shape[1] == 0:
         return np.full(sep.shape[0], -1, dtype=np.int8)
+    if sep.shape[1] == 1:
+        return np.where(sep[:, 0] < radius, 0, -1).astype(np.int8)
     hit = sep < radius[:, None]
     return np.where(hit.any(axis=1), np.argmax(hit, axis=1), -1).astype(np.int8)
 

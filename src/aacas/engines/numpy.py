@@ -126,9 +126,9 @@ def _nearest(sep: Array) -> Array:
     return sep.min(axis=1) if sep.shape[1] else np.full(sep.shape[0], np.inf)
 
 
-def _wind(s: GameSetup) -> tuple[Array, Array, Array] | None:
-    """The disturbance rates of every aircraft (``None`` where the batch has no wind)."""
-    if not (np.any(s.wind_x != 0.0) or np.any(s.wind_y != 0.0)):
+def _wind(s: GameSetup, flags: _Flags) -> tuple[Array, Array, Array] | None:
+    """The disturbance rates of every aircraft (``None`` where the setup has no wind)."""
+    if not flags.wind:
         return None
     return s.wind_x, s.wind_y, np.zeros_like(s.wind_x)
 
@@ -246,24 +246,37 @@ def _observe(b: _Batch, t: Array, wind: tuple[Array, Array, Array] | None) -> Ob
 
 @dataclass(frozen=True)
 class _Flags:
-    """What holds for a whole setup and lets a step skip work without changing any result."""
+    """What holds for a whole setup and lets a step skip work without changing any result.
+
+    Attributes:
+        small_turn: no turn step reaches pi, so the cheaper wrap is exact.
+        wind: some episode has wind (adding a zero wind changes no bit).
+        clip: per agent (evader, then pursuers): some episode bounds its turn rate
+            (clipping to ``inf`` changes nothing).
+    """
 
     small_turn: bool
+    wind: bool
+    clip: tuple[bool, ...]
 
     @staticmethod
     def of(s: GameSetup) -> _Flags:
-        gains = [s.evader.gain] + [p.gain for p in s.pursuers]
-        steers = [s.evader.component.steers] + [p.component.steers for p in s.pursuers]
-        max_turn = max(float(np.max(g, initial=0.0)) for g in gains) * math.pi * s.dt
+        agents = [s.evader, *s.pursuers]
+        steers = [a.component.steers for a in agents]
+        max_turn = max(float(np.max(a.gain, initial=0.0)) for a in agents) * math.pi * s.dt
         # A bounded turn per step keeps headings within [-2 pi, 2 pi] before the wrap,
         # where the cheaper wrap is the original's bit for bit.
-        return _Flags(small_turn=max_turn < math.pi and all(x == "heading" for x in steers))
+        return _Flags(
+            small_turn=max_turn < math.pi and all(x == "heading" for x in steers),
+            wind=bool(np.any(s.wind_x != 0.0) or np.any(s.wind_y != 0.0)),
+            clip=tuple(bool(np.isfinite(a.u_max).any()) for a in agents),
+        )
 
 
-def _command(agent: Agent, heading: Array, value: Array) -> Array:
+def _command(agent: Agent, heading: Array, value: Array, clipped: bool) -> Array:
     """The agent's turn rate (rad/s) from its rule's output, clipped to its ``u_max``."""
     comp = agent.component
-    clip = agent.u_max if bool(np.isfinite(agent.u_max).any()) else None
+    clip = agent.u_max if clipped else None
     if comp.steers == "heading":
         if not getattr(comp, "bounded_heading", True):
             value = wrap_angle(value)
@@ -276,22 +289,19 @@ def _step(b: _Batch, clock: Array, dt: float, flags: _Flags) -> tuple[Mask, Mask
     """Advance every working row one step; return (collided, reached, timed out, separations)."""
     s = b.s
     t = clock.take(b.steps, mode="clip")
-    wind = _wind(s)
+    wind = _wind(s, flags)
     evader = b.evader
     view = EvaderView(evader, b.geo.goal, _observe(b, t, wind), t, Randoms(s.key, b.steps, 0))
     value, b.emem = s.evader.component.command(view, s.evader.params, b.emem)
-    u = _command(s.evader, evader.heading, value)
+    u = _command(s.evader, evader.heading, value, flags.clip[0])
     new_evader = euler_step(evader, u, dt, wind, small_turn=flags.small_turn)
-    evx = new_evader.speed * new_evader.cos
-    evy = new_evader.speed * new_evader.sin
-    if wind is not None:
-        evx, evy = evx + wind[0], evy + wind[1]
     old = b.pursuers
     new: list[Unicycle] = []
     for j, (agent, p) in enumerate(zip(s.pursuers, old, strict=True)):
-        pview = PursuerView(p, new_evader, evx, evy, t, Randoms(s.key, b.steps, j + 1))
+        rng = Randoms(s.key, b.steps, j + 1)
+        pview = PursuerView(p, new_evader, t, rng, None if wind is None else wind[:2])
         value, b.pmem[j] = agent.component.command(pview, agent.params, b.pmem[j])
-        up = _command(agent, p.heading, value)
+        up = _command(agent, p.heading, value, flags.clip[j + 1])
         new.append(euler_step(p, up, dt, wind, small_turn=flags.small_turn))
     b.steps += 1
     t_new = clock.take(b.steps, mode="clip")
