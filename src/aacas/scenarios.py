@@ -216,7 +216,7 @@ class Scenario(BaseModel):
         """A copy with fields set by path, e.g. ``{"pursuer.x": 3.0}``, validated."""
         data = self.model_dump()
         for path, value in values.items():
-            parts = parse_path(canonical(path, self))
+            parts = parse_path(canonical(path))
             if parts[-1] == "kind" and parts[0] in ("evader", "pursuers"):
                 # A new kind keeps only the fields its model has.
                 _set(data, parts[:-1], _merge_agent(_get(data, parts[:-1]), {"kind": value}), path)
@@ -227,7 +227,7 @@ class Scenario(BaseModel):
     def get(self, path: str) -> Any:
         """The value at a field path, e.g. ``"evader.speed"`` or ``"pursuers[1].x"``."""
         obj: Any = self
-        for part in parse_path(canonical(path, self)):
+        for part in parse_path(canonical(path)):
             obj = obj[part] if isinstance(part, int) else getattr(obj, part)
         return obj
 
@@ -305,7 +305,7 @@ def format_path(parts: list[Any]) -> str:
     return out
 
 
-def canonical(path: str, scenario: Scenario | None = None) -> str:
+def canonical(path: str) -> str:
     """The path with the ``pursuer.`` short form spelled out (``pursuers[0].``)."""
     if path.startswith("pursuer."):
         return "pursuers[0]." + path[len("pursuer.") :]
@@ -423,7 +423,7 @@ def field_spec(path: str, scenario: Scenario) -> FieldSpec:
         ConfigError: not a scalar field of this scenario, with the nearest names.
     """
     specs = {s.path: s for s in scenario_fields(scenario)}
-    key = canonical(path, scenario)
+    key = canonical(path)
     if key in specs:
         return specs[key]
     import difflib
@@ -431,11 +431,6 @@ def field_spec(path: str, scenario: Scenario) -> FieldSpec:
     near = difflib.get_close_matches(key, list(specs), n=3, cutoff=0.6)
     hint = f"; did you mean {', '.join(near)}?" if near else "; 'aacas fields' lists them"
     raise ConfigError(f"unknown scenario field {path!r}{hint}")
-
-
-def check_field(path: str, scenario: Scenario | None = None) -> None:
-    """Raise :class:`ConfigError` unless ``path`` names a scalar field of ``scenario``."""
-    field_spec(path, scenario if scenario is not None else Scenario())
 
 
 # ---- batches -------------------------------------------------------------------------------
@@ -512,7 +507,7 @@ def build_setup(
     given = dict(overrides or {})
     over: dict[str, np.ndarray] = {}
     for path, values in given.items():
-        key = canonical(path, scenario)
+        key = canonical(path)
         spec = specs.get(key)
         if spec is None:
             field_spec(path, scenario)  # raises, naming the nearest fields

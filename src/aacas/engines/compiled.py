@@ -1,7 +1,7 @@
 """The compiled engine: the game step fused into numba loops, composed from the components' rules.
 
-For each *game signature* (the evader's kind, the pursuers' kinds, the number and
-degree of scripted obstacles) the engine writes a small kernel module once, from
+For each *game signature* (the evader's kind, the pursuers' kinds, the number of
+scripted obstacles) the engine writes a small kernel module once, from
 one template (:data:`_TEMPLATE`): the step loop, the Euler moves, the clock, the
 end checks and the refill of finished rows, around the components' compiled rules
 (:class:`aacas.components.CompiledRule`), which it imports and numba inlines. The
@@ -380,7 +380,6 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
 
     n_p = len(setup.pursuers)
     n_o = setup.paths.count if setup.paths is not None else 0
-    degree = setup.paths.coeffs.shape[2] if setup.paths is not None else 0
     K = n_p + n_o
     erule = setup.evader.component.compiled
     AE, GE, SE = agent("evader", None)
@@ -408,7 +407,6 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
     agent_ams = [p[-1] for p in pursuers] + [q[7] for q in paths]
     dists = [p[9] for p in pursuers] + [q[6] for q in paths]
     nears = [f.new() for _ in dists]  # each agent's separation this step (swept: within it)
-    del degree
 
     def ind(lines: list[str], n: int) -> str:
         return "\n".join(" " * n + line for line in lines) if lines else " " * n + "pass"
