@@ -48,18 +48,24 @@ class InProcess:
             yield tile, compute_tile(config, tiling, tile, self.engine, self.workers)
 
 
-def prepare(engine: str) -> None:
+def prepare(engine: str, config: SweepConfig | None = None) -> None:
     """Load the compiled engine's kernels in this process, unless numpy is asked for.
 
-    Run before forking workers (they inherit the kernels) and on Dask workers at
-    start-up, so that no tile pays for it.
+    The paper's game, and the game of ``config``'s base scenario where the compiled
+    engine runs it. Run before forking workers (they inherit the kernels) and on
+    Dask workers, so that no tile pays for it.
     """
     from aacas.engines import numba_available
 
     if engine != "numpy" and numba_available():
-        from aacas.engines.compiled import warm_up
+        from aacas.engines.compiled import supports, warm_up
+        from aacas.scenarios import build_setup
 
         warm_up()
+        if config is not None:
+            setup = build_setup(config.scenario)
+            if supports(setup) is None:
+                warm_up(setup)
 
 
 def _init_worker(parent: int) -> None:
@@ -80,7 +86,7 @@ class LocalProcesses:
 
     def run(self, config: SweepConfig, tiling: Tiling, tiles: list[int]) -> Iterator[TileResult]:
         """Keep ``2 * workers`` tiles in flight; yield them as they finish."""
-        prepare(self.engine)
+        prepare(self.engine, config)
         pool = ProcessPoolExecutor(
             self.workers,
             mp_context=process_context(),
@@ -170,6 +176,7 @@ class DaskExecutor:
         """Keep ``2 * workers`` tasks in flight; yield results as they finish."""
         from distributed import as_completed
 
+        self.client.run(prepare, self.engine, config)
         todo = list(reversed(tiles))
         running: dict[str, tuple[Any, int]] = {}
         queue = as_completed()

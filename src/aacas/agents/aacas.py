@@ -40,6 +40,7 @@ from aacas.components import (
     Positive,
     register,
 )
+from aacas.engines.compiled import obstacle_velocity
 from aacas.errors import ConfigError
 from aacas.fields import (
     CONVERGENCE_LAWS,
@@ -242,7 +243,8 @@ def aacas_heading(
 
 # ---- the compiled rule -------------------------------------------------------------------
 # P = (FLOOR, MULT, K0, K1, VAM, IB, WAIT, REFRESH); per obstacle M = (W, LAST, DEC, KG);
-# per obstacle X = (OX, OY, OVX, OVY, OSPD, D); W = (T, GX, GY, GD); A = (X, Y, H, C, S, V).
+# per obstacle X = (OX, OY, VA, VB, OSPD, D, MODE); W = (T, GX, GY, GD, ...);
+# A = (X, Y, H, C, S, V, R): see aacas.engines.compiled.
 
 
 @nb.njit(inline="always", error_model="numpy")
@@ -321,8 +323,7 @@ def _direction(s, i, W, A, P, o):  # type: ignore[no-untyped-def]
     """The orbit direction decided for obstacle ``o``: the predicted lateral offset's sign."""
     ex, ey, d2, gx, gy, ux, uy, forward = _geometry(s, i, W, A, o)
     lateral = -(ex * uy - ey * ux)
-    vx = s[o[2] + i]
-    vy = s[o[3] + i]
+    vx, vy = obstacle_velocity(s, i, W, o)
     v_forward = vx * ux + vy * uy
     v_lateral = vx * uy - vy * ux
     t_y = forward / (s[A[5] + i] - v_forward)

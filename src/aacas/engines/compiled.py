@@ -17,17 +17,19 @@ select, so that LLVM vectorises the loops over rows without runtime alias checks
 The tuples a rule receives hold field offsets (already times ``ROWS``), integer
 constants of the kernel:
 
-- ``W = (T, GX, GY, GD, WX, WY, STEP, KEY)``: the clock, the goal and its distance,
-  the wind (float fields), then the step counter and random key (int fields);
+- ``W = (T, GX, GY, GD, WX, WY, STEP, KEY, WIND)``: the clock, the goal and its
+  distance, the wind (float fields; -1 without wind), the step counter and random
+  key (int fields), and 1 if the game has wind (a constant);
 - ``A = (X, Y, H, C, S, V, R)``: the agent's pose, ``cos``/``sin`` of its heading, speed,
   and (a constant, not an offset) the base of its random streams: a rule draws
   ``uniform_row(ints[W[7] + i], ints[W[6] + i], A[6] + stream)``, the numbers its
   numpy rule gets from ``view.rng.uniform(stream)``;
 - ``P``: the rule's parameters, in the order of ``CompiledRule.params``;
 - ``M``: its memory fields (a tuple per obstacle for ``per_obstacle`` memory);
-- ``X``: for an evader, one ``(OX, OY, OVX, OVY, OSPD, D)`` per obstacle (position,
-  ground velocity, speed, distance from the evader); for a pursuer, the evader's
-  ``(X, Y, H, C, S, V, VX, VY)`` after its move (``VX``, ``VY``: ground velocity).
+- ``X``: for an evader, one ``(OX, OY, VA, VB, OSPD, D, MODE)`` per obstacle
+  (position, velocity terms, speed, distance from the evader; read the ground
+  velocity with :func:`obstacle_velocity`); for a pursuer, the evader's ``A`` after
+  its move (its ground velocity: :func:`agent_velocity`).
 
 A row rule returns ``(a, b, rare)``: the target vector ``(a, b)`` whose direction is
 the desired heading (``steers = "heading"``), or the turn rate ``a`` (rad/s,
@@ -153,9 +155,39 @@ def move(s, rows, dt, swept, heading, A, G, W, ang, start):  # type: ignore[no-u
         else:
             u = clip(s[ang + i], s[G[1] + i])
         speed = s[v + i]
-        s[x + i] = s[x + i] + (speed * s[c + i] + s[W[4] + i]) * dt
-        s[y + i] = s[y + i] + (speed * s[sn + i] + s[W[5] + i]) * dt
+        if W[8]:  # wind (a zero wind changes no bit: v c + 0 = v c)
+            s[x + i] = s[x + i] + (speed * s[c + i] + s[W[4] + i]) * dt
+            s[y + i] = s[y + i] + (speed * s[sn + i] + s[W[5] + i]) * dt
+        else:
+            s[x + i] = s[x + i] + speed * s[c + i] * dt
+            s[y + i] = s[y + i] + speed * s[sn + i] * dt
         s[h + i] = wrap_near(head + u * dt)
+
+
+@nb.njit(inline="always", error_model="numpy")
+def obstacle_velocity(s, i, W, o):  # type: ignore[no-untyped-def]
+    """Ground velocity (m/s) of obstacle ``o`` as the evader sees it, wind included.
+
+    A pursuer's tuple holds its ``cos``, ``sin`` and speed (``o[6] == 1``); a scripted
+    obstacle's holds its velocity (``o[6] == 0``).
+    """
+    if o[6] == 1:
+        vx = s[o[4] + i] * s[o[2] + i]
+        vy = s[o[4] + i] * s[o[3] + i]
+        if W[8]:
+            return vx + s[W[4] + i], vy + s[W[5] + i]
+        return vx, vy
+    return s[o[2] + i], s[o[3] + i]
+
+
+@nb.njit(inline="always", error_model="numpy")
+def agent_velocity(s, i, W, A):  # type: ignore[no-untyped-def]
+    """Ground velocity (m/s) of the agent ``A`` (the evader, for a pursuer), wind included."""
+    vx = s[A[5] + i] * s[A[3] + i]
+    vy = s[A[5] + i] * s[A[4] + i]
+    if W[8]:
+        return vx + s[W[4] + i], vy + s[W[5] + i]
+    return vx, vy
 
 
 # ---- the kernel template -------------------------------------------------------------------
@@ -269,7 +301,6 @@ def advance(table, keys, limit, clock, order, dt, swept, s, ints, ctl, max_steps
             outcome[e] = int(code)
             steps_out[e] = ints[STEP + i]
             msep_out[e] = s[{MSEP} + i]
-            hit[e] = int(s[{HIT} + i])
 {store}
             finished += 1
             if nxt < n:
@@ -348,13 +379,14 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
         cols.append((what, how))
         return k
 
+    wind = _has_wind(setup)
     T = f.new()
     GX, GY = tab("goal_x", None), tab("goal_y", None)
     GD = f.new()
-    WX, WY = tab("wind_x", None), tab("wind_y", None)
+    WX, WY = (tab("wind_x", None), tab("wind_y", None)) if wind else (-1, -1)
     CRAD, GRAD = tab("collision_radius", None), tab("goal_radius", None)
-    TX, TY, ANG, NEAR, CODE, RARE, MSEP, HIT = (f.new() for _ in range(8))
-    W = (T, GX, GY, GD, WX, WY, STEP * ROWS, KEY * ROWS)
+    TX, TY, ANG, CODE, RARE = (f.new() for _ in range(5))
+    W = (T, GX, GY, GD, WX, WY, STEP * ROWS, KEY * ROWS, int(wind))
     imports: list[str] = []
 
     def agent(prefix: str, which: Any) -> tuple[tuple[int, ...], tuple[int, int], tuple[int, int]]:
@@ -378,15 +410,17 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
 
         return tuple(one() for _ in range(per)) if rule.per_obstacle else one()
 
-    n_p = len(setup.pursuers)
     n_o = setup.paths.count if setup.paths is not None else 0
-    K = n_p + n_o
+    K = len(setup.pursuers) + n_o
     erule = setup.evader.component.compiled
     AE, GE, SE = agent("evader", None)
     PE = params("evader", erule, None)
     ME = memory(erule, K)
-    EVX, EVY = f.new(), f.new()
-    E = (*AE[:6], EVX, EVY)
+    # Per agent the evader sees: distance now, separation this step (swept: within it),
+    # smallest separation so far. With one agent the last two are the totals.
+    one = K == 1
+    NEAR = f.new() if not one else -1
+    MSEP = f.new() if not one else -1
     obs: list[tuple[int, ...]] = []
     pursuers = []
     for j, p in enumerate(setup.pursuers):
@@ -394,36 +428,34 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
         A, G, S0 = agent(f"pursuers[{j}]", j)
         P = params(f"pursuers[{j}]", rule, j)
         M = memory(rule, 1)
-        VX, VY, D, AMS = f.new(), f.new(), f.new(), f.new()
-        obs.append((A[0], A[1], VX, VY, A[5], D))
-        pursuers.append((p, rule, A, G, S0, P, M, VX, VY, D, AMS))
+        obs.append((A[0], A[1], A[3], A[4], A[5], f.new(), 1))
+        pursuers.append((p, rule, A, G, S0, P, M))
     paths = []
     for m in range(n_o):
         C = tuple(tab(f"path{m}.{q}{d}", (m, d, qi)) for qi, q in enumerate("xy") for d in range(3))
-        OX, OY, OVX, OVY, OSPD, D, AMS, OX0, OY0 = (f.new() for _ in range(9))
-        obs.append((OX, OY, OVX, OVY, OSPD, D))
-        paths.append((C, OX, OY, OVX, OVY, OSPD, D, AMS, OX0, OY0))
+        OX, OY, OVX, OVY, OSPD, D, OX0, OY0 = (f.new() for _ in range(8))
+        obs.append((OX, OY, OVX, OVY, OSPD, D, 0))
+        paths.append((C, OX, OY, OVX, OVY, OSPD, D, OX0, OY0))
     XO = tuple(obs)
-    agent_ams = [p[-1] for p in pursuers] + [q[7] for q in paths]
-    dists = [p[9] for p in pursuers] + [q[6] for q in paths]
-    nears = [f.new() for _ in dists]  # each agent's separation this step (swept: within it)
+    dists = [o[5] for o in obs]
+    nears = [f.new() for _ in dists]
+    ams = [f.new() for _ in dists]
+    if one:
+        NEAR, MSEP = nears[0], ams[0]
 
     def ind(lines: list[str], n: int) -> str:
         return "\n".join(" " * n + line for line in lines) if lines else " " * n + "pass"
 
-    # observe: positions, velocities, distances at time t (load, and after each step)
+    # observe: positions and velocities of scripted obstacles, every distance, at time t
     ob = [f"x = s[{AE[0]} + i]", f"y = s[{AE[1]} + i]"]
-    ob.append(f"wx = s[{WX} + i]")
-    ob.append(f"wy = s[{WY} + i]")
-    for _p, _r, A, _G, _S, _P, _M, VX, VY, D, _AMS in pursuers:
+    for _p, _r, A, *_rest in pursuers:
+        D = next(o[5] for o in obs if o[0] == A[0])
         ob += [
-            f"s[{VX} + i] = s[{A[5]} + i] * s[{A[3]} + i] + wx",
-            f"s[{VY} + i] = s[{A[5]} + i] * s[{A[4]} + i] + wy",
             f"ex = x - s[{A[0]} + i]",
             f"ey = y - s[{A[1]} + i]",
             f"s[{D} + i] = math.sqrt(ex * ex + ey * ey)",
         ]
-    for C, OX, OY, OVX, OVY, OSPD, D, _AMS, _X0, _Y0 in paths:
+    for C, OX, OY, OVX, OVY, OSPD, D, _X0, _Y0 in paths:
         cx, cy = C[:3], C[3:]
         ob += [
             f"s[{OX} + i] = s[{cx[0]} + i] + s[{cx[1]} + i] * t + s[{cx[2]} + i] * (t * t)",
@@ -442,8 +474,9 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
         f"gy = s[{GY} + i] - y",
         f"s[{GD} + i] = math.sqrt(gx * gx + gy * gy)",
     ]
-    load_seps = [f"s[{a} + i] = s[{d} + i]" for a, d in zip(agent_ams, dists, strict=True)]
-    load_seps.append(f"s[{MSEP} + i] = " + _min_expr([f"s[{d} + i]" for d in dists]))
+    load_seps = [f"s[{a} + i] = s[{d} + i]" for a, d in zip(ams, dists, strict=True)]
+    if not one:
+        load_seps.append(f"s[{MSEP} + i] = " + _min_expr([f"s[{d} + i]" for d in dists]))
 
     # the step
     st: list[str] = []
@@ -466,52 +499,44 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
             f"        s[{TX} + i] = a",
             f"        s[{TY} + i] = b",
         ]
-    heading = setup.evader.component.steers == "heading"
-    if heading:
-        st.append(f"atan2_array(s[{TY}:{TY} + rows], s[{TX}:{TX} + rows], s[{ANG}:{ANG} + rows])")
-    cmd = ANG if heading else TX
-    st.append(f"move(s, rows, dt, swept, {heading}, {AE}, {GE}, {W}, {cmd}, {SE})")
-    st.append(
-        f"sincos_array(s[{AE[2]}:{AE[2]} + rows], s[{AE[4]}:{AE[4]} + rows], "
-        f"s[{AE[3]}:{AE[3]} + rows])"
-    )
-    if pursuers:
-        st += [
-            "for i in range(rows):",
-            f"    s[{EVX} + i] = s[{AE[5]} + i] * s[{AE[3]} + i] + s[{WX} + i]",
-            f"    s[{EVY} + i] = s[{AE[5]} + i] * s[{AE[4]} + i] + s[{WY} + i]",
-        ]
-    for j, (p, rule, A, G, S0, P, M, *_rest) in enumerate(pursuers):
-        row = _ref(rule.row, f"P{j}_ROW", imports)
-        st += [
-            "for i in range(rows):",
-            f"    a, b, r = {row}(s, ints, i, {W}, {A}, {P}, {M}, {E})",
-            f"    s[{TX} + i] = a",
-            f"    s[{TY} + i] = b",
-        ]
-        ph = p.component.steers == "heading"
-        if ph:
+
+    def steer(heading: bool, A: tuple[int, ...], G: tuple[int, int], S0: tuple[int, int]) -> None:
+        if heading:
             st.append(
                 f"atan2_array(s[{TY}:{TY} + rows], s[{TX}:{TX} + rows], s[{ANG}:{ANG} + rows])"
             )
-        st.append(f"move(s, rows, dt, swept, {ph}, {A}, {G}, {W}, {ANG if ph else TX}, {S0})")
+        st.append(
+            f"move(s, rows, dt, swept, {heading}, {A}, {G}, {W}, {ANG if heading else TX}, {S0})"
+        )
         st.append(
             f"sincos_array(s[{A[2]}:{A[2]} + rows], s[{A[4]}:{A[4]} + rows], "
             f"s[{A[3]}:{A[3]} + rows])"
         )
 
+    steer(setup.evader.component.steers == "heading", AE, GE, SE)
+    for j, (p, rule, A, G, S0, P, M) in enumerate(pursuers):
+        row = _ref(rule.row, f"P{j}_ROW", imports)
+        st += [
+            "for i in range(rows):",
+            f"    a, b, r = {row}(s, ints, i, {W}, {A}, {P}, {M}, {AE})",
+            f"    s[{TX} + i] = a",
+            f"    s[{TY} + i] = b",
+        ]
+        steer(p.component.steers == "heading", A, G, S0)
+
     # measure: positions at the new time, then nearest, min separations and codes
     me: list[str] = []
-    for _C, _OX, _OY, _OVX, _OVY, _OSPD, _D, _AMS, OX0, OY0 in paths:
-        me += ["if swept:", f"    s[{OX0} + i] = s[{_OX} + i]", f"    s[{OY0} + i] = s[{_OY} + i]"]
+    for _C, OX, OY, _OVX, _OVY, _OSPD, _D, OX0, OY0 in paths:
+        me += ["if swept:", f"    s[{OX0} + i] = s[{OX} + i]", f"    s[{OY0} + i] = s[{OY} + i]"]
     me.append("_observe(s, clock, i, t)")
     me += [f"s[{n} + i] = s[{d} + i]" for n, d in zip(nears, dists, strict=True)]
-    me += [f"s[{NEAR} + i] = " + _min_expr([f"s[{d} + i]" for d in dists])]
+    if not one:
+        me += [f"s[{NEAR} + i] = " + _min_expr([f"s[{d} + i]" for d in dists])]
     sw: list[str] = [f"x0 = s[{SE[0]} + i]", f"y0 = s[{SE[1]} + i]"]
     sw += [f"x1 = s[{AE[0]} + i]", f"y1 = s[{AE[1]} + i]"]
     pairs = [(q[4][0], q[4][1], q[2][0], q[2][1]) for q in pursuers]
-    pairs += [(q[8], q[9], q[1], q[2]) for q in paths]
-    for (ox0, oy0, ox1, oy1), D in zip(pairs, nears, strict=True):
+    pairs += [(q[7], q[8], q[1], q[2]) for q in paths]
+    for (ox0, oy0, ox1, oy1), N in zip(pairs, nears, strict=True):
         sw += [
             f"rx0 = x0 - s[{ox0} + i]",
             f"ry0 = y0 - s[{oy0} + i]",
@@ -521,29 +546,30 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
             "tau = -(rx0 * drx + ry0 * dry) / dd if dd > 0.0 else 0.0",
             "tau = 0.0 if tau < 0.0 else (1.0 if tau > 1.0 else tau)",
             "within = math.hypot(rx0 + tau * drx, ry0 + tau * dry)",
-            f"if within < s[{D} + i]:",
-            f"    s[{D} + i] = within",
-            f"if within < s[{NEAR} + i]:",
-            f"    s[{NEAR} + i] = within",
+            f"if within < s[{N} + i]:",
+            f"    s[{N} + i] = within",
         ]
-    fin = [f"nearest = s[{NEAR} + i]", f"msep = s[{MSEP} + i]"]
-    fin.append(f"s[{MSEP} + i] = nearest if nearest < msep else msep")
-    for a, d in zip(agent_ams, nears, strict=True):
-        fin.append(f"s[{a} + i] = s[{d} + i] if s[{d} + i] < s[{a} + i] else s[{a} + i]")
-    fin.append(f"crad = s[{CRAD} + i]")
-    fin.append("h = -1.0")
-    for k, d in reversed(list(enumerate(nears))):
-        fin.append(f"h = {float(k)} if s[{d} + i] < crad else h")
-    fin.append(f"s[{HIT} + i] = h")
+        if not one:
+            sw += [f"if within < s[{NEAR} + i]:", f"    s[{NEAR} + i] = within"]
+    fin = [f"nearest = s[{NEAR} + i]"]
+    for a, n in zip(ams, nears, strict=True):
+        fin.append(f"s[{a} + i] = s[{n} + i] if s[{n} + i] < s[{a} + i] else s[{a} + i]")
+    if not one:
+        fin += [f"msep = s[{MSEP} + i]", f"s[{MSEP} + i] = nearest if nearest < msep else msep"]
     fin += [
         "code = 2.0 if ints[STEP + i] >= ints[LIM + i] else -1.0",
         f"code = 1.0 if s[{GD} + i] < s[{GRAD} + i] else code",
-        "code = 0.0 if nearest < crad else code",
+        f"code = 0.0 if nearest < s[{CRAD} + i] else code",
         f"s[{CODE} + i] = code",
     ]
     finals = [AE[0], AE[1], AE[2]] + [q for p in pursuers for q in p[2][:3]]
     store = [f"final[e, {k}] = s[{q} + i]" for k, q in enumerate(finals)]
-    store += [f"ams[e, {k}] = s[{a} + i]" for k, a in enumerate(agent_ams)]
+    store += [f"ams[e, {k}] = s[{a} + i]" for k, a in enumerate(ams)]
+    # The agent hit: the first one strictly inside the collision radius this step.
+    store.append("h = -1")
+    for k, n in reversed(list(enumerate(nears))):
+        store.append(f"h = {k} if s[{n} + i] < s[{CRAD} + i] else h")
+    store.append("hit[e] = h")
     src = _TEMPLATE.format(
         imports="\n".join(imports),
         B=ROWS,
@@ -559,7 +585,6 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
         T=T,
         CODE=CODE,
         MSEP=MSEP,
-        HIT=HIT,
         observe=ind(ob, 4),
         load_seps=ind(load_seps, 4),
         measure=ind(me, 8),
@@ -569,6 +594,11 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
         store=ind(store, 12),
     )
     return src, cols, len(finals), K
+
+
+def _has_wind(setup: GameSetup) -> bool:
+    """Some episode has wind (the kernel without wind skips its terms; the bits agree)."""
+    return bool(np.any(setup.wind_x != 0.0) or np.any(setup.wind_y != 0.0))
 
 
 def _min_expr(terms: list[str]) -> str:
@@ -598,6 +628,7 @@ def _signature(setup: GameSetup) -> tuple[Any, ...]:
         type(setup.evader.component),
         tuple(type(p.component) for p in setup.pursuers),
         setup.paths.count if setup.paths is not None else 0,
+        _has_wind(setup),
     )
 
 
@@ -872,6 +903,8 @@ __all__ = [
     "kernel",
     "rollout",
     "run",
+    "agent_velocity",
+    "obstacle_velocity",
     "supports",
     "uniform_row",
     "warm_up",
