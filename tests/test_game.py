@@ -160,3 +160,48 @@ def test_spawned_workers_give_the_same_results(monkeypatch) -> None:
     a = aacas.simulate(setup, engine=engine)
     b = aacas.simulate(setup, workers=2, engine=engine)
     assert np.array_equal(a.steps, b.steps) and np.array_equal(a.evader.x, b.evader.x)
+
+
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
+@pytest.mark.parametrize("heading", [20.0, -20.0, 7.0, 20.0 - 6 * math.pi, 1e3])
+def test_a_start_heading_is_the_same_angle_wrapped(engine: str, heading: float) -> None:
+    from aacas.kinematics import wrap_angle
+    from aacas.reference import RefScenario, run_episode
+
+    sc = aacas.preset("paper-v1", evader__variant="both", pursuer__y=5.0)
+    xs = np.linspace(4, 16, 7)
+    a = aacas.simulate(
+        aacas.build_setup(sc.with_values({"evader.heading": heading}), {"pursuer.x": xs}),
+        engine=engine,
+    )
+    wrapped = float(wrap_angle(np.array(heading)))
+    b = aacas.simulate(
+        aacas.build_setup(sc.with_values({"evader.heading": wrapped}), {"pursuer.x": xs}),
+        engine=engine,
+    )
+    assert a.min_separation.tobytes() == b.min_separation.tobytes()
+    assert a.steps.tobytes() == b.steps.tobytes()
+    for k, x in enumerate(xs):
+        ref = run_episode(
+            RefScenario.from_config(sc.with_values({"evader.heading": heading, "pursuer.x": x}))
+        )
+        assert ref.steps == a.steps[k] and ref.outcome == Outcome(a.outcome[k]).name.lower()
+
+
+def test_an_episode_does_not_depend_on_the_rest_of_its_batch() -> None:
+    # A fast-turning pursuer elsewhere in the batch changes how headings are wrapped
+    # for the whole batch; no episode's result may change with it.
+    sc = aacas.preset("paper-v1", evader__variant="both", evader__heading=20.0, pursuer__y=5.0)
+    n = 64
+    gains = np.full(n, 2.0)
+    gains[7] = 150.0
+    xs = np.linspace(3, 18, n)
+    mixed = aacas.simulate(
+        aacas.build_setup(sc, {"pursuer.x": xs, "pursuer.gain": gains}), engine="numpy"
+    )
+    alone = aacas.simulate(aacas.build_setup(sc, {"pursuer.x": xs}), engine="numpy")
+    keep = np.arange(n) != 7
+    assert mixed.min_separation[keep].tobytes() == alone.min_separation[keep].tobytes()
+    assert mixed.evader.x[keep].tobytes() == alone.evader.x[keep].tobytes()
+    single = aacas.simulate(aacas.build_setup(sc, {"pursuer.x": xs[3:4]}), engine="numpy")
+    assert single.min_separation.tobytes() == alone.min_separation[3:4].tobytes()
