@@ -14,11 +14,11 @@ Prints, side by side:
    SIMD atan2/exp/sqrt) and (b) compiled, with the functions the numba engine uses
    (``aacas.trig``'s vectorised sin/cos, atan2 and exp, hardware sqrt); each engine
    as a fraction of its own kernel;
-4. the open game: a user's numpy evader (``examples/turn_away.py``) and games with
+4. scaling: throughput and peak memory from 2,500 to 1,000,000 episodes in one sweep
+   (position x heading grids), each size in a fresh process;
+5. the open game: a user's numpy evader (``examples/turn_away.py``) and games with
    1, 2 and 4 pursuers on the position test's grid (variant both), on both engines,
-   with the cost of each extra pursuer;
-5. scaling: throughput and peak memory from 2,500 to 1,000,000 episodes in one sweep
-   (position x heading grids), each size in a fresh process.
+   with the cost of each extra pursuer.
 
 Timings are the best of ``--repeat`` runs. Not part of the test suite.
 """
@@ -302,24 +302,6 @@ def main() -> None:
             f"{lim[f'w{workers}'] / 1e6:.1f} M/s in {workers}"
         )
 
-    print(f"\n## Open game (position test grid, 2,500 episodes, {workers} CPUs)\n")
-    print("| case | engine | episode-steps | M episode-steps/s | ns per episode-step per CPU |")
-    print("|---|---|---|---|---|")
-    game = open_game(args.repeat, workers)
-    for row in game:
-        print(
-            f"| {row['case']} | {row['engine']} | {row['steps']:,} | "
-            f"{float(row['rate']) / 1e6:.2f} | {float(row['ns']):.1f} |"  # type: ignore[arg-type]
-        )
-    for eng in ENGINES:
-        one = next(r for r in game if r["engine"] == eng and r["pursuers"] == 1)
-        four = next(r for r in game if r["engine"] == eng and r["pursuers"] == 4)
-        per = (float(four["ns"]) - float(one["ns"])) / 3  # type: ignore[arg-type]
-        print(
-            f"\n{eng}: each extra pursuer costs {per:.1f} ns per episode-step per CPU "
-            f"({per / float(one['ns']):.0%} of the one-pursuer game)"  # type: ignore[arg-type]
-        )
-
     max_eps = 10_000 * 10 if args.quick else args.max_episodes
     print(
         f"\n## Scaling (position x heading grids, variant both, {workers} CPUs, one sweep each)\n"
@@ -342,6 +324,25 @@ def main() -> None:
     rates = [row["rate"] for row in rows]
     if rates:
         print(f"\nslowest size at {min(rates) / max(rates):.0%} of the fastest")
+
+    # After the scaling section: its fresh processes would inherit this one's peak.
+    print(f"\n## Open game (position test grid, 2,500 episodes, {workers} CPUs)\n")
+    print("| case | engine | episode-steps | M episode-steps/s | ns per episode-step per CPU |")
+    print("|---|---|---|---|---|")
+    game = open_game(args.repeat, workers)
+    for row in game:
+        print(
+            f"| {row['case']} | {row['engine']} | {row['steps']:,} | "
+            f"{float(row['rate']) / 1e6:.2f} | {float(row['ns']):.1f} |"  # type: ignore[arg-type]
+        )
+    for eng in ENGINES:
+        one = next(r for r in game if r["engine"] == eng and r["pursuers"] == 1)
+        four = next(r for r in game if r["engine"] == eng and r["pursuers"] == 4)
+        per = (float(four["ns"]) - float(one["ns"])) / 3  # type: ignore[arg-type]
+        print(
+            f"\n{eng}: each extra pursuer costs {per:.1f} ns per episode-step per CPU "
+            f"({per / float(one['ns']):.0%} of the one-pursuer game)"  # type: ignore[arg-type]
+        )
 
 
 if __name__ == "__main__":

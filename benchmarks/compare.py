@@ -1,0 +1,63 @@
+"""Throughput of the merged paper batch for two source trees, run alternately.
+
+Run: ``.venv/bin/python benchmarks/compare.py OLD_SRC NEW_SRC [--rounds 4] [--workers 1]``
+
+``OLD_SRC`` and ``NEW_SRC`` are ``src`` folders (a checkout of another commit, say
+``git worktree add /tmp/old <commit>`` and ``/tmp/old/src``). Each round runs one
+fresh process per tree, in turn, so that the machine's drift falls on both alike;
+each process times the whole paper as one batch (best of 3) on the given engine.
+Prints every round and the best of each tree. Not part of the test suite.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+
+_CHILD = """
+import sys, time
+sys.path.insert(0, {src!r})
+import numpy as np
+from aacas.game import GameSetup, simulate
+from aacas.reproduce import sweeps
+from aacas.scenarios import build_setup
+from aacas.sweep import cell_groups
+groups = [g for c in sweeps() for g in cell_groups(c)]
+setups = [build_setup(g.scenario, g.overrides, len(g.cells)) for g in groups]
+s = GameSetup.concat(setups)
+simulate(s.take(np.arange(300)), engine={engine!r})
+best = 1e9
+for _ in range(3):
+    t = time.perf_counter()
+    out = simulate(s, engine={engine!r}, workers={workers})
+    best = min(best, time.perf_counter() - t)
+print(out.steps.sum() / best)
+"""
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("old")
+    p.add_argument("new")
+    p.add_argument("--rounds", type=int, default=4)
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--engine", default="numba")
+    args = p.parse_args()
+    best = {args.old: 0.0, args.new: 0.0}
+    for r in range(args.rounds):
+        for src in (args.old, args.new):
+            code = _CHILD.format(src=src, engine=args.engine, workers=args.workers)
+            out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+            rate = float(out.stdout.strip().splitlines()[-1])
+            best[src] = max(best[src], rate)
+            print(f"round {r + 1}: {src}: {rate / 1e6:.1f} M episode-steps/s", flush=True)
+    old, new = best[args.old], best[args.new]
+    print(
+        f"best: {args.old} {old / 1e6:.1f} M/s, {args.new} {new / 1e6:.1f} M/s "
+        f"({new / old - 1:+.1%}); engine {args.engine}, {args.workers} CPU(s)"
+    )
+
+
+if __name__ == "__main__":
+    main()
