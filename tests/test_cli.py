@@ -249,3 +249,147 @@ def test_plot_bad_variable_and_outcome_needing_a_slice(three_axes: Path) -> None
     assert r.exit_code == 2 and "--var steps: choose from collided, outcome" in r.stderr
     r = runner.invoke(app, [*args, "--var", "outcome"])
     assert r.exit_code == 2 and "select pursuer_heading with where/--where" in r.stderr
+
+
+def _rate_cells(ds: xr.Dataset, by: str | None) -> list[list[str]]:
+    """Every cell the rates table of ``by`` should show, as text."""
+    from aacas.analysis import rate_table
+    from aacas.cli import _cells
+
+    return [[str(r["label"]), *_cells(r)] for r in rate_table(ds, by)]
+
+
+def test_sweep_prints_a_short_summary_and_breakdowns_on_request(tmp_path: Path) -> None:
+    cfg = _write(tmp_path, SWEEP)
+    r = runner.invoke(app, ["sweep", str(cfg), "--out", str(tmp_path / "a.nc")])
+    assert r.exit_code == 0, r.output
+    ds = xr.open_dataset(tmp_path / "a.nc", engine="h5netcdf")
+    _, n, rate, interval, collisions, goals, timeouts = _rate_cells(ds, None)[0]
+    lines = r.stdout.strip().splitlines()
+    assert lines[0] == (
+        f"demo: 30 episodes, {rate} % success (95 % Wilson {interval}); "
+        f"{collisions} collisions, {goals} goals, {timeouts} time-outs"
+    )
+    assert lines[1:] == [f"wrote {tmp_path / 'a.nc'}"]  # no table by the first axis
+    r = runner.invoke(
+        app, ["sweep", str(cfg), "--out", str(tmp_path / "b.nc"), "--by", "pursuer_y"]
+    )
+    assert r.exit_code == 0, r.output
+    assert "by pursuer_y" in r.stdout and "by pursuer_x" not in r.stdout
+    for row in _rate_cells(ds, "pursuer_y"):
+        assert any(line.split() == row for line in r.stdout.splitlines()), row
+
+
+def test_sweep_by_an_unknown_axis_fails_before_running(tmp_path: Path) -> None:
+    out = tmp_path / "s.zarr"
+    r = runner.invoke(app, ["sweep", str(_write(tmp_path, SWEEP)), "--out", str(out), "--by", "x"])
+    assert r.exit_code == 2 and "--by x: not an axis of this sweep" in r.stderr
+    assert not out.exists()
+    r = runner.invoke(app, ["sweep", str(_write(tmp_path, SWEEP)), "--format", "xml"])
+    assert r.exit_code == 2 and "--format xml: choose from table, csv, json" in r.stderr
+
+
+@pytest.fixture(scope="module")
+def small_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("formats")
+    out = root / "s.zarr"
+    r = runner.invoke(app, ["sweep", str(_write(root, SWEEP)), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def _expected_records(ds: xr.Dataset, by: list[str]) -> list[dict[str, object]]:
+    from aacas.analysis import rate_table
+
+    out = []
+    for group in [None, *by]:
+        for r in rate_table(ds, group):
+            out.append(
+                {
+                    "by": group,
+                    "label": r["label"],
+                    "episodes": r["episodes"],
+                    "successes": r["successes"],
+                    "success_rate": r["rate"],
+                    "wilson_low": r["low"],
+                    "wilson_high": r["high"],
+                    "collisions": r["collisions"],
+                    "goals": r["goals"],
+                    "timeouts": r["timeouts"],
+                }
+            )
+    return out
+
+
+def test_summary_json_and_csv_are_data_only(small_store: Path, tmp_path: Path) -> None:
+    import csv
+    import io
+    import json
+
+    ds = xr.open_zarr(small_store).load()
+    by = ["--by", "pursuer_x", "--by", "pursuer_y"]
+    expected = _expected_records(ds, ["pursuer_x", "pursuer_y"])
+    assert len(expected) == 1 + 6 + 5
+    r = runner.invoke(app, ["summary", str(small_store), *by, "--format", "json"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout) == expected
+    r = runner.invoke(app, ["summary", str(small_store), *by, "--format", "csv"])
+    assert r.exit_code == 0, r.output
+    rows = list(csv.DictReader(io.StringIO(r.stdout)))
+    assert list(rows[0]) == list(expected[0])
+    assert [row["label"] for row in rows] == [e["label"] for e in expected]
+    assert [row["by"] for row in rows] == [e["by"] or "" for e in expected]
+    for row, e in zip(rows, expected, strict=True):
+        assert int(row["collisions"]) == e["collisions"] and int(row["goals"]) == e["goals"]
+        assert float(row["wilson_low"]) == e["wilson_low"]
+    # The sweep's closing table: the same records, and stdout holds nothing else.
+    out = tmp_path / "again.nc"
+    cfg = _write(tmp_path, SWEEP)
+    r = runner.invoke(app, ["sweep", str(cfg), "--out", str(out), "--format", "json", *by])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout) == expected and f"wrote {out}" in r.stderr
+
+
+def _at_80_columns(monkeypatch: pytest.MonkeyPatch) -> None:
+    from rich.console import Console
+
+    import aacas.cli
+
+    monkeypatch.setattr(aacas.cli, "console", Console(width=80))
+
+
+def test_summary_table_fits_80_columns(small_store: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    _at_80_columns(monkeypatch)
+    ds = xr.open_zarr(small_store).load()
+    r = runner.invoke(app, ["summary", str(small_store), "--by", "pursuer_x"])
+    assert r.exit_code == 0, r.output
+    lines = r.stdout.splitlines()
+    assert max(len(line) for line in lines) <= 80
+    assert "…" not in r.stdout
+    for row in _rate_cells(ds, None) + _rate_cells(ds, "pursuer_x"):
+        assert any(line.split() == row for line in lines), row
+
+
+def test_wide_rates_use_a_narrow_layout_with_every_value(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import numpy as np
+
+    _at_80_columns(monkeypatch)
+    rng = np.random.default_rng(0)
+    n = 1_200_000
+    ds = xr.Dataset(
+        {"outcome": (("sample",), rng.integers(0, 3, n).astype(np.int8))},
+        coords={"pursuer_heading_offset": ("sample", rng.uniform(-0.123456, 0.567891, n))},
+    )
+    ds.to_netcdf(tmp_path / "big.nc", engine="h5netcdf")
+    r = runner.invoke(app, ["summary", str(tmp_path / "big.nc"), "--by", "pursuer_heading_offset"])
+    assert r.exit_code == 0, r.output
+    assert "…" not in r.stdout
+    rows = _rate_cells(ds, None) + _rate_cells(ds, "pursuer_heading_offset")
+    assert len(rows) == 11
+    for label, *values in rows:
+        line = next(line for line in r.stdout.splitlines() if f" {label}: " in line)
+        n_, rate, interval, collisions, goals, timeouts = values
+        assert f"{rate} % success of {n_} (95 % Wilson {interval})" in line
+        assert f"{collisions} collisions, {goals} goals, {timeouts} time-outs" in line

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import csv
 import functools
+import io
 import json
+import math
 import os
 import signal
 import sys
@@ -15,6 +18,7 @@ from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
 import typer
+from rich import box
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -288,39 +292,156 @@ def _executor(workers: int | None, dask: str | None, dask_local: int | None, eng
     return InProcess(engine, default_workers() if workers is None else 1)
 
 
-def _print_rates(ds: Any, by: list[str] | None, title: str) -> None:
+FORMATS = ("table", "csv", "json")
+#: Columns of ``--format csv`` and the keys of ``--format json``, in order.
+RATE_FIELDS = (
+    "by",
+    "label",
+    "episodes",
+    "successes",
+    "success_rate",
+    "wilson_low",
+    "wilson_high",
+    "collisions",
+    "goals",
+    "timeouts",
+)
+_TABLE_COLUMNS = ("n", "success %", "95 % Wilson", "collisions", "goals", "time-outs")
+
+FormatOption = Annotated[
+    str,
+    typer.Option(
+        "--format",
+        help="How to print the rates: table, csv or json (csv and json: data only on stdout).",
+    ),
+]
+ByOption = Annotated[
+    list[str] | None,
+    typer.Option("--by", help="Axis to break the rates down by (repeatable)."),
+]
+
+
+def _check_format(fmt: str) -> None:
+    if fmt not in FORMATS:
+        raise ConfigError(f"--format {fmt}: choose from {', '.join(FORMATS)}")
+
+
+def _rate_groups(ds: Any, by: list[str] | None) -> list[tuple[str | None, list[dict[str, Any]]]]:
+    """``(axis, rows)``: the overall row (axis ``None``), then the rows of each ``--by`` axis."""
     from aacas.analysis import rate_table
 
-    groups: list[str | None] = [None, *(by or [])]
-    for group in groups:
+    groups: list[tuple[str | None, list[dict[str, Any]]]] = []
+    for group in [None, *(by or [])]:
+        if group == "sample":
+            raise ConfigError("--by sample: not an axis; break samples down by a sampled field")
         try:
-            rows = rate_table(ds, group)
+            groups.append((group, rate_table(ds, group)))
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
-        table = Table(title=title if group is None else f"by {group}")
-        for col in (
-            group or "episodes",
-            "n",
-            "success %",
-            "95 % Wilson",
-            "collisions",
-            "goals",
-            "time-outs",
-        ):
-            table.add_column(col, justify="left" if col == group else "right")
-        for r in rows:
-            rate = float(r["rate"]) * 100  # type: ignore[arg-type]
-            low, high = float(r["low"]) * 100, float(r["high"]) * 100  # type: ignore[arg-type]
-            table.add_row(
-                str(r["label"]),
-                f"{r['episodes']:,}",
-                f"{rate:.2f}",
-                f"{low:.2f}-{high:.2f}",
-                str(r["collisions"]),
-                str(r["goals"]),
-                str(r["timeouts"]),
-            )
+    return groups
+
+
+def _record(group: str | None, r: dict[str, Any]) -> dict[str, Any]:
+    """One machine-readable row: rates as fractions, ``None`` where there are no episodes."""
+
+    def number(value: Any) -> float | None:
+        return None if math.isnan(float(value)) else float(value)
+
+    return {
+        "by": group,
+        "label": str(r["label"]),
+        "episodes": int(r["episodes"]),
+        "successes": int(r["successes"]),
+        "success_rate": number(r["rate"]),
+        "wilson_low": number(r["low"]),
+        "wilson_high": number(r["high"]),
+        "collisions": int(r["collisions"]),
+        "goals": int(r["goals"]),
+        "timeouts": int(r["timeouts"]),
+    }
+
+
+def _cells(r: dict[str, Any]) -> list[str]:
+    """Table cells after the label: n, rate, interval (both %) and the three counts."""
+    rate, low, high = (float(r[k]) * 100 for k in ("rate", "low", "high"))
+    return [
+        f"{int(r['episodes']):,}",
+        f"{rate:.2f}",
+        f"{low:.2f}-{high:.2f}",
+        *(f"{int(r[k]):,}" for k in ("collisions", "goals", "timeouts")),
+    ]
+
+
+def _rates_table(group: str | None, rows: list[dict[str, Any]], title: str) -> Table:
+    """A compact table (no vertical rules); no cell is ever shortened or wrapped."""
+    table = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False)
+    table.add_column(group or "episodes", justify="left", no_wrap=True)
+    for col in _TABLE_COLUMNS:
+        table.add_column(col, justify="right", no_wrap=True)
+    for r in rows:
+        table.add_row(str(r["label"]), *_cells(r))
+    return table
+
+
+def _print_rates_lines(group: str | None, rows: list[dict[str, Any]], title: str) -> None:
+    """The narrow layout: one soft-wrapped line per row, every value in full."""
+    console.print(title, highlight=False, soft_wrap=True)
+    for r in rows:
+        n, rate, interval, collisions, goals, timeouts = _cells(r)
+        label = f"{group} {r['label']}" if group else str(r["label"])
+        console.print(
+            f"  {label}: {rate} % success of {n} (95 % Wilson {interval}); "
+            f"{collisions} collisions, {goals} goals, {timeouts} time-outs",
+            highlight=False,
+            soft_wrap=True,
+        )
+
+
+def _print_table(group: str | None, rows: list[dict[str, Any]], title: str) -> None:
+    table = _rates_table(group, rows, title)
+    natural = console.measure(table, options=console.options.update_width(1_000_000))
+    if natural.maximum <= console.width:
         console.print(table)
+    else:
+        _print_rates_lines(group, rows, title)
+
+
+def _print_rates(
+    ds: Any, by: list[str] | None, title: str, fmt: str = "table", brief: bool = False
+) -> None:
+    """Print the rates overall and by each ``by`` axis as tables, CSV or JSON.
+
+    Args:
+        ds: a sweep result.
+        by: axes to break the rates down by.
+        title: title of the overall table.
+        fmt: ``table``, ``csv`` or ``json`` (one record per row of every group).
+        brief: print the overall rate as one line instead of a table (``table`` only).
+    """
+    groups = _rate_groups(ds, by)
+    if fmt in ("csv", "json"):
+        records = [_record(group, r) for group, rows in groups for r in rows]
+        if fmt == "json":
+            sys.stdout.write(json.dumps(records, indent=2) + "\n")
+        else:
+            buffer = io.StringIO()
+            writer = csv.DictWriter(buffer, fieldnames=RATE_FIELDS, lineterminator="\n")
+            writer.writeheader()
+            writer.writerows(records)
+            sys.stdout.write(buffer.getvalue())
+        sys.stdout.flush()
+        return
+    for group, rows in groups:
+        if group is None and brief:
+            n, rate, interval, collisions, goals, timeouts = _cells(rows[0])
+            console.print(
+                f"{title}, {rate} % success (95 % Wilson {interval}); "
+                f"{collisions} collisions, {goals} goals, {timeouts} time-outs",
+                highlight=False,
+                soft_wrap=True,
+            )
+        else:
+            _print_table(group, rows, title if group is None else f"by {group}")
 
 
 @app.command()
@@ -347,17 +468,26 @@ def sweep(
     tile_size: Annotated[int, typer.Option(min=1, help="Episodes per stored tile.")] = 65_536,
     figure: Annotated[Path | None, typer.Option(help="Also draw a failure map PNG.")] = None,
     engine: EngineOption = "auto",
+    by: ByOption = None,
+    fmt: FormatOption = "table",
 ) -> None:
     """Run a sweep over any scenario fields; stream it to a Zarr store tile by tile.
 
-    Interrupted, the same command resumes: only missing tiles are computed.
+    Interrupted, the same command resumes: only missing tiles are computed. At the
+    end it prints the overall success rate, and a breakdown by each --by axis.
     """
     from aacas.plots import failure_map
     from aacas.processes import default_workers
     from aacas.store import SweepStore
     from aacas.sweep import run_sweep
 
+    _check_format(fmt)
     cfg = _load_sweep(config, sets)
+    axes = [a.dim for a in cfg.axes]
+    for name in by or []:
+        if name not in axes:
+            raise ConfigError(f"--by {name}: not an axis of this sweep; axes: {', '.join(axes)}")
+    info = console if fmt == "table" else err_console  # csv and json: data only on stdout
     _check_engine(engine, cfg.scenario)
     if out.suffix == ".nc":
         _check_output_file(out)
@@ -381,9 +511,9 @@ def sweep(
                 missing = store.missing()
                 todo = sum(store.tile_cells(t) for t in missing)
                 if not todo:
-                    console.print(f"nothing to do: every tile of {out} is written")
+                    info.print(f"nothing to do: every tile of {out} is written")
                 if cfg.size - todo:
-                    console.print(
+                    info.print(
                         f"resuming {out}: {store.tiling.count - len(missing)} of "
                         f"{store.tiling.count} tiles already written"
                     )
@@ -392,16 +522,15 @@ def sweep(
         finally:
             if hasattr(executor, "close"):
                 executor.close()
-    first = cfg.grid_axes[0].dim if cfg.grid_axes else None
-    _print_rates(ds, [first] if first else None, f"{cfg.name}: {cfg.size:,} episodes")
-    console.print(f"wrote {out}")
+    _print_rates(ds, by, f"{cfg.name}: {cfg.size:,} episodes", fmt, brief=True)
+    info.print(f"wrote {out}", highlight=False)
     if figure is not None:
         dims = [a.dim for a in cfg.grid_axes][-2:]
         if len(dims) < 2:
             raise ConfigError("--figure needs two grid axes; use 'aacas plot' for samples")
         fig = failure_map(ds, dims[0], dims[1], title=cfg.name, marks=_marks(ds, *dims))
         _save_figure(fig, figure, "--figure")
-        console.print(f"wrote {figure}")
+        info.print(f"wrote {figure}", highlight=False)
 
 
 def _check_output_folder(out: Path, option: str = "--out") -> None:
@@ -566,19 +695,23 @@ def _open_result(store: Path) -> Any:
 @_guarded
 def summary(
     store: Annotated[Path, typer.Argument(help="Zarr store (or .nc) written by 'aacas sweep'.")],
-    by: Annotated[
-        list[str] | None, typer.Option("--by", help="Axis to break the rates down by.")
-    ] = None,
+    by: ByOption = None,
+    fmt: FormatOption = "table",
 ) -> None:
-    """Success rates with Wilson intervals, overall and by any axis."""
+    """Success rates with Wilson intervals, overall and by any axis.
+
+    --format csv or json prints one record per row (the overall one, then each --by
+    axis's) and nothing else on stdout.
+    """
     import json as _json
 
+    _check_format(fmt)
     ds = _open_result(store)
     cfg = _json.loads(ds.attrs.get("config", "{}"))
     done = int((ds["outcome"] >= 0).sum())
     total = int(ds["outcome"].size)
     title = f"{cfg.get('name', store.name)}: {done:,} of {total:,} episodes computed"
-    _print_rates(ds, by, title)
+    _print_rates(ds, by, title, fmt)
 
 
 def _parse_where(items: list[str] | None) -> dict[str, Any]:
