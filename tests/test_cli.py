@@ -393,3 +393,19 @@ def test_wide_rates_use_a_narrow_layout_with_every_value(
         n_, rate, interval, collisions, goals, timeouts = values
         assert f"{rate} % success of {n_} (95 % Wilson {interval})" in line
         assert f"{collisions} collisions, {goals} goals, {timeouts} time-outs" in line
+
+
+def test_fields_plot_writes_a_small_png(tmp_path: Path) -> None:
+    out = tmp_path / "fields.png"
+    args = ["fields-plot", "--out", str(out), "--r-safe", "3", "--direction", "ccw"]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 0, r.output
+    assert r.stdout.strip() == f"wrote {out}"
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and 20_000 < out.stat().st_size < 150_000
+    for args, needle in [
+        (["--direction", "up"], "--direction up: choose from cw, ccw"),
+        (["--r-safe", "0"], "--r-safe 0: must be a positive"),
+        (["--k-conv", "-1"], "--k-conv -1: must be zero or positive"),
+    ]:
+        r = runner.invoke(app, ["fields-plot", "--out", str(tmp_path / "x.png"), *args])
+        assert r.exit_code == 2 and needle in r.stderr, r.output

@@ -137,3 +137,59 @@ def test_animation_writes_a_gif_with_one_frame_per_step_shown(tmp_path: Path) ->
     with pytest.raises(RuntimeError, match="use .gif or .mp4"):
         save_animation(anim, tmp_path / "a.avi")
     plt.close(anim.figure)
+
+
+def _quivers(ax: plt.Axes) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Each quiver of ``ax`` as (positions (n, 2), vectors (n, 2))."""
+    from matplotlib.quiver import Quiver
+
+    out = []
+    for q in ax.collections:
+        if isinstance(q, Quiver):
+            xy = np.column_stack([np.ravel(q.X), np.ravel(q.Y)])
+            uv = np.column_stack([np.ma.filled(q.U, np.nan), np.ma.filled(q.V, np.nan)])
+            out.append((xy, uv))
+    return out
+
+
+@pytest.mark.parametrize(("direction", "sign"), [("cw", -1.0), ("ccw", 1.0)])
+def test_vector_field_draws_the_orbit_field_and_its_safety_circle(
+    direction: str, sign: float
+) -> None:
+    from matplotlib.collections import LineCollection
+    from matplotlib.patches import Circle
+
+    from aacas.plots import vector_field
+
+    r_safe = 4.0
+    fig = vector_field(r_safe=r_safe, k_conv=0.02, direction=direction)
+    goal_ax, orbit_ax = fig.axes
+    for ax in (goal_ax, orbit_ax):
+        circles = [p for p in ax.patches if isinstance(p, Circle)]
+        assert [(c.get_radius(), tuple(c.center)) for c in circles] == [(r_safe, (0.0, 0.0))]
+    assert any(isinstance(c, LineCollection) for c in orbit_ax.collections)  # stream lines
+    (grid_xy, grid_uv), (ring_xy, ring_uv) = _quivers(orbit_ax)
+    for uv in (grid_uv, ring_uv):
+        assert np.allclose(np.hypot(uv[:, 0], uv[:, 1]), 1.0)  # unit vectors
+    # On the circle: tangent, turning the chosen way (cross product e x v).
+    assert len(ring_xy) >= 12
+    assert np.allclose(np.hypot(ring_xy[:, 0], ring_xy[:, 1]), r_safe)
+    radial = (ring_xy * ring_uv).sum(axis=1) / r_safe
+    assert np.abs(radial).max() < 1e-9
+    cross = ring_xy[:, 0] * ring_uv[:, 1] - ring_xy[:, 1] * ring_uv[:, 0]
+    assert np.all(np.sign(cross) == sign)
+    # Off the circle: outward inside, inward outside.
+    dist = np.hypot(grid_xy[:, 0], grid_xy[:, 1])
+    radial = (grid_xy * grid_uv).sum(axis=1) / dist
+    inside, outside = dist < r_safe * 0.95, dist > r_safe * 1.05
+    assert inside.sum() >= 4 and outside.sum() >= 100
+    assert np.all(radial[inside] > 0) and np.all(radial[outside] < 0)
+    # The go-to-goal panel: every arrow points at the goal marker.
+    ((xy, uv),) = _quivers(goal_ax)
+    goal = next(
+        np.array(line.get_xydata())[0] for line in goal_ax.lines if line.get_label() == "goal"
+    )
+    to_goal = goal - xy
+    to_goal /= np.hypot(to_goal[:, 0], to_goal[:, 1])[:, None]
+    assert np.allclose(uv, to_goal)
+    plt.close(fig)

@@ -564,12 +564,26 @@ def _write_file(out: Path, write: Callable[[Path], Any], option: str = "--out") 
         tmp.unlink(missing_ok=True)
 
 
-def _save_figure(fig: Any, out: Path, option: str = "--out") -> None:
+def _save_figure(fig: Any, out: Path, option: str = "--out", palette: bool = False) -> None:
+    """Save ``fig`` by its suffix; ``palette``: a PNG of 256 colours (a third of the size)."""
     fmt = out.suffix.lstrip(".").lower() or "png"
     supported = fig.canvas.get_supported_filetypes()
     if fmt not in supported:
         raise ConfigError(f"{option} {out}: unknown image format {fmt!r}; use .png, .pdf or .svg")
-    _write_file(out, lambda tmp: fig.savefig(tmp, dpi=110, format=fmt), option)
+    if palette and fmt == "png":
+        _write_file(out, lambda tmp: _save_palette_png(fig, tmp), option)
+    else:
+        _write_file(out, lambda tmp: fig.savefig(tmp, dpi=110, format=fmt), option)
+
+
+def _save_palette_png(fig: Any, path: Path) -> None:
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, dpi=110, format="png")
+    buffer.seek(0)
+    with Image.open(buffer) as image:
+        image.convert("RGB").quantize(colors=256).save(path, format="PNG", optimize=True)
 
 
 def _run_store(store: Any, executor: Any, todo: int, label: str, out: str) -> None:
@@ -781,6 +795,37 @@ def plot(
         raise ConfigError(f"cannot draw that map: {exc}") from None
     _save_figure(fig, out)
     console.print(f"{title.replace(chr(10), '; ')}. Wrote {out}", highlight=False)
+
+
+@app.command("fields-plot")
+@_guarded
+def fields_plot(
+    out: Annotated[Path, typer.Option(help="Image to write (.png, .pdf or .svg).")] = Path(
+        "fields.png"
+    ),
+    r_safe: Annotated[float, typer.Option(help="Safety radius (m), > 0.")] = 5.0,
+    k_conv: Annotated[float, typer.Option(help="Convergence gain (1/m^2), >= 0.")] = 0.01,
+    direction: Annotated[
+        str, typer.Option(help="Orbit direction: cw (clockwise) or ccw (counter-clockwise).")
+    ] = "cw",
+) -> None:
+    """Draw the planner's vector fields: go-to-goal, and the orbit field about one obstacle.
+
+    The orbit field's unit vectors around an obstacle at the origin, with its safety
+    circle (the limit cycle: tangent on it, outward inside, inward outside).
+    """
+    from aacas.plots import ORBIT_DIRECTIONS, vector_field
+
+    if direction not in ORBIT_DIRECTIONS:
+        raise ConfigError(f"--direction {direction}: choose from {', '.join(ORBIT_DIRECTIONS)}")
+    if not (0 < r_safe < math.inf):
+        raise ConfigError(f"--r-safe {r_safe:g}: must be a positive number of metres")
+    if not (0 <= k_conv < math.inf):
+        raise ConfigError(f"--k-conv {k_conv:g}: must be zero or positive")
+    _check_output_file(out)
+    fig = vector_field(r_safe, k_conv, direction)
+    _save_figure(fig, out, palette=True)
+    console.print(f"wrote {out}", highlight=False)
 
 
 def _plot_title(

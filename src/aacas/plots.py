@@ -1,4 +1,4 @@
-"""Figures: failure-set maps like the paper's, the Fig. 9 panel, and trajectories.
+"""Figures: failure-set maps like the paper's, the Fig. 9 panel, trajectories, vector fields.
 
 Every function returns a :class:`matplotlib.figure.Figure` (and draws into ``ax``
 when one is given); nothing here runs a simulation.
@@ -554,3 +554,100 @@ def save_animation(
         for k in anim.frames:
             anim.update(int(k))
             writer.grab_frame()
+
+
+#: Orbit directions by name: ``w = +1`` circles clockwise, ``w = -1`` counter-clockwise.
+ORBIT_DIRECTIONS = {"cw": 1.0, "ccw": -1.0}
+
+
+def _unit(u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(u, v)`` scaled to unit length; zero where the field vanishes."""
+    norm = np.hypot(u, v)
+    safe = np.where(norm > 0, norm, 1.0)
+    return np.where(norm > 0, u / safe, 0.0), np.where(norm > 0, v / safe, 0.0)
+
+
+def vector_field(
+    r_safe: float = 5.0,
+    k_conv: float = 0.01,
+    direction: str = "cw",
+    *,
+    goal: tuple[float, float] | None = None,
+    extent: float | None = None,
+    n: int = 16,
+    ring: int = 24,
+) -> Figure:
+    """The planner's two vector fields about one obstacle at the origin, side by side.
+
+    Left, the go-to-goal field: unit vectors from every point towards ``goal``.
+    Right, the orbit field :func:`aacas.fields.orbit_field` as unit vectors (arrows on
+    an ``n`` by ``n`` grid and stream lines), with the safety circle ``|e| = r_safe``,
+    its limit cycle, and ``ring`` arrows on it: tangent there, pointing outward
+    inside the circle and inward outside.
+
+    Args:
+        r_safe: safety radius (m).
+        k_conv: convergence gain (1/m^2).
+        direction: ``"cw"`` (clockwise, ``w = +1``) or ``"ccw"`` (``w = -1``).
+        goal: goal position (m); default ``(0, 2 r_safe)``, ahead of the obstacle.
+        extent: half-width of the square shown (m); default ``2.5 r_safe``.
+        n: arrows per side of the grid (an even number leaves out the centre).
+        ring: arrows drawn on the safety circle.
+    """
+    from aacas.fields import orbit_field
+
+    if direction not in ORBIT_DIRECTIONS:
+        raise ValueError(f"direction {direction!r}: choose from {', '.join(ORBIT_DIRECTIONS)}")
+    if not r_safe > 0:
+        raise ValueError(f"r_safe must be positive, got {r_safe}")
+    w = ORBIT_DIRECTIONS[direction]
+    half = 2.5 * r_safe if extent is None else extent
+    gx, gy = (0.0, 2.0 * r_safe) if goal is None else goal
+    axis = np.linspace(-half, half, n)
+    x, y = np.meshgrid(axis, axis)
+
+    # Arrows in metres: 0.6 of the grid's spacing; on the circle, 0.6 of the arc between.
+    grid = {"angles": "xy", "scale_units": "xy", "scale": 1 / (0.6 * (axis[1] - axis[0]))}
+    arc = {"angles": "xy", "scale_units": "xy", "scale": ring / (0.6 * 2 * np.pi * r_safe)}
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(9.0, 4.7), layout="constrained")
+    # Go-to-goal: the heading the planner takes when no obstacle is close.
+    u, v = _unit(gx - x, gy - y)
+    left.quiver(x, y, u, v, color="tab:blue", pivot="mid", width=0.004, **grid)
+    left.plot(gx, gy, "*", color="gold", markersize=16, markeredgecolor="k", label="goal")
+    left.set_title("go-to-goal field")
+
+    # Orbit field about the obstacle, e = p - c with c at the origin.
+    params = (np.asarray(r_safe, float), np.asarray(k_conv, float), np.asarray(w, float))
+    fine = np.linspace(-half, half, 120)
+    fx, fy = np.meshgrid(fine, fine)
+    su, sv = _unit(*orbit_field(fx, fy, *params))
+    right.streamplot(fx, fy, su, sv, color="0.7", density=0.7, linewidth=0.8, arrowsize=0.8)
+    u, v = _unit(*orbit_field(x, y, *params))
+    right.quiver(x, y, u, v, color="tab:blue", pivot="mid", width=0.004, **grid)
+    theta = np.linspace(0.0, 2 * np.pi, ring, endpoint=False)
+    cx, cy = r_safe * np.cos(theta), r_safe * np.sin(theta)
+    cu, cv = _unit(*orbit_field(cx, cy, *params))
+    right.quiver(cx, cy, cu, cv, color="tab:red", pivot="mid", width=0.005, **arc)
+    sense = "clockwise" if w > 0 else "counter-clockwise"
+    right.set_title(f"orbit field ({sense}, k_conv = {k_conv:g})")
+
+    for ax in (left, right):
+        ax.add_patch(
+            Circle(
+                (0.0, 0.0),
+                r_safe,
+                fill=False,
+                color="tab:red",
+                linewidth=1.6,
+                label=f"safety circle r_safe = {r_safe:g} m",
+            )
+        )
+        ax.plot(0.0, 0.0, "x", color="k", markersize=9, mew=2, label="obstacle")
+        ax.set_xlim(-half * 1.05, half * 1.05)
+        ax.set_ylim(-half * 1.05, half * 1.05)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+    left.legend(loc="lower left", fontsize="small", framealpha=0.9)
+    return fig
