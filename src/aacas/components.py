@@ -48,10 +48,22 @@ from pydantic import BaseModel, ConfigDict, Field
 from aacas.errors import ConfigError
 from aacas.kinematics import Array, Unicycle
 
-Positive = Annotated[float, Field(gt=0)]
-NonNegative = Annotated[float, Field(ge=0)]
-#: The model settings of every config: unknown keys, NaN and infinities are errors.
-STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+#: The largest magnitude of a length: positions, radii, distances (m).
+MAX_LENGTH = 1e6
+#: The largest speed (m/s), gain (1/s) and turn rate (rad/s).
+MAX_RATE = 1e3
+Positive = Annotated[float, Field(gt=0, le=MAX_LENGTH)]
+NonNegative = Annotated[float, Field(ge=0, le=MAX_LENGTH)]
+#: A position or signed length (m): finite, at most 1e6 in magnitude.
+Position = Annotated[float, Field(ge=-MAX_LENGTH, le=MAX_LENGTH)]
+#: A speed (m/s), gain (1/s) or turn-rate bound (rad/s): in (0, 1e3].
+Rate = Annotated[float, Field(gt=0, le=MAX_RATE)]
+#: An angle (rad): finite, at most 1e6 in magnitude (wrapped to (-pi, pi]).
+Angle = Annotated[float, Field(ge=-MAX_LENGTH, le=MAX_LENGTH)]
+#: The model settings of every config: unknown keys, NaN and infinities are errors, and
+#: values must have their field's type (an int is a float; a bool or a quoted number is
+#: neither).
+STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 Memory = dict[str, Array]
 Params = Mapping[str, Array]
 
@@ -63,29 +75,29 @@ class AgentConfig(BaseModel):
     model_config = STRICT
 
     kind: str = Field(description="which component steers this agent")
-    x: float = Field(0.0, description="start x (m)")
-    y: float = Field(0.0, description="start y (m)")
-    speed: Positive = Field(4.0, description="constant speed (m/s)")
-    gain: Positive = Field(
+    x: Position = Field(0.0, description="start x (m)")
+    y: Position = Field(0.0, description="start y (m)")
+    speed: Rate = Field(4.0, description="constant speed (m/s)")
+    gain: Rate = Field(
         2.0, description="heading-controller gain (1/s), for kinds that steer by heading"
     )
-    u_max: Positive | None = Field(None, description="turn-rate bound (rad/s); none = unbounded")
+    u_max: Rate | None = Field(None, description="turn-rate bound (rad/s); none = unbounded")
 
 
 class EvaderConfig(AgentConfig):
     """Fields every evader has: an agent with a goal."""
 
-    heading: float = Field(0.0, description="start heading (rad)")
-    goal_x: float = Field(20.0, description="goal x (m)")
-    goal_y: float = Field(0.0, description="goal y (m)")
+    heading: Angle = Field(0.0, description="start heading (rad)")
+    goal_x: Position = Field(20.0, description="goal x (m)")
+    goal_y: Position = Field(0.0, description="goal y (m)")
 
 
 class PursuerConfig(AgentConfig):
     """Fields every pursuer has."""
 
     enabled: bool = Field(True, description="false: leave this pursuer out of the game")
-    x: float = Field(10.0, description="start x (m)")
-    heading: float | Literal["aim"] = Field(
+    x: Position = Field(10.0, description="start x (m)")
+    heading: Angle | Literal["aim"] = Field(
         "aim", description="start heading (rad), or 'aim' to point it by its kind's first aim"
     )
 
@@ -478,6 +490,7 @@ class Agent:
 __all__ = [
     "Agent",
     "AgentConfig",
+    "Angle",
     "CompiledRule",
     "Component",
     "EVADERS",
@@ -486,11 +499,15 @@ __all__ = [
     "EvaderView",
     "Goal",
     "Obstacles",
+    "NonNegative",
     "PURSUERS",
+    "Position",
+    "Positive",
     "Pursuer",
     "PursuerConfig",
     "PursuerView",
     "Randoms",
+    "Rate",
     "component",
     "episode_keys",
     "kinds",

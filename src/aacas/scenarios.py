@@ -38,12 +38,15 @@ from pydantic import (
     field_validator,
     model_validator,
 )
+from pydantic.fields import FieldInfo
 
 from aacas.components import (
+    MAX_RATE,
     STRICT,
     Agent,
     AgentConfig,
     EvaderConfig,
+    Position,
     Positive,
     PursuerConfig,
     component,
@@ -57,6 +60,10 @@ from aacas.setup import GameSetup
 VARIANTS: tuple[str, ...] = ("original", "convergence", "radius", "both")
 DEFAULT_EVADER = "aacas"
 DEFAULT_PURSUER = "lead_point"
+#: The shortest and longest Euler step (s), and the longest time limit (s).
+MIN_DT, MAX_DT, MAX_T = 1e-5, 1.0, 1e5
+#: The largest seed: every seed up to it is exact as a float64 column.
+MAX_SEED = 2**53
 
 
 class ObstacleConfig(BaseModel):
@@ -65,10 +72,10 @@ class ObstacleConfig(BaseModel):
     model_config = STRICT
 
     kind: Literal["polynomial"] = Field("polynomial", description="obstacle model")
-    coeffs_x: list[float] = Field(
+    coeffs_x: list[Position] = Field(
         min_length=1, max_length=3, description="x coefficients c0, c1, c2 (m, m/s, m/s^2)"
     )
-    coeffs_y: list[float] = Field(
+    coeffs_y: list[Position] = Field(
         min_length=1, max_length=3, description="y coefficients c0, c1, c2 (m, m/s, m/s^2)"
     )
 
@@ -130,17 +137,25 @@ class Scenario(BaseModel):
 
     model_config = STRICT
 
-    dt: Positive = Field(0.01, description="Euler step (s)")
-    t_max: Positive = Field(15.0, description="time limit (s); a time-out counts as success")
+    dt: float = Field(0.01, ge=MIN_DT, le=MAX_DT, description="Euler step (s)")
+    t_max: float = Field(
+        15.0, gt=0, le=MAX_T, description="time limit (s); a time-out counts as success"
+    )
     collision_radius: Positive = Field(2.0, description="collision when separation < this (m)")
     goal_radius: Positive = Field(1.0, description="goal reached when distance < this (m)")
     collision_check: Literal["endpoint", "swept"] = Field(
         "endpoint",
         description="test separations at step ends only, as the original, or also within steps",
     )
-    wind_x: float = Field(0.0, description="constant wind x, moves every aircraft (m/s)")
-    wind_y: float = Field(0.0, description="constant wind y, moves every aircraft (m/s)")
-    seed: int = Field(0, ge=0, description="seed of the per-episode random streams (-)")
+    wind_x: float = Field(
+        0.0, ge=-MAX_RATE, le=MAX_RATE, description="constant wind x, moves every aircraft (m/s)"
+    )
+    wind_y: float = Field(
+        0.0, ge=-MAX_RATE, le=MAX_RATE, description="constant wind y, moves every aircraft (m/s)"
+    )
+    seed: int = Field(
+        0, ge=0, le=MAX_SEED, description="seed of the per-episode random streams (-)"
+    )
     evader: SerializeAsAny[EvaderConfig] = Field(default_factory=lambda: _default_evader())
     pursuers: list[SerializeAsAny[PursuerConfig]] = Field(
         default_factory=lambda: [_default_pursuer()]
@@ -271,6 +286,8 @@ def format_validation_error(exc: ValidationError, prefix: str = "") -> str:
             lines.append(f"{loc}: unknown key")
         elif err["type"] == "missing":
             lines.append(f"{loc}: missing")
+        elif loc and msg.startswith(loc):
+            lines.append(msg)  # a nested model's error, already naming its path
         elif "input" in err and not isinstance(err["input"], dict):
             lines.append(f"{loc or 'config'} = {err['input']!r}: {msg}")
         else:
@@ -356,6 +373,7 @@ class FieldSpec:
     default: Any
     per_episode: bool
     categorical: bool
+    bounds: Bounds = None
 
     @property
     def units(self) -> str:
@@ -363,7 +381,46 @@ class FieldSpec:
         match = _UNIT.search(self.description)
         return match.group(1) if match else ""
 
+    @property
+    def range(self) -> str:
+        """The valid values of a number, e.g. ``(0, 1000]`` (``""`` for other fields)."""
+        if self.categorical:
+            return ""
+        if self.bounds is None:
+            return "finite"
+        (low, low_open), (high, high_open) = self.bounds
+        return f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
 
+    def check(self, values: NDArray[Any]) -> None:
+        """Raise :class:`ConfigError` naming the first value of ``values`` out of range.
+
+        ``values`` is a float column: NaN stands for ``'aim'`` in a pursuer's heading and
+        ``inf`` for an unbounded ``u_max``; nowhere else are they valid.
+        """
+        v = np.asarray(values, dtype=float)
+        special = np.zeros(v.shape, dtype=bool)
+        if self.path.endswith(".u_max"):
+            special = np.isposinf(v)
+        elif self.path.startswith("pursuers[") and self.path.endswith(".heading"):
+            special = np.isnan(v)
+        bad = ~np.isfinite(v) & ~special
+        if self.bounds is not None:
+            (low, low_open), (high, high_open) = self.bounds
+            with np.errstate(invalid="ignore"):
+                bad |= ~special & ((v <= low) if low_open else (v < low))
+                bad |= ~special & ((v >= high) if high_open else (v > high))
+        if self.path == "seed" and np.any(np.isfinite(v) & (v != np.round(v))):
+            raise ConfigError(f"seed = {float(v[v != np.round(v)][0])!r}: not a whole number")
+        if bad.any():
+            first = v[np.flatnonzero(bad)[0]]
+            raise ConfigError(
+                f"{self.path} = {float(first)!r}: out of range; valid: {self.range or 'finite'}"
+                f" ({int(bad.sum())} of {v.size} values)"
+            )
+
+
+#: A number's bounds, ``((low, open), (high, open))``, or ``None`` (any finite value).
+Bounds = tuple[tuple[float, bool], tuple[float, bool]] | None
 #: Units: the first parenthesised group that ends a clause ("gain (1/s), for ...").
 _UNIT = re.compile(r"\(([^()]*)\)(?=\s*(?:$|[,;]))")
 #: Scenario-level fields shared by a whole batch; sweeping them runs one batch per value.
@@ -379,6 +436,34 @@ def _is_numeric(annotation: Any) -> bool:
     return any(_is_numeric(a) for a in args if a is not type(None))
 
 
+def _constraints(info: Any, annotation: Any) -> list[Any]:
+    """Every constraint object of a field: its own and those of its (nested) types."""
+    found = list(getattr(info, "metadata", None) or [])
+    for arg in typing.get_args(annotation):
+        if isinstance(arg, FieldInfo):
+            found += arg.metadata
+        elif not isinstance(arg, str | int | float):
+            found += _constraints(None, arg)
+    return found
+
+
+def field_bounds(info: Any) -> Bounds:
+    """A numeric field's bounds from its model (``None`` if it has none)."""
+    low, high = (-math.inf, False), (math.inf, False)
+    for c in _constraints(info, info.annotation):
+        if getattr(c, "gt", None) is not None:
+            low = (float(c.gt), True)
+        elif getattr(c, "ge", None) is not None:
+            low = (float(c.ge), False)
+        if getattr(c, "lt", None) is not None:
+            high = (float(c.lt), True)
+        elif getattr(c, "le", None) is not None:
+            high = (float(c.le), False)
+    if math.isinf(low[0]) and math.isinf(high[0]):
+        return None
+    return low, high
+
+
 def _model_fields(model: BaseModel, prefix: str, static: frozenset[str]) -> Iterator[FieldSpec]:
     for name, info in type(model).model_fields.items():
         value = getattr(model, name)
@@ -388,9 +473,10 @@ def _model_fields(model: BaseModel, prefix: str, static: frozenset[str]) -> Iter
         ):
             continue
         desc = info.description or ""
+        bounds = field_bounds(info)
         if isinstance(value, list):
             for j, v in enumerate(value):
-                yield FieldSpec(f"{path}[{j}]", desc, v, True, False)
+                yield FieldSpec(f"{path}[{j}]", desc, v, True, False, bounds)
             continue
         yield FieldSpec(
             path,
@@ -398,6 +484,7 @@ def _model_fields(model: BaseModel, prefix: str, static: frozenset[str]) -> Iter
             value,
             per_episode=name not in static,
             categorical=not _is_numeric(info.annotation) or isinstance(value, bool),
+            bounds=bounds,
         )
 
 
@@ -486,6 +573,36 @@ def _agent(
     return agent, heading
 
 
+def _override(scenario: Scenario, spec: FieldSpec, values: Any) -> np.ndarray:
+    """One field's per-episode values, checked: a scalar or a 1-D array of valid values."""
+    raw = np.asarray(values, dtype=object if spec.categorical else None)
+    if raw.ndim > 1:
+        raise ConfigError(f"{spec.path}: expected one value per episode, got shape {raw.shape}")
+    if spec.categorical:
+        seen: dict[str, Any] = {}
+        for v in raw.reshape(-1):
+            seen.setdefault(repr(v), v)
+        for v in seen.values():
+            value = v.item() if isinstance(v, np.generic) else v
+            scenario.with_values({spec.path: value})  # raises, naming the field and value
+        return raw
+    if raw.dtype == object:
+        bad = [v for v in raw.reshape(-1) if isinstance(v, bool | np.bool_) or not _number(v)]
+        if bad:
+            raise ConfigError(f"{spec.path} = {bad[0]!r}: expected a number")
+        raw = raw.astype(float)
+    elif raw.dtype.kind not in "iuf":
+        first = raw.reshape(-1)[0].item() if raw.size else ""
+        raise ConfigError(f"{spec.path} = {first!r}: expected numbers, got {raw.dtype} values")
+    column = np.asarray(raw, dtype=float)
+    spec.check(column)
+    return column
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, int | float | np.integer | np.floating) or value is None
+
+
 def build_setup(
     scenario: Scenario,
     overrides: Mapping[str, np.ndarray] | None = None,
@@ -513,9 +630,20 @@ def build_setup(
             field_spec(path, scenario)  # raises, naming the nearest fields
         elif not spec.per_episode:
             raise ConfigError(f"{path!r} cannot vary within a batch (one batch per value)")
-        over[key] = values
+        else:
+            over[key] = _override(scenario, spec, values)
+    lengths = {k: len(v) for k, v in over.items() if v.ndim == 1}
     if n is None:
-        n = len(next(iter(over.values()))) if over else 1
+        n = next(iter(lengths.values())) if lengths else 1
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 0:
+        raise ConfigError(f"n = {n!r}: the batch size must be a whole number >= 0")
+    n = int(n)
+    for key, length in lengths.items():
+        if length != n:
+            raise ConfigError(f"{key}: {length} values for a batch of {n} episodes")
+    if "t_max" in over and n and np.any(over["t_max"] < scenario.dt):
+        short = float(over["t_max"][np.argmax(over["t_max"] < scenario.dt)])
+        raise ConfigError(f"t_max = {short!r}: shorter than dt ({scenario.dt})")
 
     def col(path: str) -> np.ndarray:
         if path in over:

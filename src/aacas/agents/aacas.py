@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from pydantic import Field, field_validator, model_validator
 
 from aacas.components import (
+    MAX_RATE,
     CompiledRule,
     Evader,
     EvaderConfig,
@@ -37,6 +38,7 @@ from aacas.components import (
     Memory,
     NonNegative,
     Params,
+    Position,
     Positive,
     register,
 )
@@ -85,11 +87,14 @@ class AacasConfig(EvaderConfig):
         description="override the variant's convergence law: a name in fields.CONVERGENCE_LAWS",
     )
     r_min: Positive = Field(5.0, description="minimum / constant safety radius (m)")
-    k_conv: NonNegative = Field(0.01, description="constant convergence gain (1/m^2)")
+    k_conv: float = Field(0.01, ge=0, le=MAX_RATE, description="constant convergence gain (1/m^2)")
     velocity_avoid_mod: float = Field(
-        1.75, description="lateral-velocity weight of the orbit-direction prediction (s/s)"
+        1.75,
+        ge=-MAX_RATE,
+        le=MAX_RATE,
+        description="lateral-velocity weight of the orbit-direction prediction (s/s)",
     )
-    ignore_behind: float = Field(-1.5, description="ignore obstacles with forward <= this (m)")
+    ignore_behind: Position = Field(-1.5, description="ignore obstacles with forward <= this (m)")
     orbit_change_wait: NonNegative = Field(0.1, description="wait before a new orbit decision (s)")
     refresh_last_close: bool = Field(
         True,

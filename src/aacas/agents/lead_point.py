@@ -15,9 +15,9 @@ import numpy as np
 from pydantic import Field
 
 from aacas.components import (
+    MAX_RATE,
     CompiledRule,
     Memory,
-    NonNegative,
     Params,
     Pursuer,
     PursuerConfig,
@@ -31,7 +31,9 @@ class LeadPointConfig(PursuerConfig):
     """The lead-point pursuer."""
 
     kind: str = Field("lead_point", description="which component steers this agent")
-    lead: NonNegative = Field(0.5, description="lead factor: aim lead * distance ahead (-)")
+    lead: float = Field(
+        0.5, ge=0, le=MAX_RATE, description="lead factor: aim lead * distance ahead (-)"
+    )
 
 
 def lead_point(
