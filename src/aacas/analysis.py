@@ -12,6 +12,7 @@ from collections.abc import Hashable
 import numpy as np
 import xarray as xr
 
+from aacas.errors import ConfigError
 from aacas.game import Outcome
 
 
@@ -26,11 +27,23 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
+def _check_dims(ds: xr.Dataset, keep: tuple[Hashable, ...]) -> None:
+    dims = list(ds["outcome"].dims)
+    for name in keep:
+        if name not in dims:
+            have = ", ".join(map(str, dims)) or "none"
+            raise ConfigError(f"dim {name!r}: not a dim of the result; its dims are: {have}")
+
+
 def success_rate(ds: xr.Dataset, *keep: Hashable) -> xr.DataArray:
     """Fraction of episodes without a collision, over every dim not in ``keep``.
 
     Cells not computed yet (``outcome == -1`` in a partial store) are left out.
+
+    Raises:
+        ConfigError: a name in ``keep`` is not a dim of the result.
     """
+    _check_dims(ds, keep)
     over = [d for d in ds["collided"].dims if d not in keep]
     done = ds["outcome"] >= 0
     return (done & ~ds["collided"]).sum(dim=over) / done.sum(dim=over)
@@ -38,6 +51,7 @@ def success_rate(ds: xr.Dataset, *keep: Hashable) -> xr.DataArray:
 
 def outcome_counts(ds: xr.Dataset, *keep: Hashable) -> xr.Dataset:
     """Counts of collisions, goals and time-outs, summed over every dim not in ``keep``."""
+    _check_dims(ds, keep)
     over = [d for d in ds["outcome"].dims if d not in keep]
     return xr.Dataset(
         {

@@ -358,6 +358,7 @@ def sweep(
     from aacas.sweep import run_sweep
 
     cfg = _load_sweep(config, sets)
+    cfg.check_size(cfg.size if out.suffix == ".nc" else tile_size)
     _check_engine(engine, cfg.scenario)
     if out.suffix == ".nc":
         _check_output_file(out)
@@ -707,12 +708,13 @@ def list_fields(
         title += "; evader kinds: " + ", ".join(kinds("evader"))
         title += "; pursuer kinds: " + ", ".join(kinds("pursuer"))
     table = Table(title=title)
-    for col in ("field", "units", "default", "per episode"):
+    for col in ("field", "units", "range", "default", "per episode"):
         table.add_column(col)
     for spec in scenario_fields(base):
         table.add_row(
             spec.path,
             spec.units,
+            spec.range,
             json.dumps(spec.default),
             "yes" if spec.per_episode else "no (one batch per value)",
         )

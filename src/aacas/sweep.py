@@ -16,13 +16,21 @@ import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 import xarray as xr
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    Strict,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
-from aacas.engines import Choice, choose, simulate
+from aacas.engines import MAX_STEPS, Choice, choose, simulate
 from aacas.errors import ConfigError
 from aacas.sampling import Method, unit_points
 from aacas.scenarios import (
@@ -40,6 +48,17 @@ from aacas.setup import GameSetup
 AxisValue = float | str | bool | None
 #: The dimension along which a sampled sweep's samples lie.
 SAMPLE_DIM = "sample"
+#: The most episodes a sweep may have.
+MAX_EPISODES = 10**9
+#: The most episode-steps a sweep may hold in memory (``run_sweep``; a store has no limit).
+MAX_EPISODE_STEPS = 10**10
+#: Names an axis may not take: result variables, the store's own arrays, path names.
+RESERVED_NAMES = frozenset(
+    {*VARIABLES, AGENT_DIM, SAMPLE_DIM, "tile", "tile_done", "tile_sha256", "tile_variable"}
+    | {"sha256", ".", "..", "zarr.json"}
+)
+_Float = Annotated[float, Strict()]
+_Count = Annotated[int, Strict(), Field(ge=0)]
 
 
 class Axis(BaseModel):
@@ -57,9 +76,24 @@ class Axis(BaseModel):
     field: str
     name: str | None = Field(None, description="dimension name (default: field with '_' for '.')")
     values: list[AxisValue] | None = None
-    linspace: tuple[float, float, int] | None = None
-    range: tuple[float, float] | None = None
+    linspace: tuple[_Float, _Float, _Count] | None = None
+    range: tuple[_Float, _Float] | None = None
     also: list[str] = Field(default_factory=list)
+
+    def __init__(self, **data: Any) -> None:
+        try:
+            super().__init__(**data)
+        except ValidationError as exc:
+            field = data.get("field")
+            where = f"axis {field}" if isinstance(field, str) else "axis"
+            raise ConfigError(f"{where}: {format_validation_error(exc)}") from None
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, value: str | None) -> str | None:
+        if value is not None:
+            _check_dim(value)
+        return value
 
     @field_validator("field")
     @classmethod
@@ -83,6 +117,14 @@ class Axis(BaseModel):
             raise ValueError(f"range needs low < high, got {list(self.range)}")
         if self.linspace is not None and self.linspace[2] < 2:
             raise ValueError(f"linspace needs at least 2 points, got {self.linspace[2]}")
+        if self.linspace is not None and self.linspace[0] == self.linspace[1]:
+            raise ValueError(f"linspace needs start != stop, got {list(self.linspace)}")
+        if self.linspace is not None and self.linspace[2] > MAX_EPISODES:
+            raise ValueError(
+                f"linspace asks for {self.linspace[2]:,} points, more than {MAX_EPISODES:,}"
+            )
+        if self.name is None:
+            _check_dim(self.dim)
         if self.values is not None and len(self.values) < 2:
             raise ValueError(f"an axis needs at least 2 values, got {len(self.values)}")
         if self.values is not None and len(set(map(repr, self.values))) != len(self.values):
@@ -98,6 +140,19 @@ class Axis(BaseModel):
     def fields(self) -> list[str]:
         """Every field this axis sets."""
         return [self.field, *self.also]
+
+    @property
+    def count(self) -> int:
+        """Number of grid values (2, the range's ends, for a sampled axis)."""
+        if self.linspace is not None:
+            return self.linspace[2]
+        return len(self.values) if self.values is not None else 2
+
+    def check_points(self) -> list[AxisValue]:
+        """The values to validate against the field: a linspace's ends, or every value."""
+        if self.linspace is not None:
+            return [float(self.linspace[0]), float(self.linspace[1])]
+        return self.points()
 
     def per_episode(self, scenario: Scenario) -> bool:
         """True if the axis varies within a batch of ``scenario``."""
@@ -122,11 +177,17 @@ class Axis(BaseModel):
 class Sampling(BaseModel):
     """How a sampled sweep draws its ``range`` axes: ``n`` points by ``method``."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
     method: Method = "sobol"
-    n: int = Field(gt=0, description="number of sample points")
-    seed: int = Field(0, ge=0)
+    n: int = Field(gt=0, le=MAX_EPISODES, description="number of sample points")
+    seed: int = Field(0, ge=0, le=2**63 - 1)
+
+    def __init__(self, **data: Any) -> None:
+        try:
+            super().__init__(**data)
+        except ValidationError as exc:
+            raise ConfigError(format_validation_error(exc, prefix="sampling")) from None
 
 
 class SweepConfig(BaseModel):
@@ -143,6 +204,12 @@ class SweepConfig(BaseModel):
     scenario: Scenario = Scenario()
     axes: list[Axis] = Field(min_length=1)
     sampling: Sampling | None = None
+
+    def __init__(self, **data: Any) -> None:
+        try:
+            super().__init__(**data)
+        except ValidationError as exc:
+            raise ConfigError(format_validation_error(exc)) from None
 
     @model_validator(mode="after")
     def _distinct(self) -> SweepConfig:
@@ -167,6 +234,15 @@ class SweepConfig(BaseModel):
                 spec = field_spec(f, self.scenario)
                 if axis.sampled and (spec.categorical or not spec.per_episode):
                     raise ValueError(f"{f} cannot be sampled from a range")
+                if axis.linspace is not None and spec.categorical:
+                    raise ValueError(f"{f} takes names or flags, not a linspace; give values")
+        size = math.prod(self.shape)
+        if size > MAX_EPISODES:
+            raise ValueError(
+                f"the sweep has {size:,} episodes ({' x '.join(map(str, self.shape))}), more "
+                f"than {MAX_EPISODES:,}; use fewer axis points or samples"
+            )
+        self.check_values()
         return self
 
     @property
@@ -188,8 +264,47 @@ class SweepConfig(BaseModel):
     @property
     def shape(self) -> tuple[int, ...]:
         """Shape of the result, one entry per dim."""
-        grid = tuple(len(a.points()) for a in self.grid_axes)
+        grid = tuple(a.count for a in self.grid_axes)
         return grid + ((self.sampling.n,) if self.sampling is not None else ())
+
+    @property
+    def longest_episode(self) -> int:
+        """The most steps an episode of the sweep can take (``ceil(t_max / dt)``)."""
+        return int(math.ceil(self._extreme("t_max", max) / self._extreme("dt", min)))
+
+    @property
+    def episode_steps(self) -> int:
+        """An upper estimate of the steps of every episode: size x the longest episode."""
+        return self.size * self.longest_episode
+
+    def check_size(self, tile_size: int) -> None:
+        """Refuse a sweep whose tiles of ``tile_size`` episodes are too long to run.
+
+        Raises:
+            ConfigError: an episode of more than :data:`aacas.engines.MAX_STEPS` steps,
+                or a tile of more than :data:`MAX_EPISODE_STEPS` episode-steps.
+        """
+        steps = self.longest_episode
+        if steps > MAX_STEPS:
+            raise ConfigError(
+                f"t_max / dt = {steps:,} steps per episode, more than {MAX_STEPS:,}; "
+                "raise dt or lower t_max"
+            )
+        tile = min(self.size, tile_size)
+        if tile * steps > MAX_EPISODE_STEPS:
+            fit = max(1, MAX_EPISODE_STEPS // steps)
+            raise ConfigError(
+                f"about {tile * steps:,} episode-steps per tile ({tile:,} episodes x {steps:,} "
+                f"steps), more than {MAX_EPISODE_STEPS:,}; use --tile-size {fit:,} or less"
+            )
+
+    def _extreme(self, path: str, pick: Callable[..., float]) -> float:
+        """The largest or smallest value of a numeric field over the sweep."""
+        values = [float(self.scenario.get(path))]
+        for axis in self.axes:
+            if path in map(canonical, axis.fields):
+                values += [float(v) for v in axis.check_points() if isinstance(v, int | float)]
+        return float(pick(values))
 
     def samples(self) -> dict[str, np.ndarray]:
         """Values of the sampled axes, ``(n,)`` per axis name (empty for a grid)."""
@@ -213,15 +328,18 @@ class SweepConfig(BaseModel):
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> SweepConfig:
         """Build from a dict shaped like the TOML file (``preset``, ``scenario``, ``axes``)."""
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"sweep = {data!r}: expected a table of fields")
         data = dict(data)
-        base = preset(str(data.pop("preset", "paper-v1")))
+        name = data.pop("preset", "paper-v1")
+        if not isinstance(name, str):
+            raise ConfigError(f"preset = {name!r}: expected a preset name")
+        base = preset(name)
         scenario = Scenario.from_dict(data.pop("scenario", {}), base=base)
         try:
-            config = cls.model_validate({**data, "scenario": scenario})
+            return cls.model_validate({**data, "scenario": scenario})
         except ValidationError as exc:
             raise ConfigError(format_validation_error(exc)) from None
-        config.check_values()
-        return config
 
     def with_values(self, values: Mapping[str, Any]) -> SweepConfig:
         """A copy with scenario fields set (e.g. from ``--set``); a swept field is refused."""
@@ -242,7 +360,7 @@ class SweepConfig(BaseModel):
         A sampled axis is checked at both ends of its range.
         """
         for axis in self.axes:
-            for value in axis.points():
+            for value in axis.check_points():
                 try:
                     self.scenario.with_values({f: value for f in axis.fields})
                 except ConfigError as exc:
@@ -250,14 +368,43 @@ class SweepConfig(BaseModel):
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file; a missing or malformed file raises :class:`ConfigError`."""
+    """Read a TOML file; a missing, unreadable or malformed file raises :class:`ConfigError`."""
     p = Path(path)
-    if not p.is_file():
+    if p.is_dir():
+        raise ConfigError(f"config file {p} is a folder, not a TOML file")
+    if not p.exists():
         raise ConfigError(f"config file not found: {p}")
+    if not p.is_file():
+        raise ConfigError(f"config file {p} is not a regular file (a device, pipe or socket)")
+    if p.stat().st_size > MAX_CONFIG_BYTES:
+        raise ConfigError(f"config file {p} is larger than {MAX_CONFIG_BYTES:,} bytes")
     try:
-        return tomllib.loads(p.read_text())
+        text = p.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{p}: not UTF-8 text: {exc}") from None
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{p}: invalid TOML: nested too deep") from None
+
+
+#: The largest config file read (bytes).
+MAX_CONFIG_BYTES = 10_000_000
+
+
+def _check_dim(name: str) -> None:
+    """Raise ``ValueError`` for a name a result dimension cannot take."""
+    if not name.strip():
+        raise ValueError("an axis name cannot be blank")
+    if "/" in name or "\\" in name:
+        raise ValueError(f"axis name {name!r}: no '/' or '\\' allowed")
+    if name in RESERVED_NAMES:
+        names = ", ".join(sorted(RESERVED_NAMES))
+        raise ValueError(f"axis name {name!r} is reserved (reserved: {names})")
 
 
 def _column(values: list[AxisValue], path: str, scenario: Scenario) -> np.ndarray:
@@ -470,6 +617,15 @@ def run_sweeps(
     """Run several sweeps together (compatible batches merged); one Dataset each."""
     for config in configs:
         config.check_values()
+        config.check_size(config.size)
+    total = sum(c.episode_steps for c in configs)
+    if total > MAX_EPISODE_STEPS:
+        raise ConfigError(
+            f"about {total:,} episode-steps ({sum(c.size for c in configs):,} episodes), more "
+            f"than {MAX_EPISODE_STEPS:,} for one in-memory run; stream it to a Zarr store "
+            "(aacas sweep FILE --out NAME.zarr, tile by tile), or use fewer points, a "
+            "shorter t_max or a longer dt"
+        )
     jobs = [cell_groups(c) for c in configs]
     choices: list[list[Choice]] = []
     values = simulate_groups(

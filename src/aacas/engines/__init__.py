@@ -8,6 +8,7 @@ the compiled engine wherever it supports the batch and the numpy engine elsewher
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -21,6 +22,46 @@ from aacas.setup import GameSetup
 
 #: Engine names a user can ask for.
 ENGINES = ("auto", "numpy", "numba")
+#: The most steps one episode may take (``t_max / dt``).
+MAX_STEPS = 10**8
+#: The most episode-steps one call of :func:`simulate` may run.
+MAX_EPISODE_STEPS = 10**10
+#: The most states :func:`record` may keep (episodes x frames).
+MAX_FRAMES = 10**6
+
+
+def episode_steps(setup: GameSetup) -> int:
+    """The most steps an episode of ``setup`` can take (``ceil(t_max / dt)``, the longest)."""
+    if setup.n == 0:
+        return 0
+    return int(math.ceil(float(np.max(setup.t_max)) / setup.dt))
+
+
+def check_size(setup: GameSetup, *, frames: bool = False) -> None:
+    """Refuse a run too long to start, with the estimate and a way forward.
+
+    Raises:
+        ConfigError: an episode of more than :data:`MAX_STEPS` steps, more than
+            :data:`MAX_EPISODE_STEPS` episode-steps, or (``frames``) more than
+            :data:`MAX_FRAMES` recorded states.
+    """
+    steps = episode_steps(setup)
+    fix = "raise dt or lower t_max"
+    if steps > MAX_STEPS:
+        raise ConfigError(
+            f"t_max / dt = {steps:,} steps per episode, more than {MAX_STEPS:,}; {fix}"
+        )
+    total = steps * setup.n
+    if total > MAX_EPISODE_STEPS:
+        raise ConfigError(
+            f"about {total:,} episode-steps ({setup.n:,} episodes x {steps:,} steps), more "
+            f"than {MAX_EPISODE_STEPS:,} in one run; run fewer episodes at once or {fix}"
+        )
+    if frames and (steps + 1) * setup.n > MAX_FRAMES:
+        raise ConfigError(
+            f"t_max / dt = {steps:,} steps: recording {setup.n:,} episode(s) would keep "
+            f"{(steps + 1) * setup.n:,} frames, more than {MAX_FRAMES:,}; {fix}"
+        )
 
 
 def _compiled() -> Any:
@@ -100,16 +141,21 @@ def simulate(
         engine: ``"numpy"``, ``"numba"`` (the compiled engine) or ``"auto"`` (numba
             where it is installed and supports every component of the game).
     """
-    if chunk_size is not None and chunk_size < 1:
-        raise ConfigError(f"chunk_size = {chunk_size}: must be at least 1")
-    if workers < 1:
-        raise ConfigError(f"workers = {workers}: must be at least 1")
+    if chunk_size is not None and (not _whole(chunk_size) or chunk_size < 1):
+        raise ConfigError(f"chunk_size = {chunk_size!r}: must be a whole number >= 1")
+    if not _whole(workers) or workers < 1:
+        raise ConfigError(f"workers = {workers!r}: must be a whole number >= 1")
+    check_size(setup)
     name = resolve(engine, setup)
     if name == "numba":
         return _compiled().run(setup, chunk_size, workers, progress)
     from aacas.engines import numpy as numpy_engine
 
     return numpy_engine.run(setup, chunk_size, workers, progress)
+
+
+def _whole(value: Any) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)
@@ -141,6 +187,7 @@ def record(setup: GameSetup) -> tuple[Outcomes, Trajectories]:
     from aacas.engines.batch import clock_table
     from aacas.engines.numpy import rollout
 
+    check_size(setup, frames=True)
     frames: list[tuple[Any, ...]] = []
     out = rollout(setup, max(1, setup.n), None, frames=frames)
     steps = np.arange(len(frames))[:, None]
@@ -170,6 +217,7 @@ __all__ = [
     "Choice",
     "Trajectories",
     "check_engine_name",
+    "check_size",
     "choose",
     "numba_available",
     "record",
