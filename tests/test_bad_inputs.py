@@ -1,0 +1,366 @@
+"""A seeded corpus of bad inputs: each gives one clean error naming the field, or runs.
+
+Three doors: ``aacas simulate --set FIELD=VALUE``, sweep TOML files through
+``aacas sweep FILE --out DIR``, and Python API calls. On the command line a bad
+input exits with status 2, prints exactly one stderr line that starts ``error:``
+and names the field, no traceback, and leaves no output behind; through the API it
+raises :class:`aacas.ConfigError` naming the field. Valid inputs of the corpus run
+(a 2-episode grid at most) or validate.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import xarray as xr
+from typer.testing import CliRunner
+
+import aacas
+from aacas.cli import app
+from aacas.scenarios import canonical, preset, scenario_fields
+
+runner = CliRunner()
+SEED = 20_260_521
+SPECS = scenario_fields(preset("paper-v1"))
+NUMERIC = [s for s in SPECS if not s.categorical and s.bounds is not None]
+CATEGORICAL = {
+    "evader.variant": ["'varient'", "5", "1.5", "true", "''"],
+    "evader.rules": ["'v3'", "2", "false"],
+    "evader.radius_law": ["'fast'", "3"],
+    "evader.convergence_law": ["'slow'", "[1, 2]"],
+    "collision_check": ["'sweep'", "1", "true"],
+    "evader.refresh_last_close": ["'yes'", "1", "0.0", "'true'"],
+    "pursuers[0].enabled": ["'no'", "0", "1.0"],
+    "evader.kind": ["'acas'", "7"],
+    "pursuers[0].kind": ["'lead'", "false"],
+}
+RESERVED = sorted(aacas.sweep.RESERVED_NAMES)
+
+
+def _bad_numbers(spec: Any, rng: random.Random) -> list[str]:
+    """TOML literals that are not valid values of a numeric field."""
+    (low, low_open), (high, high_open) = spec.bounds
+    out = ["true", "false", '"0.01"', '"abc"', "nan", "inf", "-inf", "1e300", "-1e300"]
+    out += ["[1, 2]", "{ a = 1 }"]
+    if not math.isinf(low):
+        out.append(repr(low) if low_open else repr(low - max(1.0, abs(low)) * rng.uniform(0.1, 2)))
+    if not math.isinf(high):
+        out.append(repr(high) if high_open else repr(high * rng.uniform(1.5, 100) + 1))
+    if spec.path == "seed":
+        out += ["1.5", "-1", str(2**63 - 1)]
+    return out
+
+
+def _good_number(spec: Any, rng: random.Random) -> float | int:
+    """A valid value of a numeric field (one the presets' other fields accept)."""
+    if spec.path == "dt":
+        return rng.choice([0.005, 0.01, 0.02])
+    if spec.path == "seed":
+        return rng.randrange(0, 1000)
+    (low, _), (high, _) = spec.bounds
+    low, high = max(low, -50.0), min(high, 50.0)
+    if spec.path == "t_max":
+        low = 1.0
+    return round(rng.uniform(low, high), 3) or 0.5 * high
+
+
+@dataclass(frozen=True)
+class Case:
+    """One input: how to feed it, and the text its error must contain (``None``: valid)."""
+
+    door: str
+    payload: Any
+    needle: str | None
+
+    def __str__(self) -> str:
+        return f"{self.door}:{str(self.payload)[:60]}"
+
+
+def _cli_set_cases(rng: random.Random) -> list[Case]:
+    cases = []
+    for spec in NUMERIC:
+        for bad in _bad_numbers(spec, rng):
+            path = spec.path
+            if path.startswith("pursuers[0].") and rng.random() < 0.5:
+                path = "pursuer." + path.removeprefix("pursuers[0].")
+            cases.append(Case("set", [f"{path}={bad}"], spec.path))
+    for path, bads in CATEGORICAL.items():
+        cases += [Case("set", [f"{path}={bad}"], path) for bad in bads]
+    for path in ("evader.speeed", "pursuers[3].x", "wind", "evader.goal.x", "pursuers[0].lead_"):
+        cases.append(Case("set", [f"{path}=1"], path))
+    return cases
+
+
+BASE_SWEEP = """preset = "paper-v1"
+name = "corpus"
+{top}
+[scenario]
+t_max = 0.3
+{scenario}
+[[axes]]
+field = "pursuer.x"
+values = [5.0, 8.0]
+{axes}
+"""
+
+
+def _sweep(top: str = "", scenario: str = "", axes: str = "") -> str:
+    return BASE_SWEEP.format(top=top, scenario=scenario, axes=axes)
+
+
+def _toml_key(path: str) -> str:
+    """A scenario field path as a TOML dotted key under [scenario]."""
+    return canonical(path).replace("pursuers[0].", "pursuer.")
+
+
+def _sweep_cases(rng: random.Random) -> list[Case]:
+    cases = []
+    for spec in rng.sample(NUMERIC, 12):
+        if spec.path in ("t_max",) or "[" in spec.path.removeprefix("pursuers[0]"):
+            continue
+        for bad in rng.sample(_bad_numbers(spec, rng), 3):
+            if bad.startswith("{"):
+                continue
+            cases.append(
+                Case("toml", _sweep(scenario=f"{_toml_key(spec.path)} = {bad}"), spec.path)
+            )
+    for spec in rng.sample([s for s in NUMERIC if s.path != "seed"], 10):
+        field = _toml_key(spec.path)
+        if field == "pursuer.x":
+            field = "pursuer.y"
+        bad = rng.choice(["-1e300", "1e300", "true", '"3"'])
+        axis = f'[[axes]]\nfield = "{field}"\nvalues = [{bad}, 1.0]'
+        cases.append(Case("toml", _sweep(axes=axis), spec.path.removeprefix("pursuers[0].")))
+        lin = f'[[axes]]\nfield = "{field}"\nlinspace = [1.5, 1.5, 3]'
+        cases.append(Case("toml", _sweep(axes=lin), field))
+    for field in ("evader.variant", "evader.refresh_last_close", "collision_check"):
+        lin = f'[[axes]]\nfield = "{field}"\nlinspace = [0, 1, 3]'
+        cases.append(Case("toml", _sweep(axes=lin), field))
+        rng_axis = f'[[axes]]\nfield = "{field}"\nrange = [0, 1]\n[sampling]\nn = 4'
+        cases.append(Case("toml", _sweep(axes=rng_axis), field))
+    for name in [*RESERVED, "", " ", "a/b", "../up", "x\\\\y"]:
+        axis = f'[[axes]]\nfield = "pursuer.y"\nname = "{name}"\nvalues = [1.0, 2.0]'
+        cases.append(Case("toml", _sweep(axes=axis), "pursuer.y"))
+    for num in (10**9, 10**9 + 1, 10**12, 2**63 - 1):
+        lin = f'[[axes]]\nfield = "pursuer.y"\nlinspace = [0, 1, {num}]'
+        cases.append(Case("toml", _sweep(axes=lin), "episodes" if num == 10**9 else "pursuer.y"))
+        samp = f'[[axes]]\nfield = "pursuer.y"\nrange = [0, 1]\n[sampling]\nn = {num}'
+        needle = "episodes" if num == 10**9 else "sampling.n"
+        cases.append(Case("toml", _sweep(axes=samp), needle))
+    for n in ("true", '"5"', "0", "-1", "2.5"):
+        samp = f'[[axes]]\nfield = "pursuer.y"\nrange = [0, 1]\n[sampling]\nn = {n}'
+        cases.append(Case("toml", _sweep(axes=samp), "sampling.n"))
+    for bad in ("[1, 1]", "[2, 1]", "[true, 2]", '["0", 1]', "[0, inf]"):
+        samp = f'[[axes]]\nfield = "pursuer.y"\nrange = {bad}\n[sampling]\nn = 4'
+        cases.append(Case("toml", _sweep(axes=samp), "pursuer.y"))
+    for bad in ('[0, "1", 3]', "[0, 1, 2.5]", "[0, 1, true]", "[0, nan, 3]", "[0, 1]"):
+        lin = f'[[axes]]\nfield = "pursuer.y"\nlinspace = {bad}'
+        cases.append(Case("toml", _sweep(axes=lin), "pursuer.y"))
+    axis = '[[axes]]\nfield = "pursuer.z"\nvalues = [1.0, 2.0]'
+    cases.append(Case("toml", _sweep(axes=axis), "pursuer.z"))
+    cases.append(Case("toml", _sweep(axes="[[axes]]\nvalues = [1, 2]"), "field: missing"))
+    cases += [
+        Case(
+            "toml", 'scenario = 5\n[[axes]]\nfield = "pursuer.x"\nvalues = [1.0, 2.0]', "scenario"
+        ),
+        Case("toml", 'preset = 5\n[[axes]]\nfield = "pursuer.x"\nvalues = [1.0, 2.0]', "preset"),
+        Case(
+            "toml", 'preset = "paper-v9"\n[[axes]]\nfield = "pursuer.x"\nvalues = [1, 2]', "paper"
+        ),
+        Case("toml", "axes = 5", "axes"),
+        Case("toml", "axes = []", "axes"),
+        Case("toml", b"name = '\xff\xfe'\n", "not UTF-8"),
+        Case("toml", "x = " + "[" * 2000 + "]" * 2000, "nested too deep"),
+        Case("toml", "x = [", "invalid TOML"),
+        Case("toml", Path("/dev/null"), "/dev/null"),
+        Case("toml", "DIRECTORY", "is a folder"),
+        Case(
+            "toml",
+            _sweep(scenario="dt = 1e-05\nt_max = 100000.0").replace("t_max = 0.3\n", ""),
+            "t_max / dt",
+        ),
+    ]
+    cases.append(Case("toml", _sweep(), None))  # valid: a 2-episode grid that runs
+    return cases
+
+
+def _fake_result() -> xr.Dataset:
+    outcome = np.array([[0, 1], [2, 1]], dtype=np.int8)
+    return xr.Dataset(
+        {
+            "outcome": (("pursuer_x", "pursuer_y"), outcome),
+            "collided": (("pursuer_x", "pursuer_y"), outcome == 0),
+        },
+        coords={"pursuer_x": [1.0, 2.0], "pursuer_y": [3.0, 4.0]},
+    )
+
+
+def _api_cases(rng: random.Random) -> list[Case]:
+    cases: list[Case] = []
+    for spec in rng.sample(NUMERIC, 14):
+        for bad in (True, "0.01", math.nan, math.inf, 1e300, -1e300):
+            data: dict[str, Any] = {}
+            node = data
+            parts = _toml_key(spec.path).split(".")
+            for p in parts[:-1]:
+                node = node.setdefault(p, {})
+            node[parts[-1]] = bad
+            cases.append(Case("dict", data, spec.path))
+    per_episode = [s for s in NUMERIC if s.per_episode and s.path != "seed"]
+    bad_arrays: list[Callable[[], Any]] = [
+        lambda: np.array([1.0, np.nan]),
+        lambda: np.array([np.inf, 1.0]),
+        lambda: np.array([-1e300, 1.0]),
+        lambda: np.array([1e300, 1.0]),
+        lambda: np.zeros((2, 2)),
+        lambda: np.array(["1", "2"]),
+        lambda: np.array([True, False]),
+        lambda: np.array([1.0, "x"], dtype=object),
+        lambda: [1.0, 2.0, 3.0],  # three values where the batch has two
+    ]
+    for spec in rng.sample(per_episode, 12):
+        for make in bad_arrays:
+            values = make()
+            special = spec.path.endswith(".u_max") or spec.path == "pursuers[0].heading"
+            if special and isinstance(values, np.ndarray) and values.dtype == float:
+                values = np.array([1.0, -1e300])  # NaN and inf mean 'aim' and 'unbounded'
+            anchor = "evader.goal_y" if spec.path == "pursuers[0].x" else "pursuers[0].x"
+            cases.append(Case("override", {anchor: [1.0, 2.0], spec.path: values}, spec.path))
+    for path in (
+        "evader.speed",
+        "pursuers[0].speed",
+        "evader.gain",
+        "evader.u_max",
+        "evader.r_min",
+    ):
+        for v in (0.0, -1.0):
+            cases.append(Case("override", {path: np.array([1.0, v])}, path))
+    for v in ("varient", 3, None):
+        over = {"evader.variant": np.array(["both", v], dtype=object)}
+        cases.append(Case("override", over, "evader.variant"))
+    cases.append(Case("override", {"t_max": np.array([1.0, 1e-3])}, "t_max"))
+    cases.append(Case("override", {"evader.speeed": np.array([1.0, 2.0])}, "evader.speeed"))
+    for field, kw in [
+        ("evader.speed", {"values": [-1.0, 1.0]}),
+        ("pursuer.speed", {"values": [0.0, 1.0]}),
+        ("dt", {"values": [1e-12, 0.01]}),
+        ("pursuer.x", {"linspace": [3.0, 3.0, 4]}),
+        ("evader.variant", {"linspace": [0.0, 1.0, 3]}),
+        ("pursuer.enabled", {"range": [0.0, 1.0]}),
+        ("pursuer.y", {"linspace": [0.0, 1.0, 10**12]}),
+        ("pursuer.y", {"values": [1.0, 2.0], "name": "steps"}),
+        ("pursuer.y", {"values": [1.0, 2.0], "name": "a/b"}),
+        ("pursuer.y", {"values": [1.0, 2.0], "name": ""}),
+        ("pursuer.y", {"values": [True, 2.0]}),
+        ("pursuer.y", {"linspace": [True, 2.0, 3]}),
+    ]:
+        cases.append(Case("axis", (field, kw), canonical(field).removeprefix("pursuers[0].")))
+    for kw in (
+        {"chunk_size": 0},
+        {"chunk_size": -1},
+        {"workers": 0},
+        {"workers": -1},
+        {"workers": True},
+    ):
+        cases.append(Case("simulate", kw, next(iter(kw))))
+    for dim in ("varient", "pursuer.x", "sample"):
+        cases.append(Case("rate", dim, dim))
+    # Valid values: they validate and build a batch (no simulation).
+    for spec in rng.sample(NUMERIC, 20):
+        cases.append(Case("with_values", {spec.path: _good_number(spec, rng)}, None))
+    return cases
+
+
+def _corpus() -> list[Case]:
+    rng = random.Random(SEED)
+    return _cli_set_cases(rng) + _sweep_cases(rng) + _api_cases(rng)
+
+
+CORPUS = _corpus()
+
+
+def test_the_corpus_is_large() -> None:
+    assert len(CORPUS) >= 300
+    assert {c.door for c in CORPUS} >= {"set", "toml", "dict", "override", "axis", "simulate"}
+
+
+def _check_cli(args: list[str], needle: str | None, out: Path) -> None:
+    r = runner.invoke(app, args)
+    assert "Traceback" not in r.output, r.output
+    if needle is None:
+        assert r.exit_code == 0, r.output
+        assert out.exists()
+        return
+    assert r.exit_code == 2, (r.exit_code, r.output, r.exception)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith("error: "), r.stderr
+    assert needle in lines[0], (needle, r.stderr)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("case", CORPUS, ids=str)
+def test_bad_input(case: Case, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    if case.door == "set":
+        _check_cli(
+            ["simulate", "--out", str(out), *(a for s in case.payload for a in ("--set", s))],
+            case.needle,
+            out,
+        )
+        return
+    if case.door == "toml":
+        if isinstance(case.payload, Path):
+            config = case.payload
+        elif case.payload == "DIRECTORY":
+            config = tmp_path / "a_folder"
+            config.mkdir()
+        else:
+            config = tmp_path / "sweep.toml"
+            if isinstance(case.payload, bytes):
+                config.write_bytes(case.payload)
+            else:
+                config.write_text(case.payload)
+        out = tmp_path / "out.zarr"
+        args = ["sweep", str(config), "--out", str(out), "--engine", "numpy", "--workers", "1"]
+        _check_cli(args, case.needle, out)
+        return
+    if case.needle is None:
+        _run_valid(case)
+        return
+    with pytest.raises(aacas.ConfigError) as info:
+        _call(case)
+    assert case.needle in str(info.value), (case.needle, str(info.value))
+    assert "\n" not in str(info.value)
+
+
+def _call(case: Case) -> Any:
+    sc = preset("paper-v1")
+    if case.door == "dict":
+        return aacas.Scenario.from_dict(case.payload, base=sc)
+    if case.door == "override":
+        return aacas.build_setup(sc, case.payload)
+    if case.door == "axis":
+        field, kw = case.payload
+        axes = [aacas.Axis(field=field, **kw)]
+        sampling = aacas.sweep.Sampling(n=2) if "range" in kw else None
+        return aacas.SweepConfig(axes=axes, sampling=sampling)
+    if case.door == "simulate":
+        return aacas.simulate(aacas.build_setup(sc), **case.payload)
+    if case.door == "rate":
+        return _fake_result().aacas.success_rate(case.payload)
+    raise AssertionError(case.door)
+
+
+def _run_valid(case: Case) -> None:
+    sc = preset("paper-v1").with_values(case.payload)
+    over = {k: np.full(2, v) for k, v in case.payload.items() if k != "dt"}
+    setup = aacas.build_setup(sc, over, n=2)
+    assert setup.n == 2
