@@ -162,6 +162,12 @@ class Scenario(BaseModel):
     )
     obstacles: list[ObstacleConfig] = Field(default_factory=list)
 
+    def __init__(self, **data: Any) -> None:
+        try:
+            super().__init__(**data)
+        except ValidationError as exc:
+            raise ConfigError(format_validation_error(exc)) from None
+
     @model_validator(mode="before")
     @classmethod
     def _kinds(cls, data: Any) -> Any:
@@ -409,8 +415,9 @@ class FieldSpec:
             with np.errstate(invalid="ignore"):
                 bad |= ~special & ((v <= low) if low_open else (v < low))
                 bad |= ~special & ((v >= high) if high_open else (v > high))
-        if self.path == "seed" and np.any(np.isfinite(v) & (v != np.round(v))):
-            raise ConfigError(f"seed = {float(v[v != np.round(v)][0])!r}: not a whole number")
+        fraction = np.isfinite(v) & (v != np.round(v))
+        if self.path == "seed" and fraction.any():
+            raise ConfigError(f"seed = {float(v[fraction][0])!r}: not a whole number")
         if bad.any():
             first = v[np.flatnonzero(bad)[0]]
             raise ConfigError(
@@ -590,7 +597,8 @@ def _override(scenario: Scenario, spec: FieldSpec, values: Any) -> np.ndarray:
         bad = [v for v in raw.reshape(-1) if isinstance(v, bool | np.bool_) or not _number(v)]
         if bad:
             raise ConfigError(f"{spec.path} = {bad[0]!r}: expected a number")
-        raw = raw.astype(float)
+        none = math.inf if spec.path.endswith(".u_max") else math.nan
+        raw = np.array([none if v is None else v for v in raw.reshape(-1)], dtype=float)
     elif raw.dtype.kind not in "iuf":
         first = raw.reshape(-1)[0].item() if raw.size else ""
         raise ConfigError(f"{spec.path} = {first!r}: expected numbers, got {raw.dtype} values")
