@@ -93,6 +93,10 @@ def _cli_set_cases(rng: random.Random) -> list[Case]:
             cases.append(Case("set", [f"{path}={bad}"], spec.path))
     for path, bads in CATEGORICAL.items():
         cases += [Case("set", [f"{path}={bad}"], path) for bad in bads]
+    # In range, but too long to record: refused before the episode starts.
+    cases.append(Case("set", ["t_max=100000"], "t_max / dt"))
+    cases.append(Case("set", ["dt=0.00001"], "t_max / dt"))
+    cases.append(Case("set", ["dt=0.5", "t_max=0.1"], "t_max"))
     for path in ("evader.speeed", "pursuers[3].x", "wind", "evader.goal.x", "pursuers[0].lead_"):
         cases.append(Case("set", [f"{path}=1"], path))
     return cases
@@ -364,3 +368,18 @@ def _run_valid(case: Case) -> None:
     over = {k: np.full(2, v) for k, v in case.payload.items() if k != "dt"}
     setup = aacas.build_setup(sc, over, n=2)
     assert setup.n == 2
+
+
+def test_list_fields_shows_ranges() -> None:
+    r = runner.invoke(app, ["list-fields"], terminal_width=200)
+    assert r.exit_code == 0, r.output
+    assert "range" in r.stdout
+    row = next(line for line in r.stdout.splitlines() if "evader.speed " in line)
+    assert "(0, 1000]" in row
+
+
+@pytest.mark.parametrize("what", ["folder", "/dev/null"])
+def test_simulate_config_that_is_not_a_file(tmp_path: Path, what: str) -> None:
+    config = Path("/dev/null") if what == "/dev/null" else tmp_path
+    out = tmp_path / "ep"
+    _check_cli(["simulate", str(config), "--out", str(out)], str(config), out)
