@@ -488,6 +488,7 @@ def sweep(
         if name not in axes:
             raise ConfigError(f"--by {name}: not an axis of this sweep; axes: {', '.join(axes)}")
     info = console if fmt == "table" else err_console  # csv and json: data only on stdout
+    cfg.check_size(cfg.size if out.suffix == ".nc" else tile_size)
     _check_engine(engine, cfg.scenario)
     if out.suffix == ".nc":
         _check_output_file(out)
@@ -885,12 +886,13 @@ def list_fields(
         title += "; evader kinds: " + ", ".join(kinds("evader"))
         title += "; pursuer kinds: " + ", ".join(kinds("pursuer"))
     table = Table(title=title)
-    for col in ("field", "units", "default", "per episode"):
+    for col in ("field", "units", "range", "default", "per episode"):
         table.add_column(col)
     for spec in scenario_fields(base):
         table.add_row(
             spec.path,
             spec.units,
+            spec.range,
             json.dumps(spec.default),
             "yes" if spec.per_episode else "no (one batch per value)",
         )
