@@ -154,7 +154,7 @@ class DaskExecutor:
         self._cluster: Any = None
         if address is not None:
             try:
-                self.client = Client(address, timeout=self.CONNECT_TIMEOUT)
+                self.client = Client(address, timeout=self.CONNECT_TIMEOUT, set_as_default=False)
             except (OSError, ValueError, TypeError, TimeoutError) as exc:
                 reason = str(exc).strip().splitlines()[0] if str(exc).strip() else "no answer"
                 raise ConfigError(
@@ -162,7 +162,7 @@ class DaskExecutor:
                 ) from None
         else:
             self._cluster = _local_cluster(local_workers or 1)
-            self.client = Client(self._cluster)
+            self.client = Client(self._cluster, set_as_default=False)
             # The workers end with this process, however it ends.
             self.client.run(die_with_parent, os.getpid())
         self.client.run(prepare, engine)
@@ -179,7 +179,7 @@ class DaskExecutor:
         self.client.run(prepare, self.engine, config)
         todo = list(reversed(tiles))
         running: dict[str, tuple[Any, int]] = {}
-        queue = as_completed()
+        queue = as_completed(loop=self.client.loop)
 
         def submit() -> None:
             tile = todo.pop()
