@@ -284,6 +284,8 @@ class CompiledRule:
             where ``row`` set the field ``M[...]``-independent flag ``W[FLAG]`` to 1,
             for work too rare to vectorise; it returns what ``row`` does.
         prep: optional vector pass ``prep(s, rows, P, M, X)`` before the row loop.
+        one: optional rule for an evader that sees exactly one obstacle (the paper's
+            game), used there instead; it compiles faster and may skip the sum.
     """
 
     row: Callable[..., Any]
@@ -292,6 +294,7 @@ class CompiledRule:
     per_obstacle: bool = False
     rare: Callable[..., Any] | None = None
     prep: Callable[..., Any] | None = None
+    one: CompiledRule | None = None
 
 
 class Component:

@@ -298,15 +298,19 @@ def _memory(s, i, W, A, P, m, o):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(inline="always", error_model="numpy")
+def _row_one(s, ints, i, W, A, P, M, X):  # type: ignore[no-untyped-def]
+    """:func:`_row` for one obstacle: its field's direction is all that matters."""
+    close, decide, fx, fy = _memory(s, i, W, A, P, M[0], X[0])
+    x = s[A[0] + i]
+    y = s[A[1] + i]
+    gx = s[W[1] + i] - x
+    gy = s[W[2] + i] - y
+    return (fx if close else gx), (fy if close else gy), (1.0 if decide else 0.0)
+
+
+@nb.njit(inline="always", error_model="numpy")
 def _row(s, ints, i, W, A, P, M, X):  # type: ignore[no-untyped-def]
     """Vector pass: orbit tests, memory and the target vector; flags rows that must decide."""
-    if len(X) == 1:
-        close, decide, fx, fy = _memory(s, i, W, A, P, M[0], X[0])
-        x = s[A[0] + i]
-        y = s[A[1] + i]
-        gx = s[W[1] + i] - x
-        gy = s[W[2] + i] - y
-        return (fx if close else gx), (fy if close else gy), (1.0 if decide else 0.0)
     tx = 0.0
     ty = 0.0
     anyc = False
@@ -337,17 +341,21 @@ def _direction(s, i, W, A, P, o):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(inline="always", error_model="numpy")
+def _rare_one(s, ints, i, W, A, P, M, X):  # type: ignore[no-untyped-def]
+    """:func:`_rare` for one obstacle."""
+    m = M[0]
+    o = X[0]
+    w = _direction(s, i, W, A, P, o)
+    s[m[0] + i] = w
+    ex, ey, d2, gx, gy, ux, uy, forward = _geometry(s, i, W, A, o)
+    r = _radius(s, i, P, s[A[5] + i], s[o[4] + i])
+    gamma = _gain(s, i, P, m[3]) * (r * r - d2)
+    return gamma * ex + w * ey, gamma * ey - w * ex, 0.0
+
+
+@nb.njit(inline="always", error_model="numpy")
 def _rare(s, ints, i, W, A, P, M, X):  # type: ignore[no-untyped-def]
     """Scalar pass over the flagged rows: new orbit directions, then the target vector."""
-    if len(X) == 1:
-        m = M[0]
-        o = X[0]
-        w = _direction(s, i, W, A, P, o)
-        s[m[0] + i] = w
-        ex, ey, d2, gx, gy, ux, uy, forward = _geometry(s, i, W, A, o)
-        r = _radius(s, i, P, s[A[5] + i], s[o[4] + i])
-        gamma = _gain(s, i, P, m[3]) * (r * r - d2)
-        return gamma * ex + w * ey, gamma * ey - w * ex, 0.0
     tx = 0.0
     ty = 0.0
     for k in range(len(X)):
@@ -378,6 +386,19 @@ def _prep(s, rows, P, M, X):  # type: ignore[no-untyped-def]
         exp_neg_array(s[d : d + rows], s[kg : kg + rows])
 
 
+_PARAMS = (
+    "radius_floor",
+    "radius_mult",
+    "conv_k0",
+    "conv_k1",
+    "velocity_avoid_mod",
+    "ignore_behind",
+    "orbit_change_wait",
+    "refresh_last_close",
+)
+_MEMORY = (("direction", 0.0), ("last_close", -math.inf), ("decide", 0.0), ("kgain", 0.0))
+
+
 @register
 class Aacas(Evader):
     """AACAS hybrid vector field: go to the goal, orbit close obstacles (the paper's planner)."""
@@ -386,20 +407,19 @@ class Aacas(Evader):
     Config = AacasConfig
     compiled = CompiledRule(
         row=_row,
-        params=(
-            "radius_floor",
-            "radius_mult",
-            "conv_k0",
-            "conv_k1",
-            "velocity_avoid_mod",
-            "ignore_behind",
-            "orbit_change_wait",
-            "refresh_last_close",
-        ),
-        memory=(("direction", 0.0), ("last_close", -math.inf), ("decide", 0.0), ("kgain", 0.0)),
+        params=_PARAMS,
+        memory=_MEMORY,
         per_obstacle=True,
         rare=_rare,
         prep=_prep,
+        one=CompiledRule(
+            row=_row_one,
+            params=_PARAMS,
+            memory=_MEMORY,
+            per_obstacle=True,
+            rare=_rare_one,
+            prep=_prep,
+        ),  # fmt: skip
     )
 
     def prepare(self, columns: Mapping[str, NDArray[Any]]) -> dict[str, Array]:

@@ -413,6 +413,8 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
     n_o = setup.paths.count if setup.paths is not None else 0
     K = len(setup.pursuers) + n_o
     erule = setup.evader.component.compiled
+    if K == 1 and erule.one is not None:
+        erule = erule.one
     AE, GE, SE = agent("evader", None)
     PE = params("evader", erule, None)
     ME = memory(erule, K)
