@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import replace
 from typing import Any, Literal
 
 import numba as nb
@@ -397,6 +398,10 @@ _PARAMS = (
     "refresh_last_close",
 )
 _MEMORY = (("direction", 0.0), ("last_close", -math.inf), ("decide", 0.0), ("kgain", 0.0))
+#: The rule for one obstacle; the general one differs only in its row and rare passes.
+_ONE = CompiledRule(
+    row=_row_one, params=_PARAMS, memory=_MEMORY, per_obstacle=True, rare=_rare_one, prep=_prep
+)
 
 
 @register
@@ -405,22 +410,7 @@ class Aacas(Evader):
 
     kind = "aacas"
     Config = AacasConfig
-    compiled = CompiledRule(
-        row=_row,
-        params=_PARAMS,
-        memory=_MEMORY,
-        per_obstacle=True,
-        rare=_rare,
-        prep=_prep,
-        one=CompiledRule(
-            row=_row_one,
-            params=_PARAMS,
-            memory=_MEMORY,
-            per_obstacle=True,
-            rare=_rare_one,
-            prep=_prep,
-        ),  # fmt: skip
-    )
+    compiled = replace(_ONE, row=_row, rare=_rare, one=_ONE)
 
     def prepare(self, columns: Mapping[str, NDArray[Any]]) -> dict[str, Array]:
         """Law coefficients and planner parameters per episode (see :mod:`aacas.fields`)."""

@@ -63,7 +63,6 @@ import numpy as np
 
 from aacas.components import uniform_scalar
 from aacas.engines.batch import Results, clock_table, step_limits
-from aacas.kinematics import Unicycle
 from aacas.schema import Outcomes
 from aacas.setup import GameSetup
 
@@ -856,25 +855,21 @@ def rollout(
     elif n:
         _run_threads(job, threads, progress)
     results = Results(setup)
-    a = results.arrays
-    a["outcome"][:] = job.outcome
-    a["steps"][:] = job.steps
-    a["min_separation"][:] = job.msep
-    a["agent_min_separation"][:] = job.ams
-    a["collided_with"][:] = job.hit
-    results.store(np.arange(n), {}, clock)
-    final = job.final
-    e = setup.evader.state
-    out = results.outcomes()
-    pursuers = tuple(
-        Unicycle.at(final[:, 3 + 3 * j], final[:, 4 + 3 * j], final[:, 5 + 3 * j], p.state.speed)
-        for j, p in enumerate(setup.pursuers)
+    results.store(
+        np.arange(n),
+        {
+            "outcome": job.outcome,
+            "steps": job.steps,
+            "min_separation": job.msep,
+            "agent_min_separation": job.ams,
+            "collided_with": job.hit,
+        },
+        clock,
     )
-    return Outcomes(
-        **{name: getattr(out, name) for name in a},
-        evader=Unicycle.at(final[:, 0], final[:, 1], final[:, 2], e.speed.copy()),
-        pursuers=pursuers,
-    )
+    # Final poses: the evader's (x, y, heading), then each pursuer's, per episode.
+    for j, target in enumerate((results.evader, *results.pursuers)):
+        target.x[:], target.y[:], target.heading[:] = job.final[:, 3 * j : 3 * j + 3].T
+    return results.outcomes()
 
 
 def run(
