@@ -38,3 +38,30 @@ def test_engines_agree_and_the_start_heading_points_at_the_evader() -> None:
     b = aacas.simulate(setup, engine="numpy")
     assert np.array_equal(a.outcome, b.outcome) and np.array_equal(a.steps, b.steps)
     np.testing.assert_allclose(a.min_separation, b.min_separation, atol=1e-7)
+
+
+def test_aim_lead_starts_any_kind_at_the_papers_start_heading() -> None:
+    paper = _setup("lead_point")
+    sc = aacas.Scenario.from_dict(
+        {"evader": {"variant": "both"}, "pursuers": [{"kind": "pure_pursuit", "aim_lead": 0.5}]},
+        base=aacas.preset("paper-v1"),
+    )
+    xs, ys = np.meshgrid(np.linspace(0, 20, 15), np.linspace(-10, 10, 15), indexing="ij")
+    setup = aacas.build_setup(sc, {"pursuer.x": xs.ravel(), "pursuer.y": ys.ravel()})
+    own = _setup("pure_pursuit").pursuers[0].state.heading
+    got = setup.pursuers[0].state.heading
+    assert got.tobytes() == paper.pursuers[0].state.heading.tobytes()
+    assert not np.allclose(got, own)
+    # An explicit heading wins over aim_lead; per episode, None keeps the kind's own aim.
+    fixed = aacas.build_setup(sc.with_values({"pursuer.heading": 1.0}), n=3)
+    np.testing.assert_array_equal(fixed.pursuers[0].state.heading, 1.0)
+    mixed = aacas.build_setup(
+        sc,
+        {
+            "pursuer.x": xs.ravel()[:2],
+            "pursuer.y": ys.ravel()[:2],
+            "pursuer.aim_lead": np.array([0.5, None], dtype=object),
+        },
+    )
+    assert mixed.pursuers[0].state.heading[0] == got[0]
+    assert mixed.pursuers[0].state.heading[1] == own[1]

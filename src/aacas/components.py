@@ -100,10 +100,19 @@ class PursuerConfig(AgentConfig):
     heading: Angle | Literal["aim"] = Field(
         "aim", description="start heading (rad), or 'aim' to point it by its kind's first aim"
     )
+    aim_lead: NonNegative | None = Field(
+        None,
+        description=(
+            "with heading 'aim': point at the lead point aim_lead * distance ahead of the "
+            "evader (the paper's start: 0.5) instead of by the kind's own aim (-)"
+        ),
+    )
 
 
 #: Fields of :class:`AgentConfig` and its role bases that the engine itself reads.
-BASE_FIELDS = frozenset({"kind", "x", "y", "heading", "speed", "gain", "u_max", "enabled"})
+BASE_FIELDS = frozenset(
+    {"kind", "x", "y", "heading", "speed", "gain", "u_max", "enabled", "aim_lead"}
+)
 EVADER_BASE_FIELDS = BASE_FIELDS | {"goal_x", "goal_y"}
 
 

@@ -40,6 +40,7 @@ from pydantic import (
 )
 from pydantic.fields import FieldInfo
 
+from aacas.agents.lead_point import lead_point_heading
 from aacas.components import (
     MAX_RATE,
     STRICT,
@@ -401,13 +402,14 @@ class FieldSpec:
         """Raise :class:`ConfigError` naming the first value of ``values`` out of range.
 
         ``values`` is a float column: NaN stands for ``'aim'`` in a pursuer's heading and
-        ``inf`` for an unbounded ``u_max``; nowhere else are they valid.
+        for none in its ``aim_lead``, ``inf`` for an unbounded ``u_max``; nowhere else are
+        they valid.
         """
         v = np.asarray(values, dtype=float)
         special = np.zeros(v.shape, dtype=bool)
         if self.path.endswith(".u_max"):
             special = np.isposinf(v)
-        elif self.path.startswith("pursuers[") and self.path.endswith(".heading"):
+        elif self.path.startswith("pursuers[") and self.path.endswith((".heading", ".aim_lead")):
             special = np.isnan(v)
         bad = ~np.isfinite(v) & ~special
         if self.bounds is not None:
@@ -558,7 +560,7 @@ def _columns(
 
 def _agent(
     role: str, cfg: AgentConfig, prefix: str, overrides: Mapping[str, np.ndarray], n: int
-) -> tuple[Agent, NDArray[np.float64]]:
+) -> tuple[Agent, NDArray[np.float64], dict[str, NDArray[Any]]]:
     comp = component(role, cfg.kind)
     cols = _columns(cfg, prefix, overrides, n)
     heading = np.asarray(cols["heading"], dtype=float)
@@ -577,7 +579,7 @@ def _agent(
         np.asarray(cols["u_max"], dtype=float),
         comp.prepare(cols),
     )
-    return agent, heading
+    return agent, heading, cols
 
 
 def _override(scenario: Scenario, spec: FieldSpec, values: Any) -> np.ndarray:
@@ -658,16 +660,21 @@ def build_setup(
             return np.array(np.broadcast_to(np.asarray(over[path], dtype=float), (n,)))
         return np.full(n, float(scenario.get(path)))
 
-    evader, _ = _agent("evader", scenario.evader, "evader", over, n)
+    evader, _, _ = _agent("evader", scenario.evader, "evader", over, n)
     cols = _columns(scenario.evader, "evader", over, n)
     pursuers = []
     for i, cfg in enumerate(scenario.pursuers):
         if not cfg.enabled:
             continue
-        agent, heading = _agent("pursuer", cfg, f"pursuers[{i}]", over, n)
+        agent, heading, pcols = _agent("pursuer", cfg, f"pursuers[{i}]", over, n)
         aim = np.isnan(heading)
         if aim.any():
             first = agent.component.initial_heading(agent.state, evader.state, agent.params)
+            lead = np.asarray(pcols["aim_lead"], dtype=float)
+            if np.isfinite(lead).any():
+                s = agent.state
+                paper = lead_point_heading(evader.state, s.x, s.y, np.nan_to_num(lead))
+                first = np.where(np.isfinite(lead), paper, first)
             heading = np.where(aim, first, heading)
             s = agent.state
             agent = Agent(
