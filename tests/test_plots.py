@@ -193,3 +193,18 @@ def test_vector_field_draws_the_orbit_field_and_its_safety_circle(
     to_goal /= np.hypot(to_goal[:, 0], to_goal[:, 1])[:, None]
     assert np.allclose(uv, to_goal)
     plt.close(fig)
+
+
+def test_reach_classes_are_the_four_combinations_and_the_map_counts_them() -> None:
+    from aacas.plots import REACH_CLASSES, reach_classes, reach_map
+
+    coords = {"pursuer_x": [0.0, 1.0], "pursuer_y": [0.0, 1.0]}
+    caught = xr.DataArray([[True, True], [False, False]], coords=coords, dims=list(coords))
+    unavoidable = xr.DataArray([[True, False], [True, False]], coords=coords, dims=list(coords))
+    code = reach_classes(caught, unavoidable)
+    assert code.values.tolist() == [[0, 1], [2, 3]]
+    fig = reach_map(caught, unavoidable, "pursuer_x", "pursuer_y", title="t")
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert labels == [f"{name}: 1" for name, _ in REACH_CLASSES]
+    with pytest.raises(ValueError):
+        reach_classes(caught, unavoidable.assign_coords(pursuer_x=[0.0, 2.0]))

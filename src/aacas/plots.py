@@ -294,6 +294,82 @@ def _finish(ax: Axes, ds: xr.Dataset, x: str, y: str, title: str | None, y_down:
         ax.set_title(title)
 
 
+#: The classes of a failure map held against the unavoidable set ``U(T)``, in code order.
+REACH_CLASSES = (
+    ("caught, unavoidable", "black"),
+    ("caught, escapable (weak evader)", "tab:red"),
+    ("escaped, unavoidable (weak adversary)", "gold"),
+    ("escaped, escapable", "white"),
+)
+
+
+def reach_classes(caught: xr.DataArray, unavoidable: xr.DataArray) -> xr.DataArray:
+    """Per cell, the class of :data:`REACH_CLASSES` (0-3): caught or not, in ``U(T)`` or not."""
+    caught, unavoidable = xr.align(caught.astype(bool), unavoidable.astype(bool), join="exact")
+    code = xr.where(caught, 0, 2) + xr.where(unavoidable, 0, 1)
+    return code.rename("reach_class")
+
+
+def reach_map(
+    caught: xr.DataArray,
+    unavoidable: xr.DataArray,
+    x: str,
+    y: str,
+    *,
+    ax: Axes | None = None,
+    title: str | None = None,
+    marks: Mapping[str, Any] | None = None,
+    y_down: bool = False,
+    legend: bool = True,
+) -> Figure:
+    """A failure map held against ``U(T)``: four classes, counted in the key.
+
+    ``caught`` and ``unavoidable`` are boolean maps over the same ``x`` and ``y``
+    dims (and coordinates). Black: caught from a start where capture is unavoidable;
+    red: caught although an evader could have escaped (the evader's weakness); gold:
+    escaped although capture was unavoidable (the adversary did not play its best);
+    white: escaped, escapable.
+    """
+    code = reach_classes(caught, unavoidable).transpose(y, x)
+    if ax is None:
+        new_fig, ax = plt.subplots(figsize=(5.6, 6.0 if legend else 5.0))
+        new_fig.subplots_adjust(left=0.14, right=0.97, bottom=0.26 if legend else 0.11, top=0.92)
+    fig = ax.get_figure()
+    assert isinstance(fig, Figure)
+    ds = code.to_dataset()
+    xs, _ = _axis_values(ds, x)
+    ys, _ = _axis_values(ds, y)
+    cmap = ListedColormap([c for _, c in REACH_CLASSES])
+    ax.pcolormesh(
+        _edges(xs), _edges(ys), code.values, cmap=cmap, vmin=-0.5, vmax=3.5, rasterized=True
+    )
+    values = code.values
+    handles: list[Any] = [
+        Patch(facecolor=c, edgecolor="0.4", label=f"{label}: {int(np.sum(values == k)):,}")
+        for k, (label, c) in enumerate(REACH_CLASSES)
+    ]
+    if marks and "evader" in marks:
+        ax.plot(*marks["evader"], "o", color="tab:orange", clip_on=False, zorder=5)
+        if "goal" in marks:
+            ax.plot(*marks["goal"], "o", color="tab:blue", clip_on=False, zorder=5)
+        handles += _mark_handles({k: v for k, v in marks.items() if k != "collision_radius"})
+        ax.set_aspect("equal")
+    ex, ey = _edges(xs), _edges(ys)
+    ax.set_xlim(ex[0], ex[-1])
+    ax.set_ylim(ey[0], ey[-1])
+    if legend:
+        ax.legend(
+            handles=handles,
+            loc="upper center",
+            bbox_to_anchor=(0.5, -0.12),
+            ncol=1,
+            fontsize="small",
+            frameon=False,
+        )
+    _finish(ax, ds, x, y, title, y_down)
+    return fig
+
+
 def sample_map(
     ds: xr.Dataset,
     x: str,
