@@ -38,7 +38,7 @@ from __future__ import annotations
 import importlib
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
@@ -221,6 +221,8 @@ class EvaderView:
         obstacles: every other agent relative to it, ``(B, K)``.
         t: each episode's clock (s) before it advances this step.
         rng: random numbers for this step.
+        tables: the component's read-only tables for this batch
+            (:meth:`Component.tables`), computed once per batch.
     """
 
     agent: Unicycle
@@ -228,6 +230,7 @@ class EvaderView:
     obstacles: Obstacles
     t: Array
     rng: Randoms
+    tables: Mapping[str, NDArray[Any]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -240,6 +243,8 @@ class PursuerView:
         t: each episode's clock (s) before it advances this step.
         rng: random numbers for this step.
         wind: the wind (m/s, x and y), or ``None`` where the batch has none.
+        tables: the component's read-only tables for this batch
+            (:meth:`Component.tables`), computed once per batch.
     """
 
     agent: Unicycle
@@ -247,6 +252,7 @@ class PursuerView:
     t: Array
     rng: Randoms
     wind: tuple[Array, Array] | None = None
+    tables: Mapping[str, NDArray[Any]] = field(default_factory=dict)
 
     @property
     def target_vx(self) -> Array:
@@ -274,6 +280,8 @@ class CompiledRule:
     Attributes:
         row: ``row(s, ints, i, W, A, P, M, X)`` -> ``(tx, ty)`` for a rule that
             steers by heading (the engine takes ``atan2(ty, tx)``), or the turn rate.
+            A rule that declares ``tables`` takes them as one more argument, ``T``:
+            ``row(s, ints, i, W, A, P, M, X, T)`` (and so do its ``rare`` and ``prep``).
         params: names of the per-episode parameters (keys of :meth:`Component.prepare`'s
             result) in the order of the tuple ``P``.
         memory: names of per-episode memory fields in the order of ``M``, each with
@@ -286,6 +294,10 @@ class CompiledRule:
         prep: optional vector pass ``prep(s, rows, P, M, X)`` before the row loop.
         one: optional rule for an evader that sees exactly one obstacle (the paper's
             game), used there instead; it compiles faster and may skip the sum.
+        tables: names of the component's tables (keys of :meth:`Component.tables`'
+            result) in the order of the tuple ``T``: read-only arrays that the kernel
+            takes as arguments (never as compiled-in constants), so that other
+            contents of the same dtypes and dimensions reuse the compiled kernel.
     """
 
     row: Callable[..., Any]
@@ -295,6 +307,7 @@ class CompiledRule:
     rare: Callable[..., Any] | None = None
     prep: Callable[..., Any] | None = None
     one: CompiledRule | None = None
+    tables: tuple[str, ...] = ()
 
 
 class Component:
@@ -329,6 +342,19 @@ class Component:
 
     def memory(self, n: int, n_obstacles: int) -> Memory:
         """Per-episode memory at the start of ``n`` episodes (default: none)."""
+        return {}
+
+    def tables(self, static: Mapping[str, Any]) -> dict[str, NDArray[Any]]:
+        """Read-only arrays the rule reads (lookup tables), for one batch (default: none).
+
+        Called once per engine batch. ``static`` holds the batch's value of each of
+        :attr:`static_fields` (a float for a number, else the value itself); the
+        tables may depend on nothing else, so that every episode of a batch, and
+        every tile of a stored sweep, reads the same ones. The numpy rule finds them
+        in ``view.tables``, the compiled rule gets those its ``CompiledRule.tables``
+        names as the tuple ``T``. Cache expensive tables in the component (keyed by
+        ``static``); the engines copy them and make the copies read-only.
+        """
         return {}
 
     def describe(self) -> str:
@@ -445,6 +471,8 @@ class Agent:
         gain: heading-controller gain (1/s).
         u_max: turn-rate bound (rad/s), ``inf`` for unbounded.
         params: the rule's per-episode parameters (:meth:`Component.prepare`).
+        static: the batch's value of each of the component's ``static_fields``,
+            ``(name, value)`` pairs sorted by name (what :meth:`Component.tables` gets).
     """
 
     component: Any
@@ -452,6 +480,7 @@ class Agent:
     gain: Array
     u_max: Array
     params: Mapping[str, Array]
+    static: tuple[tuple[str, Any], ...] = ()
 
     @property
     def kind(self) -> str:
@@ -470,12 +499,17 @@ class Agent:
 
     @staticmethod
     def concat(agents: list[Agent]) -> Agent:
-        """One agent over the episodes of ``agents`` (same component and parameter names)."""
+        """One agent over the episodes of ``agents``.
+
+        They must share the component, the parameter names and the static values.
+        """
         first = agents[0]
         if any(type(a.component) is not type(first.component) for a in agents):
             raise ValueError("cannot merge agents of different kinds")
         if any(a.params.keys() != first.params.keys() for a in agents):
             raise ValueError("cannot merge agents with different parameters")
+        if any(a.static != first.static for a in agents):
+            raise ValueError("cannot merge agents with different static fields")
         return Agent(
             first.component,
             Unicycle(
@@ -487,7 +521,35 @@ class Agent:
             np.concatenate([a.gain for a in agents]),
             np.concatenate([a.u_max for a in agents]),
             {k: np.concatenate([a.params[k] for a in agents]) for k in first.params},
+            first.static,
         )
+
+
+def batch_tables(agent: Agent) -> dict[str, NDArray[Any]]:
+    """The agent's tables for one batch: :meth:`Component.tables` of its static values.
+
+    Each table is copied to a C-contiguous, read-only array of numbers.
+
+    Raises:
+        TypeError: a table is not an array of numbers, or the component's compiled
+            rule names a table its ``tables`` does not return (naming the component).
+    """
+    comp = agent.component
+    name = f"kind {comp.kind!r} ({type(comp).__module__}.{type(comp).__name__})"
+    raw = comp.tables(dict(agent.static))
+    out: dict[str, NDArray[Any]] = {}
+    for key, value in raw.items():
+        a = np.array(value, order="C", copy=True)
+        if a.dtype.kind not in "biuf":
+            raise TypeError(f"{name}: table {key!r} is not an array of numbers ({a.dtype})")
+        a.setflags(write=False)
+        out[str(key)] = a
+    rule = comp.compiled
+    rules = [] if rule is None else [rule] + ([rule.one] if rule.one is not None else [])
+    missing = sorted({t for r in rules for t in r.tables if t not in out})
+    if missing:
+        raise TypeError(f"{name}: its compiled rule reads tables it does not give: {missing}")
+    return out
 
 
 __all__ = [
@@ -511,6 +573,7 @@ __all__ = [
     "PursuerView",
     "Randoms",
     "Rate",
+    "batch_tables",
     "component",
     "episode_keys",
     "kinds",

@@ -576,8 +576,34 @@ def _agent(
         np.asarray(cols["gain"], dtype=float),
         np.asarray(cols["u_max"], dtype=float),
         comp.prepare(cols),
+        _static_values(comp, cfg),
     )
     return agent, heading
+
+
+def _static_values(comp: Any, cfg: AgentConfig) -> tuple[tuple[str, Any], ...]:
+    """The batch's value of each of the component's static fields, sorted by name.
+
+    Static fields cannot be overridden per episode (:func:`build_setup` refuses), so
+    the config's value is the whole batch's: a float for a number, else the value
+    (a list as a tuple, so that batches can be keyed by it).
+
+    Raises:
+        TypeError: a static field that its config does not have (a component bug).
+    """
+    out = []
+    for name in sorted(comp.static_fields):
+        if name not in type(cfg).model_fields:
+            raise TypeError(
+                f"{type(comp).__name__}.static_fields names {name!r}, not a field of its Config"
+            )
+        value = getattr(cfg, name)
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            value = float(value)
+        elif isinstance(value, list):
+            value = tuple(value)
+        out.append((name, value))
+    return tuple(out)
 
 
 def _override(scenario: Scenario, spec: FieldSpec, values: Any) -> np.ndarray:
@@ -676,6 +702,7 @@ def build_setup(
                 agent.gain,
                 agent.u_max,
                 agent.params,
+                agent.static,
             )
         pursuers.append(agent)
     paths = None

@@ -70,7 +70,11 @@ class GameSetup:
         ]
 
     def static_key(self) -> tuple[Any, ...]:
-        """What must agree for two setups to run as one batch."""
+        """What must agree for two setups to run as one batch.
+
+        Each agent's kind, parameter names and static field values (so that a batch
+        never mixes the code paths, or the tables, of two static values).
+        """
         return (
             self.dt,
             self.swept,
@@ -78,6 +82,8 @@ class GameSetup:
             tuple(sorted(self.evader.params)),
             tuple((type(p.component), tuple(sorted(p.params))) for p in self.pursuers),
             None if self.paths is None else self.paths.coeffs.shape[1:],
+            self.evader.static,
+            tuple(p.static for p in self.pursuers),
         )
 
     @staticmethod

@@ -12,7 +12,9 @@ that reads a table agrees with its numpy rule to the last bits of float64 arithm
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -98,6 +100,44 @@ def interpolate(
     return out, ix[3] & iy[3] & iz[3]
 
 
+#: The suffixes of a gridded table's metadata, in the order of :func:`interp3`'s arguments.
+GRID_PARTS = ("", ".lo", ".spacing", ".shape", ".periodic")
+
+
+def grid_tables(name: str, grid: Grid3, values: NDArray[np.floating]) -> dict[str, NDArray[Any]]:
+    """A gridded table as component tables: the values and the grid's metadata arrays.
+
+    Keys ``name``, ``name.lo``, ``name.spacing``, ``name.shape``, ``name.periodic``
+    (:data:`GRID_PARTS`), for :meth:`aacas.components.Component.tables`. A compiled rule
+    that declares ``tables=grid_names(name)`` gets them in that order, so
+    ``interp3(*T[:5], x, y, z)`` (or ``interp3(T[0], T[1], T[2], T[3], T[4], ...)``)
+    reads the table; :func:`read_grid` gives them back to a numpy rule.
+
+    Raises:
+        ValueError: ``values`` does not have the grid's shape.
+    """
+    if values.shape != grid.shape:
+        raise ValueError(f"values of shape {values.shape} on a grid of shape {grid.shape}")
+    return dict(zip(grid_names(name), (values, *grid.arrays()), strict=True))
+
+
+def grid_names(name: str) -> tuple[str, ...]:
+    """The table names :func:`grid_tables` gives for ``name``, in :func:`interp3`'s order."""
+    return tuple(name + part for part in GRID_PARTS)
+
+
+def read_grid(tables: Mapping[str, NDArray[Any]], name: str) -> tuple[Grid3, NDArray[np.floating]]:
+    """The grid and values of the gridded table ``name`` (:func:`grid_tables`' keys)."""
+    values, lo, h, n, periodic = (tables[k] for k in grid_names(name))
+    grid = Grid3(
+        (float(lo[0]), float(lo[1]), float(lo[2])),
+        (float(h[0]), float(h[1]), float(h[2])),
+        (int(n[0]), int(n[1]), int(n[2])),
+        (bool(periodic[0]), bool(periodic[1]), bool(periodic[2])),
+    )
+    return grid, values
+
+
 @nb.njit(inline="always", error_model="numpy")
 def _axis_weights_scalar(q, lo, h, n, periodic):  # type: ignore[no-untyped-def]
     """:func:`_axis_weights` for one coordinate."""
@@ -138,4 +178,12 @@ def interp3(values, lo, h, n, periodic, x, y, z):  # type: ignore[no-untyped-def
     return out, ina and inb and inc
 
 
-__all__ = ["Grid3", "interp3", "interpolate"]
+__all__ = [
+    "GRID_PARTS",
+    "Grid3",
+    "grid_names",
+    "grid_tables",
+    "interp3",
+    "interpolate",
+    "read_grid",
+]

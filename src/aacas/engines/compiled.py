@@ -29,7 +29,13 @@ constants of the kernel:
 - ``X``: for an evader, one ``(OX, OY, VA, VB, OSPD, D, MODE)`` per obstacle
   (position, velocity terms, speed, distance from the evader; read the ground
   velocity with :func:`obstacle_velocity`); for a pursuer, the evader's ``A`` after
-  its move (its ground velocity: :func:`agent_velocity`).
+  its move (its ground velocity: :func:`agent_velocity`);
+- ``T`` (only for a rule that declares ``CompiledRule.tables``): its tables, a tuple
+  of read-only arrays in the declared order. They are arguments of the kernel
+  (``advance(..., hit, TE, TP0, ...)``, one tuple per agent with tables), not
+  constants compiled into it: other contents of the same dtypes and dimensions run
+  the same machine code, from numba's cache too, and a game without tables gets the
+  kernel text it had before tables existed.
 
 A row rule returns ``(a, b, rare)``: the target vector ``(a, b)`` whose direction is
 the desired heading (``steers = "heading"``), or the turn rate ``a`` (rad/s,
@@ -61,7 +67,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from aacas.components import uniform_scalar
+from aacas.components import batch_tables, uniform_scalar
 from aacas.engines.batch import Results, clock_table, step_limits
 from aacas.schema import Outcomes
 from aacas.setup import GameSetup
@@ -276,7 +282,7 @@ def _measure(s, ints, clock, rows, swept):
 
 @nb.njit(error_model="numpy", cache=True, nogil=True)
 def advance(table, keys, limit, clock, order, dt, swept, s, ints, ctl, max_steps,
-            outcome, steps_out, msep_out, final, ams, hit):
+            outcome, steps_out, msep_out, final, ams, hit{tables}):
     n = ctl[3]
     more = ctl[4] != 0
     hungry = False
@@ -360,16 +366,36 @@ def _sources(setup: GameSetup) -> str:
 
 @dataclass
 class Kernel:
-    """A built kernel for one game signature and how to fill its table."""
+    """A built kernel for one game signature and how to fill its table.
+
+    ``tables``: the kernel's trailing arguments, one ``(agent, names)`` per agent whose
+    rule declares tables (agent 0 the evader, ``j + 1`` pursuer ``j``).
+    """
 
     module: Any
     columns: list[tuple[str, Any]]  # table column k: (what, how) for _table
     n_final: int
     n_agents: int
+    tables: list[tuple[int, tuple[str, ...]]]
+
+    def table_args(self, setup: GameSetup) -> tuple[tuple[np.ndarray, ...], ...]:
+        """The tables of ``setup``'s batch as the kernel takes them (computed once here)."""
+        agents = (setup.evader, *setup.pursuers)
+        out = []
+        for a, names in self.tables:
+            given = batch_tables(agents[a])
+            out.append(tuple(given[name] for name in names))
+        return tuple(out)
 
 
-def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
-    """The kernel source for ``setup``'s signature, its table columns and output sizes."""
+def _build(
+    setup: GameSetup,
+) -> tuple[str, list[tuple[str, Any]], int, int, list[tuple[int, tuple[str, ...]]]]:
+    """The kernel source for ``setup``'s signature, its table columns, output sizes, tables.
+
+    The tables are the kernel's trailing arguments, ``(agent, names)`` each: agent 0
+    is the evader, ``j + 1`` pursuer ``j``.
+    """
     f = _Fields()
     cols: list[tuple[str, Any]] = []
 
@@ -414,6 +440,16 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
     erule = setup.evader.component.compiled
     if K == 1 and erule.one is not None:
         erule = erule.one
+    targs: list[tuple[int, tuple[str, ...]]] = []
+
+    def tables(rule: Any, agent: int, name: str) -> str:
+        """``", NAME"``: the rule's table argument, if it declares tables."""
+        if not rule.tables:
+            return ""
+        targs.append((agent, tuple(rule.tables)))
+        return f", {name}"
+
+    TE = tables(erule, 0, "TE")
     AE, GE, SE = agent("evader", None)
     PE = params("evader", erule, None)
     ME = memory(erule, K)
@@ -483,10 +519,10 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
     st: list[str] = []
     e_row = _ref(erule.row, "E_ROW", imports)
     if erule.prep is not None:
-        st.append(f"{_ref(erule.prep, 'E_PREP', imports)}(s, rows, {PE}, {ME}, {XO})")
+        st.append(f"{_ref(erule.prep, 'E_PREP', imports)}(s, rows, {PE}, {ME}, {XO}{TE})")
     st += [
         "for i in range(rows):",
-        f"    a, b, r = {e_row}(s, ints, i, {W}, {AE}, {PE}, {ME}, {XO})",
+        f"    a, b, r = {e_row}(s, ints, i, {W}, {AE}, {PE}, {ME}, {XO}{TE})",
         f"    s[{TX} + i] = a",
         f"    s[{TY} + i] = b",
         f"    s[{RARE} + i] = r",
@@ -496,7 +532,7 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
         st += [
             "for i in range(rows):",
             f"    if s[{RARE} + i] != 0.0:",
-            f"        a, b, r = {e_rare}(s, ints, i, {W}, {AE}, {PE}, {ME}, {XO})",
+            f"        a, b, r = {e_rare}(s, ints, i, {W}, {AE}, {PE}, {ME}, {XO}{TE})",
             f"        s[{TX} + i] = a",
             f"        s[{TY} + i] = b",
         ]
@@ -517,9 +553,10 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
     steer(setup.evader.component.steers == "heading", AE, GE, SE)
     for j, (p, rule, A, G, S0, P, M) in enumerate(pursuers):
         row = _ref(rule.row, f"P{j}_ROW", imports)
+        TP = tables(rule, j + 1, f"TP{j}")
         st += [
             "for i in range(rows):",
-            f"    a, b, r = {row}(s, ints, i, {W}, {A}, {P}, {M}, {AE})",
+            f"    a, b, r = {row}(s, ints, i, {W}, {A}, {P}, {M}, {AE}{TP})",
             f"    s[{TX} + i] = a",
             f"    s[{TY} + i] = b",
         ]
@@ -593,8 +630,9 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
         finish=ind(fin, 8),
         step=ind(st, 8),
         store=ind(store, 12),
+        tables="".join(", TE" if a == 0 else f", TP{a - 1}" for a, _ in targs),
     )
-    return src, cols, len(finals), K
+    return src, cols, len(finals), K, targs
 
 
 def _has_wind(setup: GameSetup) -> bool:
@@ -639,7 +677,7 @@ def kernel(setup: GameSetup) -> Kernel:
     with _LOCK:
         if sig in _KERNELS:
             return _KERNELS[sig]
-        src, cols, n_final, n_agents = _build(setup)
+        src, cols, n_final, n_agents, targs = _build(setup)
         digest = hashlib.sha256((src + _sources(setup)).encode()).hexdigest()[:20]
         folder = cache_dir()
         folder.mkdir(parents=True, exist_ok=True)
@@ -654,7 +692,7 @@ def kernel(setup: GameSetup) -> Kernel:
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module
         spec.loader.exec_module(module)
-        k = Kernel(module, cols, n_final, n_agents)
+        k = Kernel(module, cols, n_final, n_agents, targs)
         _KERNELS[sig] = k
         return k
 
@@ -689,8 +727,10 @@ def warm_up(setup: GameSetup | None = None) -> None:
         from aacas.scenarios import build_setup, preset
 
         setup = build_setup(preset("paper-v1"))
-    k = kernel(setup).module
-    table = np.zeros((0, len(kernel(setup).columns)))
+    built = kernel(setup)
+    k = built.module
+    tabs = built.table_args(setup)  # the dtypes and dimensions the kernel compiles for
+    table = np.zeros((0, len(built.columns)))
     z = np.zeros(0, dtype=np.int64)
     s = np.zeros(k.N_FIELDS * ROWS)
     ints = np.zeros(N_INTS * ROWS, dtype=np.int64)
@@ -702,6 +742,7 @@ def warm_up(setup: GameSetup | None = None) -> None:
             table, z, z, clock, z, 0.01, swept, s, ints, ctl, 0,
             np.zeros(0, dtype=np.int8), np.zeros(0, dtype=np.int32), np.zeros(0),
             np.zeros((0, k.N_FINAL)), np.zeros((0, k.N_AGENTS)), np.zeros(0, dtype=np.int8),
+            *tabs,
         )  # fmt: skip
 
 
@@ -724,6 +765,7 @@ class _Job:
     final: np.ndarray
     ams: np.ndarray
     hit: np.ndarray
+    tables: tuple[tuple[np.ndarray, ...], ...] = ()
 
     def drive(
         self,
@@ -760,7 +802,7 @@ class _Job:
             self.k.advance(
                 self.table, self.keys, self.limit, self.clock, queue, self.dt, self.swept, s,
                 ints, ctl, max_steps, self.outcome, self.steps, self.msep, self.final, self.ams,
-                self.hit,
+                self.hit, *self.tables,
             )  # fmt: skip
             if ctl[2]:
                 report(int(ctl[2]))
@@ -848,7 +890,7 @@ def rollout(
         clock, setup.dt, setup.swept, rows, _block(n, threads),
         np.full(n, -1, dtype=np.int8), np.zeros(n, dtype=np.int32), np.full(n, np.nan),
         np.full((n, k.n_final), np.nan), np.full((n, k.n_agents), np.nan),
-        np.full(n, -1, dtype=np.int8),
+        np.full(n, -1, dtype=np.int8), k.table_args(setup),
     )  # fmt: skip
     if threads == 1 and n:
         job.drive(_Claims(n), progress or _ignore, threading.Event())

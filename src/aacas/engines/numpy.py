@@ -13,6 +13,9 @@ Episodes run in a working batch of ``chunk_size`` rows. When enough of them have
 finished, their rows are refilled with episodes not yet started (each episode has
 its own step counter, so rows need not be in step); once none are left, finished
 rows are compacted away. ``workers > 1`` splits the episodes over processes.
+
+Each component's tables (:meth:`aacas.components.Component.tables`) are computed once
+per batch, before the first step, and handed to its rule in ``view.tables``.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from __future__ import annotations
 import math
 import os
 import signal
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from concurrent.futures import ProcessPoolExecutor, wait
 from dataclasses import dataclass, fields, is_dataclass
 from typing import Any
@@ -28,7 +31,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from aacas.components import Agent, EvaderView, Goal, Memory, Obstacles, PursuerView, Randoms
+from aacas.components import (
+    Agent,
+    EvaderView,
+    Goal,
+    Memory,
+    Obstacles,
+    PursuerView,
+    Randoms,
+    batch_tables,
+)
 from aacas.engines.batch import (
     COMPACT_FRACTION,
     REFILL_FRACTION,
@@ -285,13 +297,25 @@ def _command(agent: Agent, heading: Array, value: Array, clipped: bool) -> Array
     return u if clip is None else np.clip(u, -clip, clip)
 
 
-def _step(b: _Batch, clock: Array, dt: float, flags: _Flags) -> tuple[Mask, Mask, Mask, Array]:
+#: Each agent's tables (the evader's, then each pursuer's), as :func:`tables_of` gives them.
+Tables = tuple[Mapping[str, NDArray[Any]], ...]
+
+
+def tables_of(setup: GameSetup) -> Tables:
+    """Every agent's tables for the batch (the evader's, then each pursuer's), once."""
+    return tuple(batch_tables(a) for a in (setup.evader, *setup.pursuers))
+
+
+def _step(
+    b: _Batch, clock: Array, dt: float, flags: _Flags, tables: Tables
+) -> tuple[Mask, Mask, Mask, Array]:
     """Advance every working row one step; return (collided, reached, timed out, separations)."""
     s = b.s
     t = clock.take(b.steps, mode="clip")
     wind = _wind(s, flags)
     evader = b.evader
-    view = EvaderView(evader, b.geo.goal, _observe(b, t, wind), t, Randoms(s.key, b.steps, 0))
+    obstacles = _observe(b, t, wind)
+    view = EvaderView(evader, b.geo.goal, obstacles, t, Randoms(s.key, b.steps, 0), tables[0])
     value, b.emem = s.evader.component.command(view, s.evader.params, b.emem)
     u = _command(s.evader, evader.heading, value, flags.clip[0])
     new_evader = euler_step(evader, u, dt, wind, small_turn=flags.small_turn)
@@ -299,7 +323,9 @@ def _step(b: _Batch, clock: Array, dt: float, flags: _Flags) -> tuple[Mask, Mask
     new: list[Unicycle] = []
     for j, (agent, p) in enumerate(zip(s.pursuers, old, strict=True)):
         rng = Randoms(s.key, b.steps, j + 1)
-        pview = PursuerView(p, new_evader, t, rng, None if wind is None else wind[:2])
+        pview = PursuerView(
+            p, new_evader, t, rng, None if wind is None else wind[:2], tables[j + 1]
+        )
         value, b.pmem[j] = agent.component.command(pview, agent.params, b.pmem[j])
         up = _command(agent, p.heading, value, flags.clip[j + 1])
         new.append(euler_step(p, up, dt, wind, small_turn=flags.small_turn))
@@ -346,8 +372,14 @@ def rollout(
     chunk_size: int,
     progress: Callable[[int], None] | None,
     frames: list[tuple[Any, ...]] | None = None,
+    tables: Tables | None = None,
 ) -> Outcomes:
-    """Run every episode of ``setup`` in one working batch of at most ``chunk_size`` rows."""
+    """Run every episode of ``setup`` in one working batch of at most ``chunk_size`` rows.
+
+    ``tables``: every agent's tables (:func:`tables_of`), computed here if not given.
+    """
+    if tables is None:
+        tables = tables_of(setup)
     clock = clock_table(setup.dt, float(np.max(setup.t_max, initial=setup.dt)))
     flags = _Flags.of(setup)
     results = Results(setup)
@@ -362,7 +394,7 @@ def rollout(
         frames.append(_frame(b, clock))
     with np.errstate(all="ignore"):
         while len(b.ids):
-            collided, reached, timeout, sep = _step(b, clock, setup.dt, flags)
+            collided, reached, timeout, sep = _step(b, clock, setup.dt, flags, tables)
             if frames is not None:
                 frames.append(_frame(b, clock))
             done = (collided | reached | timeout) & ~b.finished
@@ -422,8 +454,8 @@ def _count(k: int) -> None:
         _COUNTER.value += k
 
 
-def _work(setup: GameSetup, chunk_size: int) -> Outcomes:
-    return rollout(setup, chunk_size, _count if _COUNTER is not None else None)
+def _work(setup: GameSetup, chunk_size: int, tables: Tables) -> Outcomes:
+    return rollout(setup, chunk_size, _count if _COUNTER is not None else None, tables=tables)
 
 
 def run(
@@ -437,9 +469,10 @@ def run(
     # Below a few thousand episodes per process, starting processes costs more than
     # it saves (benchmarks/throughput.py).
     workers = max(1, min(workers, setup.n // MIN_EPISODES_PER_WORKER))
+    tables = tables_of(setup)  # once for the batch, whatever the processes
     if workers == 1:
-        return rollout(setup, chunk, progress)
-    return _parallel(setup, chunk, workers, progress)
+        return rollout(setup, chunk, progress, tables=tables)
+    return _parallel(setup, chunk, workers, progress, tables)
 
 
 def _parallel(
@@ -447,6 +480,7 @@ def _parallel(
     chunk_size: int,
     workers: int,
     progress: Callable[[int], None] | None,
+    tables: Tables,
 ) -> Outcomes:
     """Split the episodes over this process and ``workers - 1`` forked ones.
 
@@ -468,8 +502,8 @@ def _parallel(
     with ProcessPoolExecutor(
         workers - 1, mp_context=ctx, initializer=_init_worker, initargs=(counter, os.getpid())
     ) as pool:
-        futures = [pool.submit(_work, setup.take(idx), chunk_size) for idx in parts[1:]]
-        outs = [rollout(setup.take(parts[0]), chunk_size, forward)]
+        futures = [pool.submit(_work, setup.take(idx), chunk_size, tables) for idx in parts[1:]]
+        outs = [rollout(setup.take(parts[0]), chunk_size, forward, tables=tables)]
         pending = set(futures)
         while pending:
             _, pending = wait(pending, timeout=0.05)
@@ -479,4 +513,4 @@ def _parallel(
     return merge_parts(Results(setup), list(zip(parts, outs, strict=True)))
 
 
-__all__ = ["DEFAULT_CHUNK", "rollout", "run", "supports"]
+__all__ = ["DEFAULT_CHUNK", "Tables", "rollout", "run", "supports", "tables_of"]
