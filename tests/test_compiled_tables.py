@@ -295,7 +295,7 @@ def test_tables_are_read_only() -> None:
 def test_games_without_tables_keep_their_kernel() -> None:
     # The paper's game: no table argument, no extra argument to any rule.
     src = compiled._build(aacas.build_setup(aacas.preset("paper-v1")))[0]
-    assert "final, ams, hit):" in src and "TE" not in src and "TP0" not in src
+    assert "final, ams, hit):" in src and ", TE" not in src and ", TP0" not in src
     assert compiled._build(aacas.build_setup(scenario(TWIN)))[4] == []
     with_table = compiled._build(aacas.build_setup(scenario()))[0]
     assert "final, ams, hit, TP0):" in with_table
