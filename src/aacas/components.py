@@ -318,7 +318,8 @@ class Component:
 
         ``columns`` holds every field of :attr:`Config` but ``kind`` as a ``(B,)``
         array: floats for numbers (``inf`` for an unbounded ``u_max``), objects for
-        names and flags. The default keeps the numeric fields that are not base
+        names and flags; a list field gives one column per entry, ``name[0]``,
+        ``name[1]``, ... The default keeps the numeric fields that are not base
         fields (pose, speed, gain, ``u_max``: the engine reads those itself).
         """
         return {
@@ -330,6 +331,16 @@ class Component:
     def memory(self, n: int, n_obstacles: int) -> Memory:
         """Per-episode memory at the start of ``n`` episodes (default: none)."""
         return {}
+
+    def compiled_params(self, params: Params) -> tuple[str, ...]:
+        """Names of the compiled rule's parameters for a batch, in the order of ``P``.
+
+        The default is ``compiled.params``. A kind whose parameter count depends on its
+        config (a list field, one parameter per entry) returns the names for the batch's
+        ``params`` (:meth:`prepare`'s result); the compiled engine builds a kernel per
+        tuple of names.
+        """
+        return self.compiled.params if self.compiled is not None else ()
 
     def describe(self) -> str:
         """A one-line description (the class docstring's first line)."""

@@ -544,6 +544,13 @@ def _columns(
         if name == "kind":
             continue
         path = f"{prefix}.{name}"
+        value = getattr(model, name)
+        if isinstance(value, list):  # one float column per entry: name[0], name[1], ...
+            for j, v in enumerate(value):
+                key = f"{path}[{j}]"
+                raw = overrides[key] if key in overrides else float(v)
+                out[f"{name}[{j}]"] = np.array(np.broadcast_to(np.asarray(raw, float), (n,)))
+            continue
         numeric = _is_numeric(info.annotation) and not isinstance(getattr(model, name), bool)
         none = math.inf if name == "u_max" else math.nan
         if path in overrides:

@@ -1,7 +1,7 @@
 """The compiled engine: the game step fused into numba loops, composed from the components' rules.
 
-For each *game signature* (the evader's kind, the pursuers' kinds, the number of
-scripted obstacles) the engine writes a small kernel module once, from
+For each *game signature* (the evader's kind, the pursuers' kinds and their compiled
+parameters, the number of scripted obstacles) the engine writes a small kernel module once, from
 one template (:data:`_TEMPLATE`): the step loop, the Euler moves, the clock, the
 end checks and the refill of finished rows, around the components' compiled rules
 (:class:`aacas.components.CompiledRule`), which it imports and numba inlines. The
@@ -395,8 +395,8 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
         start = (f.new(), f.new())
         return A, G, start
 
-    def params(prefix: str, rule: Any, which: Any) -> tuple[int, ...]:
-        return tuple(tab(f"{prefix}.params.{p}", which) for p in rule.params)
+    def params(prefix: str, names: tuple[str, ...], which: Any) -> tuple[int, ...]:
+        return tuple(tab(f"{prefix}.params.{p}", which) for p in names)
 
     def memory(rule: Any, per: int) -> Any:
         def one() -> tuple[int, ...]:
@@ -415,7 +415,7 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
     if K == 1 and erule.one is not None:
         erule = erule.one
     AE, GE, SE = agent("evader", None)
-    PE = params("evader", erule, None)
+    PE = params("evader", erule.params, None)
     ME = memory(erule, K)
     # Per agent the evader sees: distance now, separation this step (swept: within it),
     # smallest separation so far. With one agent the last two are the totals.
@@ -427,7 +427,7 @@ def _build(setup: GameSetup) -> tuple[str, list[tuple[str, Any]], int, int]:
     for j, p in enumerate(setup.pursuers):
         rule = p.component.compiled
         A, G, S0 = agent(f"pursuers[{j}]", j)
-        P = params(f"pursuers[{j}]", rule, j)
+        P = params(f"pursuers[{j}]", p.component.compiled_params(p.params), j)
         M = memory(rule, 1)
         obs.append((A[0], A[1], A[3], A[4], A[5], f.new(), 1))
         pursuers.append((p, rule, A, G, S0, P, M))
@@ -627,7 +627,7 @@ def cache_dir() -> Path:
 def _signature(setup: GameSetup) -> tuple[Any, ...]:
     return (
         type(setup.evader.component),
-        tuple(type(p.component) for p in setup.pursuers),
+        tuple((type(p.component), p.component.compiled_params(p.params)) for p in setup.pursuers),
         setup.paths.count if setup.paths is not None else 0,
         _has_wind(setup),
     )
