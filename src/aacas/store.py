@@ -41,7 +41,7 @@ import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import xarray as xr
@@ -67,6 +67,22 @@ TILE_VARIABLES: tuple[str, ...] = tuple(DTYPES)
 STORE_FORMAT = 2
 MANIFEST = "aacas.json"
 LOCK = ".aacas.lock"
+
+
+@dataclass(frozen=True)
+class StoredArray:
+    """One per-tile array of a store: dtype, fill value before it is computed, attributes.
+
+    ``extra`` names trailing dims beyond the sweep's, with their lengths (a tile's chunk
+    spans them whole).
+    """
+
+    dtype: Any
+    fill: Any
+    attrs: dict[str, Any]
+    extra: tuple[tuple[str, int], ...] = ()
+
+
 _PARTIAL = re.compile(r"\.[0-9a-f]{32}\.partial$")  # Zarr's temporary files
 _CREATING = ".creating-"
 
@@ -187,7 +203,12 @@ def _pid_alive(pid: str) -> bool:
 
 @dataclass
 class SweepStore:
-    """A sweep's Zarr store on disk."""
+    """A sweep's Zarr store on disk.
+
+    Subclasses store other per-cell results the same way: they override
+    :attr:`config_class`, :meth:`arrays`, :meth:`template`, :meth:`tile_values` and
+    :meth:`run`.
+    """
 
     path: Path
     config: SweepConfig
@@ -195,6 +216,25 @@ class SweepStore:
     engine: str | None = None  # the engine that computes it (None: format 1, unknown)
     format: int = STORE_FORMAT
     _lock_fd: int | None = field(default=None, repr=False, compare=False)
+    #: The config model a store of this class holds.
+    config_class: ClassVar[type[SweepConfig]] = SweepConfig
+
+    def arrays(self) -> dict[str, StoredArray]:
+        """The per-tile arrays, in the order of ``tile_sha256``'s rows."""
+        return {name: StoredArray(DTYPES[name], FILL[name], ATTRS[name]) for name in DTYPES}
+
+    @property
+    def tile_variables(self) -> tuple[str, ...]:
+        """Names of the per-tile arrays (:meth:`arrays`), in order."""
+        return tuple(self.arrays())
+
+    def template(self) -> xr.Dataset:
+        """The coordinates and attributes of the empty store."""
+        return empty_dataset(self.config)
+
+    def tile_values(self, values: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Every per-tile array's block from a computed tile's values (adds ``collided``)."""
+        return {**values, "collided": values["outcome"] == int(Outcome.COLLISION)}
 
     # ---- opening -----------------------------------------------------------------------
     @classmethod
@@ -211,7 +251,7 @@ class SweepStore:
                 attrs = json.loads(manifest.read_text())
             else:
                 attrs = cls._root_attrs(p)
-            config = SweepConfig.model_validate_json(str(attrs["config"]))
+            config = cls.config_class.model_validate_json(str(attrs["config"]))
             shape: Any = attrs["aacas_shape"]
             block: Any = attrs["aacas_tile"]
             tiling = Tiling(tuple(int(n) for n in shape), tuple(int(n) for n in block))
@@ -382,7 +422,7 @@ class SweepStore:
         """Write the empty store (metadata and coordinates) under ``root``."""
         import zarr
 
-        tmpl = empty_dataset(self.config)
+        tmpl = self.template()
         tmpl.attrs.update(self._identity())
         with warnings.catch_warnings():
             # Zarr flags fixed-width string coordinates as not yet in its v3 spec.
@@ -390,15 +430,16 @@ class SweepStore:
             tmpl.to_zarr(str(root), mode="w-", consolidated=False, zarr_format=3)
             group = zarr.open_group(str(root), mode="r+")
             dims = list(self.config.dims)
-            for name, dtype in DTYPES.items():
+            for name, spec in self.arrays().items():
+                extra = tuple(n for _, n in spec.extra)
                 group.create_array(
                     name,
-                    shape=self.tiling.shape,
-                    chunks=self.tiling.block,
-                    dtype=dtype,
-                    fill_value=FILL[name],
-                    dimension_names=dims,
-                    attributes=ATTRS[name],
+                    shape=self.tiling.shape + extra,
+                    chunks=self.tiling.block + extra,
+                    dtype=spec.dtype,
+                    fill_value=spec.fill,
+                    dimension_names=dims + [d for d, _ in spec.extra],
+                    attributes=spec.attrs,
                 )
             group.create_array(
                 "tile_done",
@@ -411,14 +452,14 @@ class SweepStore:
             )
             group.create_array(
                 "tile_sha256",
-                shape=(self.tiling.count, len(TILE_VARIABLES), 32),
-                chunks=(1, len(TILE_VARIABLES), 32),
+                shape=(self.tiling.count, len(self.tile_variables), 32),
+                chunks=(1, len(self.tile_variables), 32),
                 dtype=np.uint8,
                 fill_value=0,
                 dimension_names=["tile", "tile_variable", "sha256"],
                 attributes={
                     "long_name": "SHA-256 of each of the tile's chunk files",
-                    "tile_variables": list(TILE_VARIABLES),
+                    "tile_variables": list(self.tile_variables),
                 },
             )
             zarr.consolidate_metadata(str(root))
@@ -446,9 +487,12 @@ class SweepStore:
         return np.asarray(flags) == 1
 
     def chunk_files(self, tile: int) -> list[Path]:
-        """The chunk files of tile ``tile``, one per :data:`TILE_VARIABLES` entry."""
+        """The chunk files of tile ``tile``, one per :attr:`tile_variables` entry."""
         key = "/".join(str(int(i)) for i in np.unravel_index(tile, self.tiling.grid))
-        return [self.path / name / "c" / key for name in TILE_VARIABLES]
+        return [
+            self.path / name / "c" / (key + "/0" * len(spec.extra))
+            for name, spec in self.arrays().items()
+        ]
 
     def _checksum_file(self, tile: int) -> Path:
         return self.path / "tile_sha256" / "c" / str(tile) / "0" / "0"
@@ -486,9 +530,9 @@ class SweepStore:
         region = self.tiling.region(tile)
         with zarr.config.set({"array.write_empty_chunks": True}):
             group: Any = zarr.open_group(str(self.path), mode="r+")
-            for name in RESULT_VARIABLES:
-                group[name][region] = values[name]
-            group["collided"][region] = values["outcome"] == int(Outcome.COLLISION)
+            blocks = self.tile_values(values)
+            for name in self.arrays():
+                group[name][region] = blocks[name]
             if self.format >= 2:
                 digests = [np.frombuffer(_sha256(f), np.uint8) for f in self.chunk_files(tile)]
                 group["tile_sha256"][tile] = np.stack(digests)
@@ -563,7 +607,9 @@ class SweepStore:
             digests = np.asarray(checksums[tile])
         except Exception as exc:  # noqa: BLE001 - a damaged checksum chunk
             return f"its checksums cannot be read ({exc.__class__.__name__})"
-        for name, f, want in zip(TILE_VARIABLES, self.chunk_files(tile), digests, strict=True):
+        for name, f, want in zip(
+            self.tile_variables, self.chunk_files(tile), digests, strict=True
+        ):
             rel = f.relative_to(self.path)
             if not f.is_file():
                 return f"{rel} ({name}) is missing"
