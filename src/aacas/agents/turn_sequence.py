@@ -55,6 +55,11 @@ class TurnSequenceConfig(PursuerConfig):
     """A pursuer flying piecewise-constant turn rates."""
 
     kind: str = Field("turn_sequence", description="which component steers this agent")
+    u_max: Rate = Field(
+        2.0 * math.pi,
+        description="turn-rate bound (rad/s), the rates are clipped to it; the default is "
+        "the bound of a gain-2 heading law",
+    )
     rates: list[TurnRate] = Field(
         default_factory=lambda: [0.0],
         min_length=1,
