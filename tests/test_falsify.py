@@ -324,9 +324,7 @@ def test_the_map_store_resumes_after_an_interruption(tmp_path: Path) -> None:
         assert store.missing() == [] and store.verify() == {}
         ds = store.dataset().load()
     np.testing.assert_array_equal(ds["best_rho"].values.ravel(), whole["best_rho"])
-    np.testing.assert_array_equal(
-        ds["decision_vector"].values.reshape(-1, K), whole["decision"]
-    )
+    np.testing.assert_array_equal(ds["decision_vector"].values.reshape(-1, K), whole["decision"])
     np.testing.assert_array_equal(ds["simulations"].values.ravel(), whole["simulations"])
     with pytest.raises(ConfigError, match="different config"):
         open_grid(path, grid_config(budget=50), tile_size=2)
@@ -338,7 +336,7 @@ def test_the_cli_maps_a_grid_and_resumes(tmp_path: Path) -> None:
         'name = "g"\n[scenario.evader]\nvariant = "both"\n'
         '[[axes]]\nfield = "pursuer.x"\nlinspace = [5.0, 15.0, 2]\n'
         '[[axes]]\nfield = "pursuer.y"\nlinspace = [-5.0, 5.0, 2]\n'
-        f'[falsify]\nbudget = 50\npopulation = 25\nturns = {{ segments = {K}, u_max = 3.0 }}\n'
+        f"[falsify]\nbudget = 50\npopulation = 25\nturns = {{ segments = {K}, u_max = 3.0 }}\n"
     )
     out = tmp_path / "g.zarr"
     r = runner.invoke(app, ["falsify", str(toml), "--grid", "--out", str(out), "--tile-size", "2"])

@@ -549,9 +549,7 @@ def sweep(
 @_guarded
 @_writes
 def falsify_command(
-    config: Annotated[
-        Path, typer.Argument(help="Scenario or sweep TOML with a [falsify] table.")
-    ],
+    config: Annotated[Path, typer.Argument(help="Scenario or sweep TOML with a [falsify] table.")],
     out: Annotated[
         Path | None,
         typer.Option(
@@ -565,7 +563,9 @@ def falsify_command(
     budget: Annotated[
         int | None, typer.Option(help="Simulations per search (overrides the file).")
     ] = None,
-    seed: Annotated[int | None, typer.Option(help="Seed of the search (overrides the file).")] = None,
+    seed: Annotated[
+        int | None, typer.Option(help="Seed of the search (overrides the file).")
+    ] = None,
     sets: SetOption = None,
     grid: Annotated[
         bool, typer.Option("--grid", help="One search per cell of the config's grid axes.")
@@ -621,9 +621,7 @@ def falsify_command(
     )
 
 
-def _falsify_grid(
-    cfg: Any, out: Path, tile_size: int, workers: int | None, engine: str
-) -> None:
+def _falsify_grid(cfg: Any, out: Path, tile_size: int, workers: int | None, engine: str) -> None:
     """A worst-case map into the store ``out``: one search per cell, resumable."""
     from aacas.falsify import open_grid
 

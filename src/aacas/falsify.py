@@ -59,7 +59,6 @@ from aacas.scenarios import (
 )
 from aacas.store import StoredArray, SweepStore
 from aacas.sweep import SweepConfig, cell_groups, empty_dataset, load_toml
-from aacas.tiles import Tiling
 
 Method = Literal["ce", "cmaes", "random"]
 #: The most simulations of one search, and the largest population.
@@ -616,7 +615,10 @@ RESULT_ARRAYS: dict[str, tuple[Any, Any, dict[str, Any]]] = {
     "best_rho": (
         np.float64,
         np.nan,
-        {"long_name": "smallest robustness found (min separation - collision radius)", "units": "m"},
+        {
+            "long_name": "smallest robustness found (min separation - collision radius)",
+            "units": "m",
+        },
     ),
     "falsified": (np.bool_, False, {"long_name": "the search found a collision (rho < 0)"}),
     "simulations": (np.int32, -1, {"long_name": "simulations run (-1: not computed yet)"}),
@@ -755,7 +757,9 @@ def open_grid(
 
 # ---- files ---------------------------------------------------------------------------------
 def load(
-    path: str | Path, overrides: Mapping[str, Any] | None = None, sets: Mapping[str, Any] | None = None
+    path: str | Path,
+    overrides: Mapping[str, Any] | None = None,
+    sets: Mapping[str, Any] | None = None,
 ) -> Scenario | FalsifySweep:
     """Read a falsification TOML: a scenario or sweep config with a ``[falsify]`` table.
 
@@ -780,7 +784,9 @@ def load(
         cfg = FalsifySweep.from_dict({**data, "falsify": table})
         assert isinstance(cfg, FalsifySweep)
         if sets:
-            cfg = cfg.with_values(sets)
+            swept = cfg.with_values(sets)
+            assert isinstance(swept, FalsifySweep)
+            cfg = swept
         return cfg
     name = data.pop("preset", "paper-v1")
     if not isinstance(name, str):

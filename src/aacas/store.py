@@ -607,9 +607,7 @@ class SweepStore:
             digests = np.asarray(checksums[tile])
         except Exception as exc:  # noqa: BLE001 - a damaged checksum chunk
             return f"its checksums cannot be read ({exc.__class__.__name__})"
-        for name, f, want in zip(
-            self.tile_variables, self.chunk_files(tile), digests, strict=True
-        ):
+        for name, f, want in zip(self.tile_variables, self.chunk_files(tile), digests, strict=True):
             rel = f.relative_to(self.path)
             if not f.is_file():
                 return f"{rel} ({name}) is missing"

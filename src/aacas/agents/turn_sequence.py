@@ -92,9 +92,9 @@ class BangBangConfig(PursuerConfig):
 
 def _entries(columns: Mapping[str, NDArray[Any]], name: str) -> list[NDArray[np.float64]]:
     """A list field's per-episode columns ``name[0]``, ``name[1]``, ... in order."""
-    out = []
+    out: list[NDArray[np.float64]] = []
     while f"{name}[{len(out)}]" in columns:
-        out.append(np.asarray(columns[f"{name}[{len(out)}]"], dtype=float))
+        out.append(np.asarray(columns[f"{name}[{len(out)}]"], dtype=np.float64))
     return out
 
 
