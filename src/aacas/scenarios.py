@@ -264,7 +264,18 @@ def _merge_agent(base: Mapping[str, Any], update: Mapping[str, Any]) -> dict[str
             names = component(role, new_kind).Config.model_fields
         except ConfigError:
             names = {}
-        base = {k: v for k, v in base.items() if k in names}
+        try:
+            old = component(role, base["kind"]).Config.model_fields
+        except (ConfigError, KeyError, TypeError):
+            old = {}
+        # A field left at the old kind's default takes the new kind's (a pursuer kind
+        # with a finite default u_max gets it even where the old kind's was none).
+        base = {
+            k: v
+            for k, v in base.items()
+            if k in names
+            and not (k in old and v == old[k].default and names[k].default != old[k].default)
+        }
     return {**base, **update}
 
 
