@@ -578,3 +578,21 @@ def test_variant_and_start_vary_per_episode() -> None:
         assert alone.min_separation[0] == both.min_separation[i]
         assert alone.pursuers[0].x[0] == both.pursuers[0].x[i]
     assert len(set(both.pursuers[0].x.tolist())) == 4  # four different pursuits
+
+
+def test_a_new_kinds_own_fields_can_be_set_with_it(
+    tmp_path: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # One set of values may choose a kind and then set its own fields, from Python
+    # and on the command line, where a bad value is one line and exit status 2.
+    sc = aacas.preset("paper-v1").with_values({"pursuer.kind": "pn", "pursuer.N": 4.0})
+    assert (sc.pursuers[0].kind, sc.pursuers[0].N, sc.pursuers[0].start) == ("pn", 4.0, "los")
+    from typer.testing import CliRunner
+
+    from aacas.cli import app
+
+    monkeypatch.chdir(tmp_path)
+    r = CliRunner().invoke(app, ["simulate", "--set", "pursuer.kind=pn", "--set", "pursuer.N=0"])
+    assert r.exit_code == 2
+    assert r.output.strip() == "error: pursuers[0].N = 0: Input should be greater than 0"
+    assert not list(tmp_path.iterdir())

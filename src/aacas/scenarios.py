@@ -239,8 +239,10 @@ class Scenario(BaseModel):
         for path, value in values.items():
             parts = parse_path(canonical(path))
             if parts[-1] == "kind" and parts[0] in ("evader", "pursuers"):
-                # A new kind keeps only the fields its model has.
-                _set(data, parts[:-1], _merge_agent(_get(data, parts[:-1]), {"kind": value}), path)
+                # A new kind keeps only the fields its model has, and brings its own
+                # defaults, so that a later path of these values may set one of them.
+                agent = _merge_agent(_get(data, parts[:-1]), {"kind": value})
+                _set(data, parts[:-1], _with_defaults(parts[0], agent), path)
                 continue
             _set(data, parts, value, path)
         return Scenario.from_dict(data)
@@ -277,6 +279,17 @@ def _merge_agent(base: Mapping[str, Any], update: Mapping[str, Any]) -> dict[str
             and not (k in old and v == old[k].default and names[k].default != old[k].default)
         }
     return {**base, **update}
+
+
+def _with_defaults(where: Any, agent: dict[str, Any]) -> dict[str, Any]:
+    """``agent`` with its kind's defaults for the fields it lacks (as it is if it is invalid)."""
+    role = "evader" if where == "evader" else "pursuer"
+    try:
+        config = component(role, agent["kind"]).Config
+        defaults = config.model_validate(agent).model_dump()
+    except (ConfigError, ValidationError, KeyError, TypeError):
+        return agent
+    return {**defaults, **agent}
 
 
 def _merge_scenario(base: dict[str, Any], update: Mapping[str, Any]) -> dict[str, Any]:
