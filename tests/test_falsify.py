@@ -406,3 +406,15 @@ def test_the_cli_reports_bad_input_in_one_line(tmp_path: Path) -> None:
     good.write_text("[falsify]\nbudget = 10\nturns = { segments = 4, u_max = 2.0 }\n")
     r = runner.invoke(app, ["falsify", str(good), "--grid"])
     assert r.exit_code == 2 and "--grid" in r.output
+
+
+def test_turn_segments_can_cover_less_than_the_episode() -> None:
+    from aacas.falsify import FalsifyConfig, problem
+
+    sc = aacas.preset("paper-v1", evader__variant="both")
+    cfg = FalsifyConfig(turns={"segments": 4, "u_max": 2.0, "duration": 2.0})
+    prob = problem(sc, cfg, {}, 1)
+    assert prob.fixed["pursuers[0].segment"].tolist() == [0.5]
+    long = FalsifyConfig(turns={"segments": 4, "u_max": 2.0, "duration": 20.0})
+    with pytest.raises(aacas.ConfigError, match=r"falsify\.turns\.duration"):
+        problem(sc, long, {}, 1)

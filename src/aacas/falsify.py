@@ -45,7 +45,7 @@ import xarray as xr
 from pydantic import BaseModel, Field, ValidationError, model_validator
 
 from aacas.agents.turn_sequence import MAX_ENTRIES
-from aacas.components import STRICT, Rate
+from aacas.components import STRICT, Positive, Rate
 from aacas.engines import simulate
 from aacas.errors import AacasError, ConfigError
 from aacas.scenarios import (
@@ -75,9 +75,13 @@ class TurnSearch(BaseModel):
 
     model_config = STRICT
 
-    segments: int = Field(ge=1, le=MAX_ENTRIES, description="turn-rate segments over t_max (-)")
+    segments: int = Field(ge=1, le=MAX_ENTRIES, description="turn-rate segments (-)")
     u_max: Rate | None = Field(
         None, description="turn-rate bound searched (rad/s); default: the pursuer's u_max"
+    )
+    duration: Positive | None = Field(
+        None,
+        description="time the segments cover (s); default t_max; the last rate is held after",
     )
 
 
@@ -305,12 +309,23 @@ def problem(
     fixed = {"pursuers[0].heading": pursuer.state.heading.copy(), "pursuers[0].u_max": u_max}
     if config.turns is not None:
         k = config.turns.segments
+        span = config.turns.duration
+        if span is not None and span > scenario.t_max:
+            raise ConfigError(
+                f"falsify.turns.duration = {span!r}: longer than the episode (t_max = "
+                f"{scenario.t_max!r} s)"
+            )
+        covered = t_max if span is None else np.minimum(t_max, span)
         searched = _retarget(
             scenario,
             "turn_sequence",
-            {"rates": [0.0] * k, "segment": scenario.t_max / k, "u_max": float(u_max[0])},
+            {
+                "rates": [0.0] * k,
+                "segment": (scenario.t_max if span is None else span) / k,
+                "u_max": float(u_max[0]),
+            },
         )
-        fixed["pursuers[0].segment"] = t_max / k
+        fixed["pursuers[0].segment"] = covered / k
         lo, hi = -np.repeat(u_max[:, None], k, 1), np.repeat(u_max[:, None], k, 1)
         return Problem(searched, names, over, fixed, lo, hi)
     assert config.bang_bang is not None

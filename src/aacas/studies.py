@@ -63,7 +63,15 @@ LAWS: tuple[Adversary, ...] = (
     Adversary("hj_optimal", "HJ-optimal", {"kind": "hj_optimal"}),
 )
 
-SEARCHES: tuple[Adversary, ...] = ()
+#: The searched turn sequence: 15 constant turn rates over the episode, within the paper's bound.
+TURNS = {"segments": 20, "u_max": PAPER_TURN_BOUND, "duration": 5.0}
+SEARCHES: tuple[Adversary, ...] = (
+    Adversary("ce300", "falsification, CE, 300", search={"method": "ce", "budget": 300}),
+    Adversary("ce1500", "falsification, CE, 1,500", search={"method": "ce", "budget": 1500}),
+    Adversary(
+        "random1500", "uniform random, 1,500", search={"method": "random", "budget": 1500}
+    ),
+)
 
 TESTS = ("position", "velocity")
 
@@ -130,6 +138,23 @@ def run_law(
     return Column(adversary, ds["collided"], time.perf_counter() - start)
 
 
+def run_search(
+    base: SweepConfig, adversary: Adversary, *, engine: str = "auto", workers: int = 1
+) -> Column:
+    """A falsification search per cell of ``base``; a cell fails if any simulation collides."""
+    from aacas.falsify import FalsifyConfig, FalsifySweep, falsify_grid
+
+    if adversary.search is None:
+        raise ValueError(f"{adversary.name} is a pursuit law, not a search")
+    start = time.perf_counter()
+    table = {"turns": TURNS, **adversary.search}
+    config = FalsifySweep.model_validate(
+        {**base.model_dump(), "falsify": FalsifyConfig(**table).model_dump()}
+    )
+    ds = falsify_grid(config, engine=engine, workers=workers)
+    return Column(adversary, ds["falsified"], time.perf_counter() - start)
+
+
 def worst_case(
     out: Path | None = None,
     *,
@@ -148,10 +173,8 @@ def worst_case(
         base = test_sweep(test, n, variants)
         cols = []
         for adv in chosen:
-            if adv.pursuer is not None:
-                col = run_law(base, adv, engine=engine, workers=workers)
-            else:  # pragma: no cover - filled in with the searches
-                raise NotImplementedError(adv.name)
+            run = run_law if adv.pursuer is not None else run_search
+            col = run(base, adv, engine=engine, workers=workers)
             rates = ", ".join(f"{v} {col.rate(v):.2f}" for v in variants)
             log(f"{test}: {adv.label}: {rates} ({col.seconds:.1f} s)")
             cols.append(col)
