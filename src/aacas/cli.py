@@ -974,6 +974,90 @@ def replay(
     console.print("wrote " + ", ".join(map(str, wrote)), highlight=False)
 
 
+def _parse_domain(text: str | None) -> tuple[float, float, float, float] | None:
+    if text is None:
+        return None
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 4:
+        raise ConfigError(f"--domain {text}: expected X_MIN,X_MAX,Y_MIN,Y_MAX (m)")
+    return values  # type: ignore[return-value]
+
+
+@app.command()
+@_guarded
+@_writes
+def reach(
+    config: Annotated[
+        Path | None,
+        typer.Argument(help="Sweep TOML (default: the paper-v1 position test's start grid)."),
+    ] = None,
+    out: Annotated[Path, typer.Option(help="netCDF file of the map.")] = Path("reach.nc"),
+    sets: SetOption = None,
+    nodes: Annotated[int, typer.Option(help="Grid nodes per axis (x, y, psi).")] = 51,
+    horizon: Annotated[float, typer.Option(help="Horizon T (s).")] = 4.75,
+    accuracy: Annotated[
+        str, typer.Option(help="Solver accuracy: low, medium, high, very_high.")
+    ] = "medium",
+    domain: Annotated[
+        str | None,
+        typer.Option(help="X_MIN,X_MAX,Y_MIN,Y_MAX of the relative positions (m)."),
+    ] = None,
+    evader_u_max: Annotated[
+        float | None,
+        typer.Option(help="The evader's turn bound (rad/s; default: its u_max, or gain * pi)."),
+    ] = None,
+    pursuer_u_max: Annotated[
+        float | None,
+        typer.Option(help="The pursuer's turn bound (rad/s; default: its u_max, or gain * pi)."),
+    ] = None,
+    max_tables: Annotated[
+        int, typer.Option(min=1, help="Refuse sweeps that need more value tables.")
+    ] = 8,
+) -> None:
+    """Hamilton-Jacobi ground truth: where capture within T is unavoidable, U(T).
+
+    Computes (or loads from the cache) the air3d backward reachable tube for the
+    sweep's speeds and turn bounds, reads it at every start state and writes the map
+    (value, unavoidable) as netCDF. Needs the reach extra (JAX, hj-reachability).
+    """
+    from aacas import reach as hj_reach
+
+    cfg = _load_sweep(config, sets) if config is not None else hj_reach.position_geometry()
+    if config is None and sets:
+        values = _parse_sets(sets)
+        cfg = cfg.with_values(values)
+    if not (math.isfinite(horizon) and horizon > 0):
+        raise ConfigError(f"--horizon {horizon}: must be a positive number of seconds")
+    _check_output_file(out)
+    hj_reach._import_hj()  # a one-line error before any work if the extra is missing
+    t0 = time.perf_counter()
+    ds = hj_reach.readout(
+        cfg,
+        horizon=horizon,
+        nodes=nodes,
+        domain=_parse_domain(domain) or hj_reach.DEFAULT_DOMAIN,
+        accuracy=accuracy,
+        evader_u_max=evader_u_max,
+        pursuer_u_max=pursuer_u_max,
+        max_tables=max_tables,
+    )
+    seconds = time.perf_counter() - t0
+    _write_file(out, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
+    count = int(ds["unavoidable"].sum())
+    outside = int((~ds["inside"]).sum())
+    tables = json.loads(ds.attrs["reach_tables"])
+    console.print(
+        f"{cfg.name}: {count:,} of {cfg.size:,} start states in U({horizon:g} s)"
+        + (f" ({outside:,} outside the table's domain)" if outside else "")
+        + f"; {len(tables)} table(s), {nodes}^3 nodes, {seconds:.2f} s",
+        highlight=False,
+    )
+    console.print(f"wrote {out}", highlight=False)
+
+
 def _animate(scenario: Any, traj: Any, path: Path, title: str) -> None:
     from aacas.replay import animate
 

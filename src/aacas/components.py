@@ -445,6 +445,8 @@ class Agent:
         gain: heading-controller gain (1/s).
         u_max: turn-rate bound (rad/s), ``inf`` for unbounded.
         params: the rule's per-episode parameters (:meth:`Component.prepare`).
+        static: the values of the component's static fields (``(name, value)``
+            pairs, one value per batch): batches with other values never merge.
     """
 
     component: Any
@@ -452,6 +454,7 @@ class Agent:
     gain: Array
     u_max: Array
     params: Mapping[str, Array]
+    static: tuple[tuple[str, Any], ...] = ()
 
     @property
     def kind(self) -> str:
@@ -476,6 +479,8 @@ class Agent:
             raise ValueError("cannot merge agents of different kinds")
         if any(a.params.keys() != first.params.keys() for a in agents):
             raise ValueError("cannot merge agents with different parameters")
+        if any(a.static != first.static for a in agents):
+            raise ValueError("cannot merge agents with different static fields")
         return Agent(
             first.component,
             Unicycle(
@@ -487,6 +492,7 @@ class Agent:
             np.concatenate([a.gain for a in agents]),
             np.concatenate([a.u_max for a in agents]),
             {k: np.concatenate([a.params[k] for a in agents]) for k in first.params},
+            first.static,
         )
 
 

@@ -576,8 +576,19 @@ def _agent(
         np.asarray(cols["gain"], dtype=float),
         np.asarray(cols["u_max"], dtype=float),
         comp.prepare(cols),
+        _static_values(comp, cols),
     )
     return agent, heading
+
+
+def _static_values(comp: Any, cols: Mapping[str, NDArray[Any]]) -> tuple[tuple[str, Any], ...]:
+    """``(name, value)`` of each static field of a component (one value per batch)."""
+    out = []
+    for name in sorted(comp.static_fields):
+        if name in cols:
+            values = {repr(v): v for v in np.asarray(cols[name]).tolist()}
+            out.append((name, tuple(values[k] for k in sorted(values))))
+    return tuple(out)
 
 
 def _override(scenario: Scenario, spec: FieldSpec, values: Any) -> np.ndarray:
@@ -676,6 +687,7 @@ def build_setup(
                 agent.gain,
                 agent.u_max,
                 agent.params,
+                agent.static,
             )
         pursuers.append(agent)
     paths = None

@@ -76,7 +76,8 @@ class GameSetup:
             self.swept,
             type(self.evader.component),
             tuple(sorted(self.evader.params)),
-            tuple((type(p.component), tuple(sorted(p.params))) for p in self.pursuers),
+            self.evader.static,
+            tuple((type(p.component), tuple(sorted(p.params)), p.static) for p in self.pursuers),
             None if self.paths is None else self.paths.coeffs.shape[1:],
         )
 

@@ -1,0 +1,681 @@
+"""Hamilton-Jacobi ground truth: the air3d pursuit game and its backward reachable tubes.
+
+The relative game (``hj_reachability.systems.Air3d``) has the state ``(x, y, psi)``:
+the pursuer's position in the evader's body frame (``x`` ahead, ``y`` to the left) and
+its heading relative to the evader's, ``psi = theta_p - theta_e``::
+
+    dx/dt   = -v_e + v_p cos(psi) + u_e y
+    dy/dt   =        v_p sin(psi) - u_e x
+    dpsi/dt = u_p - u_e
+
+with turn rates ``|u_e| <= ue_max`` (the evader maximises the value) and
+``|u_p| <= up_max`` (the pursuer minimises it). The target is the collision disc
+``V0 = |(x, y)| - R``. :func:`unavoidable_set` computes the backward reachable tube
+``U(T) = {V <= 0}``: from there the pursuer can force a collision within ``T``
+whatever the evader does. :func:`closed_loop_set` computes the tube of a fixed
+relative-state evader policy against the optimal pursuer (it contains ``U(T)``).
+
+Tables are cached on disk (``$AACAS_CACHE_DIR/reach``, else ``~/.cache/aacas/reach``)
+by a hash of their parameters. JAX and ``hj_reachability`` are imported only when a
+table has to be computed: install them with ``pip install 'aacas[reach]'``.
+
+World <-> air3d: with ``delta = p_p - p_e`` and ``c, s = cos, sin(theta_e)``,
+``x = c delta_x + s delta_y``, ``y = -s delta_x + c delta_y``,
+``psi = wrap(theta_p - theta_e)`` (:func:`to_relative`, :func:`to_world`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from aacas.errors import ConfigError
+from aacas.kinematics import Array, wrap_angle
+from aacas.tables import Grid3, interpolate
+
+#: The solver's accuracy levels (``hj_reachability.SolverSettings.with_accuracy``).
+ACCURACIES: tuple[str, ...] = ("low", "medium", "high", "very_high")
+#: The default domain ``(x_min, x_max, y_min, y_max)`` (m): the paper's position test
+#: (pursuer within x in [0, 20], |y| <= 10 of the evader) with room around it.
+DEFAULT_DOMAIN: tuple[float, float, float, float] = (-8.0, 28.0, -18.0, 18.0)
+#: A bound that makes the paper's gain-2 heading laws admissible: ``|2 wrap(.)| <= 2 pi``.
+TWO_PI = 2.0 * math.pi
+INSTALL_HINT = "pip install 'aacas[reach]'"
+#: The largest grid (nodes in all) a table may have.
+MAX_NODES = 300**3
+
+
+def hj_version() -> str:
+    """The installed ``hj_reachability`` version (without importing it), or ``""``."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("hj-reachability")
+    except metadata.PackageNotFoundError:
+        return ""
+
+
+def _import_hj() -> tuple[Any, Any]:
+    """``(hj_reachability, jax.numpy)``, or a ConfigError naming the extra to install."""
+    try:
+        import hj_reachability as hj
+        import jax.numpy as jnp
+    except ImportError as exc:
+        raise ConfigError(
+            f"reachability needs JAX and hj-reachability ({exc}); install them with "
+            f"{INSTALL_HINT}"
+        ) from None
+    return hj, jnp
+
+
+# ---- parameters ------------------------------------------------------------------------
+def _positive(name: str, value: Any, upper: float = 1e3) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ConfigError(f"{name} = {value!r}: expected a number")
+    v = float(value)
+    if not (math.isfinite(v) and 0.0 < v <= upper):
+        raise ConfigError(f"{name} = {value!r}: must be in (0, {upper:g}]")
+    return v
+
+
+@dataclass(frozen=True)
+class ReachKey:
+    """Everything a value table depends on (its cache key).
+
+    Attributes:
+        evader_speed: ``v_e`` (m/s).
+        pursuer_speed: ``v_p`` (m/s).
+        evader_u_max: ``ue_max``, the evader's turn-rate bound (rad/s).
+        pursuer_u_max: ``up_max``, the pursuer's turn-rate bound (rad/s).
+        radius: collision radius ``R`` (m).
+        horizon: ``T`` (s).
+        nodes: nodes along ``x``, ``y``, ``psi`` (an int means the same on every axis).
+        domain: ``(x_min, x_max, y_min, y_max)`` (m); ``psi`` covers ``[-pi, pi)``.
+        accuracy: the solver's accuracy, one of :data:`ACCURACIES`.
+        policy: ``""`` for ``U(T)``; the name of the evader policy of a closed-loop set.
+    """
+
+    evader_speed: float
+    pursuer_speed: float
+    evader_u_max: float = TWO_PI
+    pursuer_u_max: float = TWO_PI
+    radius: float = 2.0
+    horizon: float = 4.75
+    nodes: tuple[int, int, int] | int = 51
+    domain: tuple[float, float, float, float] = DEFAULT_DOMAIN
+    accuracy: str = "medium"
+    policy: str = ""
+
+    def __post_init__(self) -> None:
+        for name in ("evader_speed", "pursuer_speed", "evader_u_max", "pursuer_u_max"):
+            object.__setattr__(self, name, _positive(name, getattr(self, name)))
+        object.__setattr__(self, "radius", _positive("radius", self.radius, 1e6))
+        object.__setattr__(self, "horizon", _positive("horizon", self.horizon, 1e4))
+        nodes = self.nodes
+        raw = (nodes, nodes, nodes) if not isinstance(nodes, tuple | list) else tuple(nodes)
+        if len(raw) != 3 or any(
+            isinstance(n, bool) or not isinstance(n, int | np.integer) or not 5 <= n <= 1000
+            for n in raw
+        ):
+            raise ConfigError(f"nodes = {nodes!r}: expected whole numbers in [5, 1000], one or 3")
+        shape = (int(raw[0]), int(raw[1]), int(raw[2]))
+        if math.prod(shape) > MAX_NODES:
+            raise ConfigError(f"nodes = {nodes!r}: more than {MAX_NODES:,} nodes in all")
+        object.__setattr__(self, "nodes", shape)
+        dom = tuple(self.domain)
+        if len(dom) != 4 or any(
+            isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating)
+            for v in dom
+        ):
+            raise ConfigError(f"domain = {self.domain!r}: expected (x_min, x_max, y_min, y_max)")
+        d = tuple(float(v) for v in dom)
+        if not all(math.isfinite(v) and abs(v) <= 1e6 for v in d) or d[0] >= d[1] or d[2] >= d[3]:
+            raise ConfigError(
+                f"domain = {self.domain!r}: need finite x_min < x_max and y_min < y_max"
+            )
+        if not (d[0] < 0.0 < d[1] and d[2] < 0.0 < d[3]):
+            raise ConfigError(f"domain = {self.domain!r}: must contain the collision disc's centre")
+        object.__setattr__(self, "domain", d)
+        if self.accuracy not in ACCURACIES:
+            raise ConfigError(
+                f"accuracy = {self.accuracy!r}: choose from {', '.join(ACCURACIES)}"
+            )
+        if not isinstance(self.policy, str):
+            raise ConfigError(f"policy = {self.policy!r}: expected a name")
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """Nodes per axis."""
+        assert isinstance(self.nodes, tuple)
+        return self.nodes
+
+    @property
+    def grid(self) -> Grid3:
+        """The table's grid: ``hj_reachability``'s nodes (psi periodic, ``[-pi, pi)``)."""
+        nx, ny, npsi = self.shape
+        x0, x1, y0, y1 = self.domain
+        return Grid3(
+            lo=(x0, y0, -math.pi),
+            spacing=((x1 - x0) / (nx - 1), (y1 - y0) / (ny - 1), TWO_PI / npsi),
+            shape=self.shape,
+            periodic=(False, False, True),
+        )
+
+    def describe(self) -> dict[str, Any]:
+        """The parameters as plain values (JSON), with the solver's version."""
+        out = asdict(self)
+        out["nodes"] = list(self.shape)
+        out["domain"] = list(self.domain)
+        out["hj_reachability"] = hj_version()
+        return out
+
+    def digest(self) -> str:
+        """A hash of :meth:`describe` (names the cache file)."""
+        text = json.dumps(self.describe(), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+    def steps_estimate(self) -> int:
+        """Time steps the solver will take (its CFL rule, 0.75): a cost estimate."""
+        x0, x1, y0, y1 = self.domain
+        h = self.grid.spacing
+        ue, up = self.evader_u_max, self.pursuer_u_max
+        ax = self.evader_speed + self.pursuer_speed + ue * max(abs(y0), abs(y1))
+        ay = self.pursuer_speed + ue * max(abs(x0), abs(x1))
+        rate = ax / h[0] + ay / h[1] + (ue + up) / h[2]
+        return math.ceil(self.horizon * rate / 0.75)
+
+
+@dataclass(frozen=True)
+class ValueTable:
+    """A value function on the air3d grid and the two players' switching functions.
+
+    Attributes:
+        key: the parameters it was computed for.
+        grid: its grid (psi periodic).
+        value: ``V(x, y, psi)`` at ``-T`` (m-like units of ``|(x, y)| - R``), float32.
+        dv_dpsi: ``dV/dpsi``, the pursuer's switching function ``S_p``:
+            ``u_p = -up_max sign(S_p)`` (``+up_max`` on a tie).
+        s_e: ``y V_x - x V_y - V_psi``, the evader's: ``u_e = +ue_max`` iff ``s_e >= 0``.
+        seconds: wall time to compute it (s), or to load it from the cache.
+        cached: whether it came from the cache.
+    """
+
+    key: ReachKey
+    grid: Grid3
+    value: NDArray[np.float32]
+    dv_dpsi: NDArray[np.float32]
+    s_e: NDArray[np.float32]
+    seconds: float = field(default=0.0, compare=False)
+    cached: bool = field(default=False, compare=False)
+
+    @property
+    def unavoidable(self) -> NDArray[np.bool_]:
+        """Nodes in the tube, ``V <= 0``."""
+        return np.asarray(self.value <= 0.0)
+
+    def lookup(self, name: str, x: Array, y: Array, psi: Array) -> tuple[Array, NDArray[np.bool_]]:
+        """A table (``value``, ``dv_dpsi`` or ``s_e``) at relative states: values, inside."""
+        if name not in ("value", "dv_dpsi", "s_e"):
+            raise ValueError(f"no table {name!r}")
+        return interpolate(self.grid, getattr(self, name), x, y, psi)
+
+
+# ---- transforms ------------------------------------------------------------------------
+def to_relative(
+    evader_x: Array,
+    evader_y: Array,
+    evader_heading: Array,
+    pursuer_x: Array,
+    pursuer_y: Array,
+    pursuer_heading: Array,
+) -> tuple[Array, Array, Array]:
+    """World poses (m, rad) -> air3d ``(x, y, psi)``: the pursuer in the evader's frame."""
+    c, s = np.cos(evader_heading), np.sin(evader_heading)
+    dx = np.asarray(pursuer_x) - evader_x
+    dy = np.asarray(pursuer_y) - evader_y
+    return c * dx + s * dy, -s * dx + c * dy, wrap_angle(np.asarray(pursuer_heading) - evader_heading)
+
+
+def to_world(
+    evader_x: Array, evader_y: Array, evader_heading: Array, x: Array, y: Array, psi: Array
+) -> tuple[Array, Array, Array]:
+    """Air3d ``(x, y, psi)`` and the evader's pose -> the pursuer's world pose (m, rad)."""
+    c, s = np.cos(evader_heading), np.sin(evader_heading)
+    return (
+        evader_x + c * x - s * y,
+        evader_y + s * x + c * y,
+        wrap_angle(np.asarray(psi) + evader_heading),
+    )
+
+
+# ---- cache -----------------------------------------------------------------------------
+def cache_dir() -> Path:
+    """Where tables live: ``$AACAS_CACHE_DIR/reach``, else ``~/.cache/aacas/reach``."""
+    root = os.environ.get("AACAS_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "aacas"
+    )
+    return Path(root) / "reach"
+
+
+def cache_path(key: ReachKey) -> Path:
+    """The cache file of a key."""
+    kind = "closed-loop" if key.policy else "unavoidable"
+    return cache_dir() / f"{kind}-{key.digest()}.npz"
+
+
+_MEMORY: dict[ReachKey, ValueTable] = {}
+
+
+def _load(key: ReachKey) -> ValueTable | None:
+    path = cache_path(key)
+    if not path.is_file():
+        return None
+    t0 = time.perf_counter()
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            stored = json.loads(str(data["key"]))
+            arrays = {k: np.ascontiguousarray(data[k], dtype=np.float32) for k in _ARRAYS}
+    except (OSError, ValueError, KeyError):
+        return None  # damaged or foreign: recompute and overwrite
+    if stored != key.describe() or any(a.shape != key.shape for a in arrays.values()):
+        return None
+    return ValueTable(
+        key, key.grid, seconds=time.perf_counter() - t0, cached=True, **arrays
+    )
+
+
+_ARRAYS = ("value", "dv_dpsi", "s_e")
+
+
+def _save(table: ValueTable) -> Path:
+    path = cache_path(table.key)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(
+                f,
+                key=np.array(json.dumps(table.key.describe(), sort_keys=True)),
+                **{k: getattr(table, k) for k in _ARRAYS},
+            )
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def _cached(key: ReachKey, compute: Callable[[], ValueTable], cache: bool) -> ValueTable:
+    if cache:
+        if key in _MEMORY:
+            return _MEMORY[key]
+        loaded = _load(key)
+        if loaded is not None:
+            _MEMORY[key] = loaded
+            return loaded
+    table = compute()
+    if cache:
+        _save(table)
+        _MEMORY[key] = table
+    return table
+
+
+# ---- solving ---------------------------------------------------------------------------
+def _solve(key: ReachKey, dynamics: Any) -> ValueTable:
+    """Run ``hj_reachability`` from ``V0 = |(x, y)| - R`` back to ``-T`` (tube form)."""
+    hj, jnp = _import_hj()
+    t0 = time.perf_counter()
+    x0, x1, y0, y1 = key.domain
+    grid = hj.Grid.from_lattice_parameters_and_boundary_conditions(
+        hj.sets.Box(np.array([x0, y0, -math.pi]), np.array([x1, y1, math.pi])),
+        key.shape,
+        periodic_dims=2,
+    )
+    v0 = jnp.linalg.norm(grid.states[..., :2], axis=-1) - key.radius
+    settings = hj.SolverSettings.with_accuracy(
+        key.accuracy, hamiltonian_postprocessor=hj.solver.backwards_reachable_tube
+    )
+    v = hj.step(settings, dynamics, grid, 0.0, v0, -key.horizon, progress_bar=False)
+    grad = grid.grad_values(v, settings.upwind_scheme)
+    x, y = grid.states[..., 0], grid.states[..., 1]
+    s_e = y * grad[..., 0] - x * grad[..., 1] - grad[..., 2]
+    value = np.asarray(v, dtype=np.float32)
+    return ValueTable(
+        key,
+        key.grid,
+        value,
+        np.asarray(grad[..., 2], dtype=np.float32),
+        np.asarray(s_e, dtype=np.float32),
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def game_key(
+    evader_speed: float = 4.0,
+    pursuer_speed: float = 4.0,
+    evader_u_max: float = TWO_PI,
+    pursuer_u_max: float = TWO_PI,
+    **options: Any,
+) -> ReachKey:
+    """A :class:`ReachKey` for ``U(T)`` (``options``: radius, horizon, nodes, domain, accuracy)."""
+    unknown = set(options) - {"radius", "horizon", "nodes", "domain", "accuracy"}
+    if unknown:
+        raise ConfigError(f"{sorted(unknown)[0]}: unknown reachability option")
+    return ReachKey(evader_speed, pursuer_speed, evader_u_max, pursuer_u_max, **options)
+
+
+def unavoidable_set(
+    evader_speed: float = 4.0,
+    pursuer_speed: float = 4.0,
+    evader_u_max: float = TWO_PI,
+    pursuer_u_max: float = TWO_PI,
+    *,
+    key: ReachKey | None = None,
+    cache: bool = True,
+    **options: Any,
+) -> ValueTable:
+    """The air3d tube ``U(T)``: capture within ``T`` is unavoidable where ``V <= 0``.
+
+    Args:
+        evader_speed: ``v_e`` (m/s).
+        pursuer_speed: ``v_p`` (m/s).
+        evader_u_max: the evader's turn-rate bound (rad/s).
+        pursuer_u_max: the pursuer's turn-rate bound (rad/s).
+        key: all parameters at once (then the others are ignored).
+        cache: read and write the disk cache (and this process's memory of it).
+        **options: ``radius`` (m, 2), ``horizon`` (s, 4.75), ``nodes`` (51),
+            ``domain`` (m, :data:`DEFAULT_DOMAIN`), ``accuracy`` ("medium").
+
+    Raises:
+        ConfigError: a bad parameter, or JAX / hj-reachability not installed.
+    """
+    if key is None:
+        key = game_key(evader_speed, pursuer_speed, evader_u_max, pursuer_u_max, **options)
+    if key.policy:
+        raise ConfigError(f"policy = {key.policy!r}: U(T) has no evader policy")
+
+    def compute() -> ValueTable:
+        hj, _ = _import_hj()
+        dynamics = hj.systems.Air3d(
+            key.evader_speed, key.pursuer_speed, key.evader_u_max, key.pursuer_u_max
+        )
+        return _solve(key, dynamics)
+
+    return _cached(key, compute, cache)
+
+
+def _closed_loop_dynamics(key: ReachKey, policy: Callable[..., Any]) -> Any:
+    """Air3d with the evader's turn rate ``policy(x, y, psi)`` folded into the drift."""
+    hj, jnp = _import_hj()
+    ve, vp, ue = key.evader_speed, key.pursuer_speed, key.evader_u_max
+
+    class ClosedLoop(hj.ControlAndDisturbanceAffineDynamics):  # type: ignore[misc]
+        def open_loop_dynamics(self, state: Any, time: Any) -> Any:
+            x, y, psi = state
+            u = jnp.clip(policy(x, y, psi), -ue, ue)
+            return jnp.array([-ve + vp * jnp.cos(psi) + u * y, vp * jnp.sin(psi) - u * x, -u])
+
+        def control_jacobian(self, state: Any, time: Any) -> Any:
+            return jnp.zeros((3, 1))
+
+        def disturbance_jacobian(self, state: Any, time: Any) -> Any:
+            return jnp.array([[0.0], [0.0], [1.0]])
+
+    return ClosedLoop(
+        "max",
+        "min",
+        hj.sets.Box(jnp.zeros(1), jnp.zeros(1)),
+        hj.sets.Box(jnp.array([-key.pursuer_u_max]), jnp.array([key.pursuer_u_max])),
+    )
+
+
+def closed_loop_set(
+    policy: Callable[..., Any],
+    key: ReachKey,
+    *,
+    name: str | None = None,
+) -> ValueTable:
+    """The tube of a fixed relative-state evader policy against the optimal pursuer.
+
+    ``B = {V <= 0}``: the pursuer can catch this evader within ``T``. It contains
+    ``U(T)`` (an evader that plays a fixed policy does no better than the optimal one).
+
+    Args:
+        policy: ``u_e = policy(x, y, psi)`` (rad/s), traceable by JAX (``jax.numpy``
+            operations on scalars); clipped to ``key.evader_u_max``.
+        key: the game's parameters (``key.policy`` is ignored; ``name`` sets it).
+        name: a name for the policy: the table is cached under it (the caller
+            promises the name identifies the policy); ``None``: no caching.
+    """
+    from dataclasses import replace
+
+    cache = name is not None
+    if cache and not name:
+        raise ConfigError("name = '': a closed-loop set's cache name must not be empty")
+    key = replace(key, policy=name or "<uncached>")
+    return _cached(key, lambda: _solve(key, _closed_loop_dynamics(key, policy)), cache)
+
+
+def table_policy(table: ValueTable) -> Callable[..., Any]:
+    """The optimal evader of ``table`` as a JAX policy: ``+ue_max`` iff ``s_e >= 0``.
+
+    Evaluated at the nodes of the table's grid (where :func:`closed_loop_set` evaluates
+    it, on the same grid) it reads the node's own ``s_e``; elsewhere the nearest node's.
+    """
+    _, jnp = _import_hj()
+    grid = table.grid
+    s_e = jnp.asarray(table.s_e)
+    lo = jnp.asarray(grid.lo)
+    h = jnp.asarray(grid.spacing)
+    n = np.asarray(grid.shape)
+    ue = table.key.evader_u_max
+
+    def policy(x: Any, y: Any, psi: Any) -> Any:
+        k = jnp.round((jnp.stack([x, y, psi]) - lo) / h).astype(jnp.int32)
+        i = jnp.clip(k[0], 0, n[0] - 1)
+        j = jnp.clip(k[1], 0, n[1] - 1)
+        m = jnp.mod(k[2], n[2])
+        return jnp.where(s_e[i, j, m] >= 0.0, ue, -ue)
+
+    return policy
+
+
+# ---- read-outs on sweeps ---------------------------------------------------------------
+def position_geometry(n: int = 50, preset_name: str = "paper-v1") -> Any:
+    """The paper's position test without its variant axis: the pursuer's start on an n x n grid.
+
+    The evader starts at the origin heading +x toward (20, 0); the pursuer at
+    ``(x_p, y_p)``, x in [0, 20], y in [-10, 10], with the preset's lead-point 'aim'
+    heading. Returns a :class:`aacas.sweep.SweepConfig`.
+    """
+    from aacas.scenarios import preset
+    from aacas.sweep import Axis, SweepConfig
+
+    return SweepConfig(
+        name="position",
+        scenario=preset(preset_name),
+        axes=[
+            Axis(field="pursuer.x", linspace=(0.0, 20.0, n)),
+            Axis(field="pursuer.y", linspace=(-10.0, 10.0, n)),
+        ],
+    )
+
+
+def turn_bound(agent: Any, path: str) -> Array:
+    """The largest turn rate an agent of a batch can command (rad/s), per episode.
+
+    Its ``u_max``; for a kind that steers by heading also at most ``gain * pi`` (the
+    heading controller's largest command); a kind that declares ``unbounded_u_max``
+    uses that where ``u_max`` is none.
+
+    Raises:
+        ConfigError: an unbounded turn rate (``path`` names the agent).
+    """
+    u = np.asarray(agent.u_max, dtype=float)
+    if agent.component.steers == "heading":
+        u = np.minimum(u, np.asarray(agent.gain, dtype=float) * math.pi)
+    default = getattr(agent.component, "unbounded_u_max", None)
+    if default is not None:
+        u = np.where(np.isfinite(u), u, float(default))
+    if not np.all(np.isfinite(u)):
+        raise ConfigError(
+            f"{path}.u_max: unbounded turn rate (kind {agent.kind!r}); the game needs a bound"
+        )
+    return np.asarray(u)
+
+
+def start_states(config: Any) -> dict[str, Array]:
+    """Every cell's start states (``(size,)`` arrays in the sweep's flat C order).
+
+    Keys: the evader's and the first pursuer's ``x``, ``y``, ``heading``, ``speed``,
+    ``u_bound`` (:func:`turn_bound`), prefixed ``evader_`` / ``pursuer_``, and
+    ``collision_radius``.
+    """
+    from aacas.scenarios import build_setup
+    from aacas.sweep import cell_groups
+
+    names = ("x", "y", "heading", "speed", "u_bound")
+    out = {f"{r}_{k}": np.full(config.size, np.nan) for r in ("evader", "pursuer") for k in names}
+    out["collision_radius"] = np.full(config.size, np.nan)
+    for group in cell_groups(config):
+        setup = build_setup(group.scenario, group.overrides, len(group.cells), episodes=group.cells)
+        if not setup.pursuers:
+            raise ConfigError("pursuers: the read-out needs a pursuer (none is enabled)")
+        for role, agent, path in (
+            ("evader", setup.evader, "evader"),
+            ("pursuer", setup.pursuers[0], "pursuers[0]"),
+        ):
+            st = agent.state
+            for k, v in (("x", st.x), ("y", st.y), ("heading", st.heading), ("speed", st.speed)):
+                out[f"{role}_{k}"][group.cells] = v
+            out[f"{role}_u_bound"][group.cells] = turn_bound(agent, path)
+        out["collision_radius"][group.cells] = setup.collision_radius
+    return out
+
+
+def readout(
+    config: Any,
+    *,
+    horizon: float = 4.75,
+    nodes: int | tuple[int, int, int] = 51,
+    domain: tuple[float, float, float, float] = DEFAULT_DOMAIN,
+    accuracy: str = "medium",
+    evader_u_max: float | None = None,
+    pursuer_u_max: float | None = None,
+    max_tables: int = 8,
+    cache: bool = True,
+) -> Any:
+    """``U(T)`` read at every start state of a sweep: an ``xarray.Dataset`` on its dims.
+
+    One table per distinct (speeds, turn bounds, collision radius) among the cells;
+    the turn bounds are the agents' (:func:`turn_bound`) unless given.
+
+    Returns:
+        ``value`` (``V`` at the start, NaN outside the table's domain), ``inside``
+        and ``unavoidable`` (inside and ``V <= 0``), with the table parameters in
+        the attributes.
+
+    Raises:
+        ConfigError: more than ``max_tables`` tables needed, a bad parameter, an
+            unbounded turn rate, or the ``[reach]`` extra missing.
+    """
+    from aacas.sweep import empty_dataset
+
+    st = start_states(config)
+    ue = st["evader_u_bound"] if evader_u_max is None else np.full(config.size, evader_u_max)
+    up = st["pursuer_u_bound"] if pursuer_u_max is None else np.full(config.size, pursuer_u_max)
+    keys = np.stack(
+        [st["evader_speed"], st["pursuer_speed"], ue, up, st["collision_radius"]], axis=1
+    )
+    unique, inverse = np.unique(keys, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    if len(unique) > max_tables:
+        raise ConfigError(
+            f"this sweep needs {len(unique)} value tables (one per speed, turn-bound and "
+            f"collision-radius combination); at most {max_tables} (max_tables)"
+        )
+    x, y, psi = to_relative(
+        st["evader_x"],
+        st["evader_y"],
+        st["evader_heading"],
+        st["pursuer_x"],
+        st["pursuer_y"],
+        st["pursuer_heading"],
+    )
+    value = np.full(config.size, np.nan)
+    inside = np.zeros(config.size, dtype=bool)
+    tables = []
+    for g, row in enumerate(unique):
+        key = ReachKey(
+            float(row[0]),
+            float(row[1]),
+            float(row[2]),
+            float(row[3]),
+            radius=float(row[4]),
+            horizon=horizon,
+            nodes=nodes,
+            domain=domain,
+            accuracy=accuracy,
+        )
+        table = unavoidable_set(key=key, cache=cache)
+        tables.append(table)
+        rows = np.flatnonzero(inverse == g)
+        v, ins = table.lookup("value", x[rows], y[rows], psi[rows])
+        value[rows] = np.where(ins, v, np.nan)
+        inside[rows] = ins
+    ds = empty_dataset(config)
+    dims = list(config.dims)
+    shape = config.shape
+    ds["value"] = (dims, value.reshape(shape))
+    ds["value"].attrs.update(
+        {"long_name": "air3d value V at the start (V <= 0: capture unavoidable)", "units": "m"}
+    )
+    ds["inside"] = (dims, inside.reshape(shape))
+    ds["inside"].attrs["long_name"] = "start state inside the table's domain"
+    ds["unavoidable"] = (dims, (inside & (value <= 0.0)).reshape(shape))
+    ds["unavoidable"].attrs["long_name"] = "start state in U(T): capture within T unavoidable"
+    first = tables[0].key
+    ds.attrs.update(
+        {
+            "reach_horizon": first.horizon,
+            "reach_nodes": list(first.shape),
+            "reach_domain": list(first.domain),
+            "reach_accuracy": first.accuracy,
+            "reach_hj_reachability": hj_version(),
+            "reach_tables": json.dumps([t.key.describe() for t in tables]),
+        }
+    )
+    return ds
+
+
+__all__ = [
+    "ACCURACIES",
+    "DEFAULT_DOMAIN",
+    "INSTALL_HINT",
+    "ReachKey",
+    "ValueTable",
+    "cache_dir",
+    "cache_path",
+    "closed_loop_set",
+    "game_key",
+    "hj_version",
+    "position_geometry",
+    "readout",
+    "start_states",
+    "turn_bound",
+    "table_policy",
+    "to_relative",
+    "to_world",
+    "unavoidable_set",
+]
