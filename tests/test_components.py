@@ -412,11 +412,17 @@ def test_memory_is_per_episode_whatever_the_batch(monkeypatch: pytest.MonkeyPatc
 
 
 # ---- every registered kind, on every engine that claims it ------------------------------
+#: Small value tables for the HJ kinds (the defaults take a minute to compute once).
+SMALL_TABLE = {"nodes": 21, "horizon": 1.0}
+
+
 def _kind_scenario(role: str, kind: str) -> aacas.Scenario:
     if role == "evader":
         extra = {"variant": "both"} if kind == "aacas" else {}
+        extra = SMALL_TABLE if kind == "hj_optimal" else extra
         return scenario({"evader": {"kind": kind, **extra}})
-    return scenario({"evader": {"variant": "both"}, "pursuers": [{"kind": kind}]})
+    extra = SMALL_TABLE if kind == "hj_optimal" else {}
+    return scenario({"evader": {"variant": "both"}, "pursuers": [{"kind": kind, **extra}]})
 
 
 KINDS = [("evader", k) for k in sorted(set(kinds("evader")) | set(EXAMPLE_EVADERS))] + [

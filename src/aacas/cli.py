@@ -1032,7 +1032,6 @@ def reach(
     if not (math.isfinite(horizon) and horizon > 0):
         raise ConfigError(f"--horizon {horizon}: must be a positive number of seconds")
     _check_output_file(out)
-    hj_reach._import_hj()  # a one-line error before any work if the extra is missing
     t0 = time.perf_counter()
     ds = hj_reach.readout(
         cfg,

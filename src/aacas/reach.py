@@ -80,12 +80,12 @@ def _import_hj() -> tuple[Any, Any]:
 
 
 # ---- parameters ------------------------------------------------------------------------
-def _positive(name: str, value: Any, upper: float = 1e3) -> float:
+def _positive(name: str, value: Any, upper: float = 1e3, zero: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
         raise ConfigError(f"{name} = {value!r}: expected a number")
     v = float(value)
-    if not (math.isfinite(v) and 0.0 < v <= upper):
-        raise ConfigError(f"{name} = {value!r}: must be in (0, {upper:g}]")
+    if not (math.isfinite(v) and (0.0 <= v if zero else 0.0 < v) and v <= upper):
+        raise ConfigError(f"{name} = {value!r}: must be in {'[' if zero else '('}0, {upper:g}]")
     return v
 
 
@@ -119,7 +119,8 @@ class ReachKey:
 
     def __post_init__(self) -> None:
         for name in ("evader_speed", "pursuer_speed", "evader_u_max", "pursuer_u_max"):
-            object.__setattr__(self, name, _positive(name, getattr(self, name)))
+            zero = name.endswith("u_max")  # a bound of 0: that player flies straight
+            object.__setattr__(self, name, _positive(name, getattr(self, name), zero=zero))
         object.__setattr__(self, "radius", _positive("radius", self.radius, 1e6))
         object.__setattr__(self, "horizon", _positive("horizon", self.horizon, 1e4))
         nodes = self.nodes
