@@ -108,9 +108,7 @@ def test_the_grid_is_hj_reachabilitys() -> None:
     assert np.allclose(mine, theirs, atol=1e-4)
 
 
-def test_tables_are_cached_by_their_key(
-    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
-) -> None:
+def test_tables_are_cached_by_their_key(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     monkeypatch.setenv("AACAS_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(reach, "_MEMORY", {})
     key = reach.game_key(4.0, 4.0, 2.0, 2.0, nodes=21, horizon=0.5)
@@ -164,7 +162,9 @@ def test_outside_its_domain_the_pursuer_flies_pure_pursuit() -> None:
     view = PursuerView(p.state, e.state, np.zeros(4), None)  # type: ignore[arg-type]
     u, _ = p.component.command(view, p.params, {})
     los = np.arctan2(e.state.y - p.state.y, e.state.x - p.state.x)
-    expected = np.clip(2.0 * ((los - p.state.heading + math.pi) % TWO_PI - math.pi), -TWO_PI, TWO_PI)
+    expected = np.clip(
+        2.0 * ((los - p.state.heading + math.pi) % TWO_PI - math.pi), -TWO_PI, TWO_PI
+    )
     assert np.allclose(u, expected)
     # the aim start points it straight at the evader: no turn yet
     assert np.allclose(u, 0.0, atol=1e-12)

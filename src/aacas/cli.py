@@ -983,7 +983,7 @@ def _parse_domain(text: str | None) -> tuple[float, float, float, float] | None:
         values = ()
     if len(values) != 4:
         raise ConfigError(f"--domain {text}: expected X_MIN,X_MAX,Y_MIN,Y_MAX (m)")
-    return values  # type: ignore[return-value]
+    return values
 
 
 @app.command()

@@ -73,8 +73,7 @@ def _import_hj() -> tuple[Any, Any]:
         import jax.numpy as jnp
     except ImportError as exc:
         raise ConfigError(
-            f"reachability needs JAX and hj-reachability ({exc}); install them with "
-            f"{INSTALL_HINT}"
+            f"reachability needs JAX and hj-reachability ({exc}); install them with {INSTALL_HINT}"
         ) from None
     return hj, jnp
 
@@ -149,9 +148,7 @@ class ReachKey:
             raise ConfigError(f"domain = {self.domain!r}: must contain the collision disc's centre")
         object.__setattr__(self, "domain", d)
         if self.accuracy not in ACCURACIES:
-            raise ConfigError(
-                f"accuracy = {self.accuracy!r}: choose from {', '.join(ACCURACIES)}"
-            )
+            raise ConfigError(f"accuracy = {self.accuracy!r}: choose from {', '.join(ACCURACIES)}")
         if not isinstance(self.policy, str):
             raise ConfigError(f"policy = {self.policy!r}: expected a name")
 
@@ -245,7 +242,11 @@ def to_relative(
     c, s = np.cos(evader_heading), np.sin(evader_heading)
     dx = np.asarray(pursuer_x) - evader_x
     dy = np.asarray(pursuer_y) - evader_y
-    return c * dx + s * dy, -s * dx + c * dy, wrap_angle(np.asarray(pursuer_heading) - evader_heading)
+    return (
+        c * dx + s * dy,
+        -s * dx + c * dy,
+        wrap_angle(np.asarray(pursuer_heading) - evader_heading),
+    )
 
 
 def to_world(
@@ -291,9 +292,7 @@ def _load(key: ReachKey) -> ValueTable | None:
         return None  # damaged or foreign: recompute and overwrite
     if stored != key.describe() or any(a.shape != key.shape for a in arrays.values()):
         return None
-    return ValueTable(
-        key, key.grid, seconds=time.perf_counter() - t0, cached=True, **arrays
-    )
+    return ValueTable(key, key.grid, seconds=time.perf_counter() - t0, cached=True, **arrays)
 
 
 _ARRAYS = ("value", "dv_dpsi", "s_e")
@@ -421,7 +420,9 @@ def _closed_loop_dynamics(key: ReachKey, policy: Callable[..., Any]) -> Any:
     hj, jnp = _import_hj()
     ve, vp, ue = key.evader_speed, key.pursuer_speed, key.evader_u_max
 
-    class ClosedLoop(hj.ControlAndDisturbanceAffineDynamics):  # type: ignore[misc]
+    base: Any = hj.ControlAndDisturbanceAffineDynamics
+
+    class ClosedLoop(base):
         def open_loop_dynamics(self, state: Any, time: Any) -> Any:
             x, y, psi = state
             u = jnp.clip(policy(x, y, psi), -ue, ue)

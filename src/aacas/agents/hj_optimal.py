@@ -20,7 +20,6 @@ The per-step math is in small pure functions of arrays (:func:`pursuer_turn_rate
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Any, Literal
 
@@ -190,7 +189,9 @@ class _TableFields:
 _RADIUS = Field(2.0, description="the table's collision radius R (m)")
 _HORIZON = Field(4.75, gt=0, le=1e4, description="the table's horizon T (s)")
 _NODES = Field(51, ge=5, le=301, description="the table's nodes per axis (-)")
-_ACCURACY = Field("medium", description="the table's solver accuracy: low, medium, high, very_high")
+_ACCURACY: Any = Field(
+    "medium", description="the table's solver accuracy: low, medium, high, very_high"
+)
 _U_MAX = Field(
     TWO_PI, description="turn-rate bound (rad/s), also the table's; none = 2 pi for this kind"
 )
@@ -231,9 +232,7 @@ class HjOptimalPursuerConfig(PursuerConfig, _TableFields):
 
     @model_validator(mode="after")
     def _valid_table(self) -> HjOptimalPursuerConfig:
-        self._check_key(
-            self.evader_speed, self.speed, self.evader_u_max, self.u_max or TWO_PI
-        )
+        self._check_key(self.evader_speed, self.speed, self.evader_u_max, self.u_max or TWO_PI)
         return self
 
 
@@ -295,9 +294,7 @@ class HjOptimalEvaderConfig(EvaderConfig, _TableFields):
 
     @model_validator(mode="after")
     def _valid_table(self) -> HjOptimalEvaderConfig:
-        self._check_key(
-            self.speed, self.pursuer_speed, self.u_max or TWO_PI, self.pursuer_u_max
-        )
+        self._check_key(self.speed, self.pursuer_speed, self.u_max or TWO_PI, self.pursuer_u_max)
         return self
 
 
