@@ -343,6 +343,12 @@ def test_the_reach_command(tmp_path: Path) -> None:
     setup = aacas.build_setup(sc)
     v, _ = table.lookup("value", 20.0, 10.0, setup.pursuers[0].state.heading)
     assert np.isclose(float(ds["value"].values[-1, -1]), float(v[0]))
+    config = aacas.SweepConfig.from_toml(toml)
+    again = reach.readout(config, table=table)
+    assert np.array_equal(again["value"].values, ds["value"].values, equal_nan=True)
+    other = reach.unavoidable_set(key=reach.game_key(4.0, 5.0, nodes=21, horizon=1.0))
+    with pytest.raises(aacas.ConfigError, match="another game"):
+        reach.readout(config, table=other)
     for bad in (["--nodes", "2"], ["--horizon", "-1"], ["--domain", "1,2,3"], ["--accuracy", "x"]):
         r = CliRunner().invoke(app, ["reach", str(toml), "--out", str(out), *bad])
         assert r.exit_code == 2, (bad, r.output)

@@ -577,6 +577,7 @@ def readout(
     pursuer_u_max: float | None = None,
     max_tables: int = 8,
     cache: bool = True,
+    table: ValueTable | None = None,
 ) -> Any:
     """``U(T)`` read at every start state of a sweep: an ``xarray.Dataset`` on its dims.
 
@@ -590,7 +591,8 @@ def readout(
 
     Raises:
         ConfigError: more than ``max_tables`` tables needed, a bad parameter, an
-            unbounded turn rate, or the ``[reach]`` extra missing.
+            unbounded turn rate, or the ``[reach]`` extra missing; with ``table``
+            given (read it instead of computing one), cells whose game differs.
     """
     from aacas.sweep import empty_dataset
 
@@ -607,6 +609,13 @@ def readout(
             f"this sweep needs {len(unique)} value tables (one per speed, turn-bound and "
             f"collision-radius combination); at most {max_tables} (max_tables)"
         )
+
+    def _read_key(row: NDArray[np.float64]) -> ReachKey:
+        ve, vp, ue_, up_, radius = (float(v) for v in row)
+        return ReachKey(
+            ve, vp, ue_, up_, radius, horizon, nodes=nodes, domain=domain, accuracy=accuracy
+        )
+
     x, y, psi = to_relative(
         st["evader_x"],
         st["evader_y"],
@@ -619,21 +628,17 @@ def readout(
     inside = np.zeros(config.size, dtype=bool)
     tables = []
     for g, row in enumerate(unique):
-        key = ReachKey(
-            float(row[0]),
-            float(row[1]),
-            float(row[2]),
-            float(row[3]),
-            radius=float(row[4]),
-            horizon=horizon,
-            nodes=nodes,
-            domain=domain,
-            accuracy=accuracy,
-        )
-        table = unavoidable_set(key=key, cache=cache)
-        tables.append(table)
+        found = table if table is not None else unavoidable_set(key=_read_key(row), cache=cache)
+        if table is not None:
+            k = table.key
+            game = (k.evader_speed, k.pursuer_speed, k.evader_u_max, k.pursuer_u_max, k.radius)
+            if not np.allclose(row, game, rtol=1e-9, atol=0.0):
+                names = ("v_e", "v_p", "ue_max", "up_max", "R")
+                pairs = ", ".join(f"{n} {a:g}" for n, a in zip(names, row, strict=True))
+                raise ConfigError(f"table: computed for another game than these cells' ({pairs})")
+        tables.append(found)
         rows = np.flatnonzero(inverse == g)
-        v, ins = table.lookup("value", x[rows], y[rows], psi[rows])
+        v, ins = found.lookup("value", x[rows], y[rows], psi[rows])
         value[rows] = np.where(ins, v, np.nan)
         inside[rows] = ins
     ds = empty_dataset(config)
