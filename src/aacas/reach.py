@@ -309,6 +309,7 @@ def _save(table: ValueTable) -> Path:
                 key=np.array(json.dumps(table.key.describe(), sort_keys=True)),
                 **{k: getattr(table, k) for k in _ARRAYS},
             )
+        os.chmod(tmp, 0o644)  # mkstemp's 0600 would hide the cache from other users
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
