@@ -492,7 +492,8 @@ class Agent:
         u_max: turn-rate bound (rad/s), ``inf`` for unbounded.
         params: the rule's per-episode parameters (:meth:`Component.prepare`).
         static: the batch's value of each of the component's ``static_fields``,
-            ``(name, value)`` pairs sorted by name (what :meth:`Component.tables` gets).
+            ``(name, value)`` pairs sorted by name (what :meth:`Component.tables` gets):
+            batches with other values never merge.
     """
 
     component: Any

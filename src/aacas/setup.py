@@ -80,10 +80,9 @@ class GameSetup:
             self.swept,
             type(self.evader.component),
             tuple(sorted(self.evader.params)),
-            tuple((type(p.component), tuple(sorted(p.params))) for p in self.pursuers),
-            None if self.paths is None else self.paths.coeffs.shape[1:],
             self.evader.static,
-            tuple(p.static for p in self.pursuers),
+            tuple((type(p.component), tuple(sorted(p.params)), p.static) for p in self.pursuers),
+            None if self.paths is None else self.paths.coeffs.shape[1:],
         )
 
     @staticmethod
