@@ -68,9 +68,7 @@ TURNS = {"segments": 20, "u_max": PAPER_TURN_BOUND, "duration": 5.0}
 SEARCHES: tuple[Adversary, ...] = (
     Adversary("ce300", "falsification, CE, 300", search={"method": "ce", "budget": 300}),
     Adversary("ce1500", "falsification, CE, 1,500", search={"method": "ce", "budget": 1500}),
-    Adversary(
-        "random1500", "uniform random, 1,500", search={"method": "random", "budget": 1500}
-    ),
+    Adversary("random1500", "uniform random, 1,500", search={"method": "random", "budget": 1500}),
 )
 
 TESTS = ("position", "velocity")
