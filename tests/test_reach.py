@@ -209,6 +209,28 @@ def test_starts_well_inside_the_tube_are_caught_within_t(evader: dict[str, Any])
     assert np.all(ds["collision_time"].values[inside] <= SIM["horizon"])
 
 
+def test_the_compiled_pursuer_rule_gives_the_numpy_outcomes() -> None:
+    cfg = _position_sweep(_sim_scenario({"variant": "both"}), n=30)
+    cfg = cfg.model_copy(update={"scenario": cfg.scenario.with_values({"t_max": 8.0})})
+    setup = aacas.build_setup(cfg.scenario, n=1)
+    assert aacas.engines.resolve("auto", setup) == "numba"
+    a = aacas.run_sweep(cfg, engine="numba")
+    b = aacas.run_sweep(cfg, engine="numpy")
+    assert a.attrs["engine"] == "numba" and b.attrs["engine"] == "numpy"
+    assert np.array_equal(a["outcome"].values, b["outcome"].values)
+    assert np.array_equal(a["steps"].values, b["steps"].values)
+    np.testing.assert_allclose(a["min_separation"], b["min_separation"], atol=1e-9)
+    # starts outside the table's domain (x up to 40 m): the pure-pursuit branch too
+    sc = cfg.scenario
+    xs, ys = np.meshgrid(np.linspace(-20.0, 40.0, 13), np.linspace(-25.0, 25.0, 11))
+    over = {"pursuer.x": xs.ravel(), "pursuer.y": ys.ravel()}
+    c = aacas.simulate(aacas.build_setup(sc, over), engine="numba")
+    d = aacas.simulate(aacas.build_setup(sc, over), engine="numpy")
+    assert np.array_equal(c.outcome, d.outcome) and np.array_equal(c.steps, d.steps)
+    np.testing.assert_allclose(c.min_separation, d.min_separation, atol=1e-9)
+    assert (np.abs(xs) > 28).any() and (np.abs(ys) > 18).any()
+
+
 def test_the_optimal_evader_escapes_from_well_outside_its_closed_loop_set() -> None:
     key = reach.game_key(4.0, 4.0, **SIM)
     table = reach.unavoidable_set(key=key)

@@ -18,11 +18,9 @@ def process_context() -> BaseContext:
 
     Forking is fast and shares the parent's imported modules; the CLI keeps its
     process free of threads (no progress-refresh thread) so that forking is safe.
-    Once JAX is imported (reachability tables), its threads make forking unsafe, so
-    workers are spawned.
     """
     methods = get_all_start_methods()
-    return get_context("fork" if "fork" in methods and "jax" not in sys.modules else "spawn")
+    return get_context("fork" if "fork" in methods else "spawn")
 
 
 def default_workers() -> int:

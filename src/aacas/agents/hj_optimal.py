@@ -20,15 +20,18 @@ The per-step math is in small pure functions of arrays (:func:`pursuer_turn_rate
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any, Literal
 
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field, model_validator
 
 from aacas.components import (
     MAX_RATE,
+    CompiledRule,
     Evader,
     EvaderConfig,
     EvaderView,
@@ -53,6 +56,7 @@ from aacas.reach import (
     to_relative,
     unavoidable_set,
 )
+from aacas.tables import grid_names, grid_tables, interp3
 
 Accuracy = Literal["low", "medium", "high", "very_high"]
 _X0, _X1, _Y0, _Y1 = DEFAULT_DOMAIN
@@ -212,6 +216,48 @@ _TABLE_FIELDS = frozenset(
 
 
 # ---- the pursuer ----------------------------------------------------------------------
+@nb.njit(inline="always", error_model="numpy")
+def _pursuer_row(s, ints, i, W, A, P, M, E, T):  # type: ignore[no-untyped-def]
+    """The pursuer ``A``'s turn rate against the evader ``E``: the table's sign, else a chase."""
+    c = s[E[3] + i]
+    sn = s[E[4] + i]
+    dx = s[A[0] + i] - s[E[0] + i]
+    dy = s[A[1] + i] - s[E[1] + i]
+    x = c * dx + sn * dy
+    y = -sn * dx + c * dy
+    # The table's psi axis is periodic: no wrap needed.
+    s_p, inside = interp3(T[0], T[1], T[2], T[3], T[4], x, y, s[A[2] + i] - s[E[2] + i])
+    up = s[P[0] + i]
+    if inside:
+        u = -up if s_p > 0.0 else up
+    else:  # pure pursuit: gain times the angle from the heading to the line of sight
+        hx = s[A[3] + i]
+        hy = s[A[4] + i]
+        u = s[P[1] + i] * math.atan2(hy * dx - hx * dy, -(hx * dx + hy * dy))
+        u = -up if u < -up else (up if u > up else u)
+    return u, 0.0, 0.0
+
+
+def _static_key(static: Mapping[str, Any], ve: float, vp: float, ue: Any, up: Any) -> ReachKey:
+    """The table key of one batch's static field values."""
+    return ReachKey(
+        float(ve),
+        float(vp),
+        TWO_PI if ue is None else float(ue),
+        TWO_PI if up is None else float(up),
+        radius=float(static["radius"]),
+        horizon=float(static["horizon"]),
+        nodes=int(static["nodes"]),
+        domain=(
+            float(static["table_x_min"]),
+            float(static["table_x_max"]),
+            float(static["table_y_min"]),
+            float(static["table_y_max"]),
+        ),
+        accuracy=str(static["accuracy"]),
+    )
+
+
 class HjOptimalPursuerConfig(PursuerConfig, _TableFields):
     """The HJ-optimal pursuer: its own speed and bound, and the table's other parameters."""
 
@@ -246,6 +292,14 @@ class HjOptimalPursuer(Pursuer):
     static_fields = _TABLE_FIELDS | {"evader_speed", "evader_u_max"}
     #: A ``u_max`` of none means this bound (rad/s).
     unbounded_u_max = TWO_PI
+    compiled = CompiledRule(row=_pursuer_row, params=("hj_up", "hj_gain"), tables=grid_names("s_p"))
+
+    def tables(self, static: Mapping[str, Any]) -> dict[str, NDArray[Any]]:
+        """The switching function ``S_p`` on its grid, for the compiled rule."""
+        st = dict(static)
+        key = _static_key(st, st["evader_speed"], st["speed"], st["evader_u_max"], st["u_max"])
+        table = unavoidable_set(key=key)
+        return grid_tables("s_p", table.grid, table.dv_dpsi)
 
     def prepare(self, columns: Mapping[str, NDArray[Any]]) -> dict[str, Array]:
         """The table key per row (own speed and bound included); computes the tables now."""
