@@ -5,10 +5,12 @@ Run: ``.venv/bin/python benchmarks/adversaries.py [--workers N] [--engine numba]
 The paper's position test (preset ``paper-v1``, AACAS variant ``both``, the pursuer
 started on a 50 x 50 grid of ``pursuer.x`` in [0, 20] m by ``pursuer.y`` in [-10, 10]
 m) with the pursuer's kind replaced: ``lead_point`` (the paper's), ``pure_pursuit``,
-``pn`` (pure PN, N = 3 and 4; true PN, N = 3) and ``collision_course``. For each it
-prints the success rate (a time-out counts as a success), the outcome counts, the
-episode-steps and the episode-steps per second of one run after the kernel is
-loaded. One run each: the rates are exact, the speeds only indicative.
+``pn`` (pure PN, N = 3 and 4; true PN, N = 3), ``collision_course`` and
+``hj_optimal`` (its default 51^3 table of U(4.75 s), computed once and cached; needs
+the ``[reach]`` extra). For each it prints the success rate (a time-out counts as a
+success), the outcome counts, the episode-steps and the episode-steps per second of
+the best of ``--rounds`` runs after the kernel is loaded, each run simulating the
+grid ``--repeat`` times over.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ CASES: list[tuple[str, dict[str, Any]]] = [
     ("pn N=4", {"kind": "pn", "N": 4.0}),
     ("pn true N=3", {"kind": "pn", "N": 3.0, "variant": "true"}),
     ("collision_course", {"kind": "collision_course"}),
+    ("hj_optimal", {"kind": "hj_optimal"}),
 ]
 
 
@@ -44,17 +47,23 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--engine", default="numba", choices=["numba", "numpy"])
+    ap.add_argument("--repeat", type=int, default=1, help="simulate the grid this many times")
+    ap.add_argument("--rounds", type=int, default=1, help="runs per kind (the best is shown)")
     args = ap.parse_args()
     print(f"engine {args.engine}, workers {args.workers}, 2,500 starts, AACAS both (paper-v1)")
     print(f"{'pursuer':18} {'success':>8} {'coll':>5} {'goal':>5} {'t-out':>5} "
           f"{'steps':>9} {'s':>6} {'M steps/s':>9}")  # fmt: skip
     for name, pursuer in CASES:
-        setup = position_setup(pursuer)
-        aacas.simulate(setup.take(np.arange(4)), engine=args.engine)  # load the kernel
-        t0 = time.perf_counter()
-        out = aacas.simulate(setup, engine=args.engine, workers=args.workers)
-        wall = time.perf_counter() - t0
-        counts = np.bincount(out.outcome, minlength=3)
+        grid = position_setup(pursuer)
+        aacas.simulate(grid.take(np.arange(4)), engine=args.engine)  # load the kernel
+        setup = aacas.GameSetup.concat([grid] * args.repeat)
+        wall = np.inf
+        for _ in range(args.rounds):
+            t0 = time.perf_counter()
+            out = aacas.simulate(setup, engine=args.engine, workers=args.workers)
+            wall = min(wall, time.perf_counter() - t0)
+        counts = np.bincount(out.outcome[: grid.n], minlength=3)
+        setup = grid
         steps = int(out.steps.sum())
         print(f"{name:18} {1 - counts[0] / setup.n:8.4f} {counts[0]:5d} {counts[1]:5d} "
               f"{counts[2]:5d} {steps:9d} {wall:6.3f} {steps / wall / 1e6:9.2f}")  # fmt: skip

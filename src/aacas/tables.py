@@ -140,16 +140,18 @@ def read_grid(tables: Mapping[str, NDArray[Any]], name: str) -> tuple[Grid3, NDA
 
 @nb.njit(inline="always", error_model="numpy")
 def _axis_weights_scalar(q, lo, h, n, periodic):  # type: ignore[no-untyped-def]
-    """:func:`_axis_weights` for one coordinate."""
+    """:func:`_axis_weights` for one coordinate (on a clamped axis ``int`` is ``floor``)."""
     u = (q - lo) / h
     if periodic != 0:
         u = u - n * math.floor(u / n)
-        i0 = min(int(math.floor(u)), n - 1)
+        i0 = math.floor(u)
+        i0 = n - 1 if i0 > n - 1 else i0
         i1 = 0 if i0 + 1 >= n else i0 + 1
         return i0, i1, u - i0, math.isfinite(q)
     inside = u >= 0.0 and u <= n - 1
-    u = min(max(u, 0.0), n - 1.0)
-    i0 = min(int(math.floor(u)), n - 2)
+    u = 0.0 if u < 0.0 else (n - 1.0 if u > n - 1.0 else u)
+    i0 = int(u)
+    i0 = n - 2 if i0 > n - 2 else i0
     return i0, i0 + 1, u - i0, inside
 
 
