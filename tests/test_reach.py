@@ -209,8 +209,13 @@ def test_starts_well_inside_the_tube_are_caught_within_t(evader: dict[str, Any])
     assert np.all(ds["collision_time"].values[inside] <= SIM["horizon"])
 
 
-def test_the_compiled_pursuer_rule_gives_the_numpy_outcomes() -> None:
-    cfg = _position_sweep(_sim_scenario({"variant": "both"}), n=30)
+@pytest.mark.parametrize(
+    "evader",
+    [{"variant": "both"}, {"kind": "hj_optimal", **SIM}],
+    ids=["aacas-both", "hj-optimal"],
+)
+def test_the_compiled_rules_give_the_numpy_outcomes(evader: dict[str, Any]) -> None:
+    cfg = _position_sweep(_sim_scenario(evader), n=30)
     cfg = cfg.model_copy(update={"scenario": cfg.scenario.with_values({"t_max": 8.0})})
     setup = aacas.build_setup(cfg.scenario, n=1)
     assert aacas.engines.resolve("auto", setup) == "numba"

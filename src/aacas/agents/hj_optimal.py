@@ -45,6 +45,7 @@ from aacas.components import (
     Rate,
     register,
 )
+from aacas.engines.compiled import obstacle_velocity
 from aacas.errors import ConfigError
 from aacas.kinematics import Array, heading_rate
 from aacas.reach import (
@@ -325,6 +326,36 @@ class HjOptimalPursuer(Pursuer):
 
 
 # ---- the evader -----------------------------------------------------------------------
+@nb.njit(inline="always", error_model="numpy")
+def _evader_row(s, ints, i, W, A, P, M, X, T):  # type: ignore[no-untyped-def]
+    """The evader ``A``'s turn rate: the table's sign against the nearest obstacle, else home."""
+    ue = s[P[0] + i]
+    c = s[A[3] + i]
+    sn = s[A[4] + i]
+    gx = s[W[1] + i] - s[A[0] + i]
+    gy = s[W[2] + i] - s[A[1] + i]
+    home = s[P[1] + i] * math.atan2(c * gy - sn * gx, c * gx + sn * gy)
+    home = -ue if home < -ue else (ue if home > ue else home)
+    best = math.inf
+    x = 0.0
+    y = 0.0
+    psi = 0.0
+    for k in range(len(X)):
+        o = X[k]
+        d = s[o[5] + i]
+        if d < best:
+            best = d
+            dx = s[o[0] + i] - s[A[0] + i]
+            dy = s[o[1] + i] - s[A[1] + i]
+            x = c * dx + sn * dy
+            y = -sn * dx + c * dy
+            vx, vy = obstacle_velocity(s, i, W, o)
+            psi = math.atan2(c * vy - sn * vx, c * vx + sn * vy)
+    s_e, inside = interp3(T[0], T[1], T[2], T[3], T[4], x, y, psi)
+    u = (ue if s_e >= 0.0 else -ue) if inside else home
+    return u, 0.0, 0.0
+
+
 class HjOptimalEvaderConfig(EvaderConfig, _TableFields):
     """The HJ-optimal evader: its own speed and bound, and the table's other parameters."""
 
@@ -365,6 +396,14 @@ class HjOptimalEvader(Evader):
     static_fields = _TABLE_FIELDS | {"pursuer_speed", "pursuer_u_max"}
     #: A ``u_max`` of none means this bound (rad/s).
     unbounded_u_max = TWO_PI
+    compiled = CompiledRule(row=_evader_row, params=("hj_ue", "hj_gain"), tables=grid_names("s_e"))
+
+    def tables(self, static: Mapping[str, Any]) -> dict[str, NDArray[Any]]:
+        """The switching function ``S_e`` on its grid, for the compiled rule."""
+        st = dict(static)
+        key = _static_key(st, st["speed"], st["pursuer_speed"], st["u_max"], st["pursuer_u_max"])
+        table = unavoidable_set(key=key)
+        return grid_tables("s_e", table.grid, table.s_e)
 
     def prepare(self, columns: Mapping[str, NDArray[Any]]) -> dict[str, Array]:
         """The table key per row (own speed and bound included); computes the tables now."""
