@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import functools
+import importlib
 import io
 import json
 import math
@@ -884,13 +885,21 @@ def plot(
     y_down: Annotated[
         bool, typer.Option("--y-down", help="The paper's orientation: y grows downward.")
     ] = False,
+    reach: Annotated[
+        Path | None,
+        typer.Option(
+            help="A map of U(T) written by 'aacas reach --out' for the same grid: hold the "
+            "collisions against it (four classes, counted)."
+        ),
+    ] = None,
 ) -> None:
     """Draw a failure-set map slice over two axes (collisions, outcomes or a variable).
 
     Other grid axes are selected with --where (nearest value) or averaged over; the
-    title names the slice and its success rate.
+    title names the slice and its success rate. With --reach, each cell is classed
+    by whether it collided and whether capture was unavoidable there.
     """
-    from aacas.plots import describe_selection, failure_map, sample_map, select
+    from aacas.plots import describe_selection, failure_map, reach_map, sample_map, select
 
     _check_output_file(out)
     if var not in PLOT_VARIABLES:
@@ -901,6 +910,11 @@ def plot(
         if key not in ds.dims or key == "sample":
             raise ConfigError(f"--where {key}: not a grid axis; axes: {list(ds['outcome'].dims)}")
     title = _plot_title(ds, x, y, sel, describe_selection(ds, sel), select)
+    if reach is not None:
+        fig = _reach_figure(ds, reach, x, y, sel, title, y_down, select, reach_map)
+        _save_figure(fig, out)
+        console.print(f"{title.replace(chr(10), '; ')}. Wrote {out}", highlight=False)
+        return
     try:
         if x in ds["outcome"].dims and y in ds["outcome"].dims:
             fig = failure_map(
@@ -945,6 +959,47 @@ def fields_plot(
     fig = vector_field(r_safe, k_conv, direction)
     _save_figure(fig, out, palette=True)
     console.print(f"wrote {out}", highlight=False)
+
+
+def _reach_figure(
+    ds: Any,
+    path: Path,
+    x: str,
+    y: str,
+    sel: dict[str, Any],
+    title: str,
+    y_down: bool,
+    select: Any,
+    reach_map: Any,
+) -> Any:
+    """The collisions of one slice held against the ``unavoidable`` map in ``path``."""
+    import numpy as np
+    import xarray as xr
+
+    if not path.is_file():
+        raise ConfigError(f"--reach {path}: no such file")
+    try:
+        with xr.open_dataset(path) as f:
+            u = f["unavoidable"].load()
+    except (OSError, ValueError, KeyError) as exc:
+        raise ConfigError(f"--reach {path}: not a map of U(T) ({_first_line(exc)})") from None
+    caught = select(ds[["collided", "outcome"]], sel)
+    rest = [d for d in caught["collided"].dims if d not in (x, y)]
+    if rest:
+        raise ConfigError(f"--reach: select {', '.join(map(str, rest))} with --where")
+    if not bool((caught["outcome"] >= 0).all()):
+        raise ConfigError("--reach: the slice has cells not computed yet")
+    u = select(u.to_dataset(), {k: v for k, v in sel.items() if k in u.dims})["unavoidable"]
+    for d in (x, y):
+        if d not in u.dims or not np.allclose(u[d].values, caught[d].values):
+            raise ConfigError(f"--reach {path}: its {d} axis is not the sweep's")
+    u = u.assign_coords({x: caught[x].values, y: caught[y].values})
+    extra = [d for d in u.dims if d not in (x, y)]
+    if extra:
+        raise ConfigError(f"--reach {path}: select {', '.join(map(str, extra))} with --where")
+    return reach_map(
+        caught["collided"], u, x, y, title=title, y_down=y_down, marks=_marks(ds, x, y)
+    )
 
 
 def _plot_title(
@@ -1134,12 +1189,22 @@ def reach(
     max_tables: Annotated[
         int, typer.Option(min=1, help="Refuse sweeps that need more value tables.")
     ] = 8,
+    evader_policy: Annotated[
+        str | None,
+        typer.Option(
+            help="Instead of U(T), the closed-loop set of this relative-state evader against "
+            "the optimal pursuer: 'hj_optimal' (the optimal evader of U(T)'s table) or "
+            "'module:function' (u_e = f(x, y, psi), rad/s, traceable by JAX)."
+        ),
+    ] = None,
 ) -> None:
     """Hamilton-Jacobi ground truth: where capture within T is unavoidable, U(T).
 
     Computes (or loads from the cache) the air3d backward reachable tube for the
     sweep's speeds and turn bounds, reads it at every start state and writes the map
-    (value, unavoidable) as netCDF. Needs the reach extra (JAX, hj-reachability).
+    (value, unavoidable) as netCDF. With --evader-policy, the tube of that fixed
+    evader instead (where the optimal pursuer catches it within T). Needs the reach
+    extra (JAX, hj-reachability).
     """
     from aacas import reach as hj_reach
 
@@ -1161,13 +1226,17 @@ def reach(
         pursuer_u_max=pursuer_u_max,
         max_tables=max_tables,
     )
+    label = f"U({horizon:g} s)"
+    if evader_policy is not None:
+        ds = _closed_loop_readout(hj_reach, cfg, ds, evader_policy, horizon, nodes)
+        label = f"the closed-loop set of {evader_policy!r} ({horizon:g} s)"
     seconds = time.perf_counter() - t0
     _write_file(out, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
     count = int(ds["unavoidable"].sum())
     outside = int((~ds["inside"]).sum())
     tables = json.loads(ds.attrs["reach_tables"])
     console.print(
-        f"{cfg.name}: {count:,} of {cfg.size:,} start states in U({horizon:g} s)"
+        f"{cfg.name}: {count:,} of {cfg.size:,} start states in {label}"
         + (f" ({outside:,} outside the table's domain)" if outside else "")
         + f"; {len(tables)} table(s), {nodes}^3 nodes, {seconds:.2f} s",
         highlight=False,
@@ -1175,11 +1244,164 @@ def reach(
     console.print(f"wrote {out}", highlight=False)
 
 
+def _closed_loop_readout(
+    hj_reach: Any, cfg: Any, ds: Any, policy: str, horizon: float, nodes: int
+) -> Any:
+    """The sweep's map of the closed-loop set of ``policy`` (one game for all cells)."""
+    from dataclasses import replace
+
+    tables = json.loads(ds.attrs["reach_tables"])
+    if len(tables) != 1:
+        raise ConfigError(
+            f"--evader-policy: the sweep's cells play {len(tables)} games; a closed-loop set "
+            "is one game's"
+        )
+    t = tables[0]
+    key = hj_reach.game_key(
+        t["evader_speed"],
+        t["pursuer_speed"],
+        t["evader_u_max"],
+        t["pursuer_u_max"],
+        radius=t["radius"],
+        horizon=t["horizon"],
+        nodes=tuple(t["nodes"]),
+        domain=tuple(t["domain"]),
+        accuracy=t["accuracy"],
+    )
+    if policy == "hj_optimal":
+        fn = hj_reach.table_policy(hj_reach.unavoidable_set(key=key))
+        name = "hj_optimal-evader"
+    else:
+        module, _, attr = policy.partition(":")
+        if not module or not attr:
+            raise ConfigError(f"--evader-policy {policy}: give hj_optimal or module:function")
+        try:
+            fn = getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as exc:
+            raise ConfigError(f"--evader-policy {policy}: {_first_line(exc)}") from None
+        if not callable(fn):
+            raise ConfigError(f"--evader-policy {policy}: not a function")
+        name = None  # a user's function: computed afresh, not cached under its name
+    closed = hj_reach.closed_loop_set(fn, replace(key, policy=""), name=name)
+    out = hj_reach.readout(cfg, table=closed, horizon=horizon, nodes=nodes)
+    out.attrs["reach_policy"] = policy
+    out["unavoidable"].attrs["long_name"] = (
+        f"start state where the optimal pursuer catches {policy} within T"
+    )
+    return out
+
+
 def _animate(scenario: Any, traj: Any, path: Path, title: str) -> None:
     from aacas.replay import animate
 
     frames = animate(scenario, traj, path, title=title)
     console.print(f"wrote {path} ({frames} frames)", highlight=False)
+
+
+study_app = typer.Typer(
+    help="Studies beyond the paper: each AACAS variant against stronger adversaries.",
+    no_args_is_help=True,
+)
+app.add_typer(study_app, name="study")
+
+
+def _study_workers(workers: int | None) -> int:
+    from aacas.processes import default_workers
+
+    return default_workers() if workers is None else workers
+
+
+@study_app.command("worst-case")
+@_guarded
+def study_worst_case(
+    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("worst-case"),
+    n: Annotated[int, typer.Option(min=2, max=500, help="Grid points per axis.")] = 50,
+    tests: Annotated[
+        str, typer.Option(help="Comma-separated tests: position, velocity.")
+    ] = "position,velocity",
+    adversaries: Annotated[
+        str | None,
+        typer.Option(help="Comma-separated adversary names (default: all; see the docs)."),
+    ] = None,
+    nodes: Annotated[
+        int, typer.Option(min=5, max=301, help="U(T)'s and the HJ pursuer's nodes per axis.")
+    ] = 91,
+    workers: WorkersOption = None,
+    engine: EngineOption = "auto",
+) -> None:
+    """Each AACAS variant against each adversary, beside the unavoidable set U(T).
+
+    Writes OUT/worst-case.md and .csv (success rates; cells per class against U(T)),
+    OUT/worst-case-TEST.nc (per-cell failures) and a PNG per test and variant. The
+    HJ-optimal pursuer and U(T) need the [reach] extra.
+    """
+    from aacas import studies
+
+    _check_engine(engine)
+    _check_output_folder(out)
+    chosen = [t.strip() for t in tests.split(",") if t.strip()]
+    for t in chosen:
+        if t not in studies.TESTS:
+            raise ConfigError(f"--tests {t}: choose from {', '.join(studies.TESTS)}")
+    if not chosen:
+        raise ConfigError("--tests: name at least one test")
+    by_name = {a.name: a for a in studies.ADVERSARIES}
+    picked = list(studies.ADVERSARIES)
+    if adversaries is not None:
+        names = [a.strip() for a in adversaries.split(",") if a.strip()]
+        unknown = [a for a in names if a not in by_name]
+        if unknown or not names:
+            raise ConfigError(
+                f"--adversaries {unknown[0] if unknown else adversaries!r}: choose from "
+                + ", ".join(by_name)
+            )
+        picked = [by_name[a] for a in names]
+    study = studies.worst_case(
+        out,
+        n=n,
+        tests=chosen,
+        adversaries=picked,
+        nodes=nodes,
+        engine=engine,
+        workers=_study_workers(workers),
+        log=lambda line: console.print(line, highlight=False),
+    )
+    console.print(
+        f"wrote {', '.join(str(p) for p in study.files[:2])} and the maps", highlight=False
+    )
+
+
+@study_app.command("ground-truth")
+@_guarded
+def study_ground_truth(
+    n: Annotated[int, typer.Option(min=2, max=500, help="Grid points per axis.")] = 50,
+    nodes: Annotated[int, typer.Option(min=5, max=301, help="Value tables' nodes per axis.")] = 91,
+    budget: Annotated[int, typer.Option(min=1, help="Simulations per cell.")] = 1500,
+    band: Annotated[
+        float,
+        typer.Option(min=0.0, help="Grid-error band (m): cells with |V| <= band are not judged."),
+    ] = 0.25,
+    workers: WorkersOption = None,
+    engine: EngineOption = "auto",
+) -> None:
+    """Falsification held against HJ ground truth on the position grid.
+
+    Against the HJ-optimal evader, every falsified cell should lie in the evader's
+    closed-loop reachable set B (soundness), and the search should find the cells
+    inside B (recall); every cell in U(T) should be caught by the HJ-optimal pursuer.
+    """
+    from aacas import studies
+
+    _check_engine(engine)
+    g = studies.ground_truth(
+        n=n, nodes=nodes, budget=budget, band=band, engine=engine, workers=_study_workers(workers)
+    )
+    console.print(
+        f"falsified outside B (beyond {g.band:g} m): {g.sound}; falsified inside B: "
+        f"{100 * g.recall:.2f} % of {g.inside} cells; U(T) cells the HJ-optimal pursuer "
+        f"catches: {100 * g.caught_in_u:.2f} %; search {g.seconds:.1f} s",
+        highlight=False,
+    )
 
 
 def main() -> None:
