@@ -114,10 +114,11 @@ def test_the_hj_pursuer_catches_every_start_in_u() -> None:
 
 
 def test_falsification_is_sound_against_the_closed_loop_set() -> None:
-    g = studies.ground_truth(n=8, nodes=31, budget=200, band=1.0)
-    assert g.inside >= 3
+    # 41^3 nodes (0.9 m cells): a band of about a cell; 91^3 needs 0.25 m (docs)
+    g = studies.ground_truth(n=20, nodes=41, budget=300, band=1.0)
+    assert g.inside >= 4
     assert g.sound == 0
-    assert g.recall >= 0.5
+    assert g.recall >= 0.95
     assert g.caught_in_u == 1.0
 
 
