@@ -131,6 +131,12 @@ def _sweep_cmd(cfg: Path, out: Path) -> list[str]:
     ]
 
 
+def _default_sigint() -> None:
+    """In the child: Ctrl-C's default action, whatever the parent's (a background job's
+    shell starts it ignored, and Python then never turns it into KeyboardInterrupt)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _wait_for_tiles(out: Path, k: int, proc: subprocess.Popen[bytes], limit: float = 60) -> int:
     start = time.monotonic()
     while time.monotonic() - start < limit:
@@ -162,7 +168,12 @@ def test_interrupted_sweep_resumes_to_the_same_store(
 ) -> None:
     cfg = _write(tmp_path, GRID, "grid.toml")
     out = tmp_path / "run.zarr"
-    proc = subprocess.Popen(_sweep_cmd(cfg, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        _sweep_cmd(cfg, out),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        preexec_fn=_default_sigint,
+    )
     _wait_for_tiles(out, 3, proc)
     os.kill(proc.pid, sig)
     _, err = proc.communicate(timeout=60)
@@ -188,7 +199,11 @@ def test_ctrl_c_while_the_numpy_engine_forks_keeps_written_tiles(tmp_path: Path)
     out = tmp_path / "run.zarr"
     cmd = [*_sweep_cmd(cfg, out)[:-1], "4096", "--engine", "numpy"]
     proc = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        preexec_fn=_default_sigint,
     )
     _wait_for_tiles(out, 1, proc)
     os.killpg(proc.pid, signal.SIGINT)
