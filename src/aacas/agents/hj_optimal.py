@@ -27,10 +27,11 @@ from typing import Any, Literal
 import numba as nb
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import Field, model_validator
+from pydantic import BaseModel, Field, model_validator
 
 from aacas.components import (
     MAX_RATE,
+    STRICT,
     CompiledRule,
     Evader,
     EvaderConfig,
@@ -170,27 +171,6 @@ def _table_columns(
     return out
 
 
-class _TableFields:
-    """Validation shared by both kinds' configs: the table's key must be valid."""
-
-    def _check_key(self, ve: float, vp: float, ue: float, up: float) -> None:
-        c: Any = self
-        try:
-            ReachKey(
-                ve,
-                vp,
-                ue,
-                up,
-                radius=c.radius,
-                horizon=c.horizon,
-                nodes=c.nodes,
-                domain=(c.table_x_min, c.table_x_max, c.table_y_min, c.table_y_max),
-                accuracy=c.accuracy,
-            )
-        except ConfigError as exc:
-            raise ValueError(f"the value table: {exc}") from None
-
-
 _RADIUS = Field(2.0, description="the table's collision radius R (m)")
 _HORIZON = Field(4.75, gt=0, le=1e4, description="the table's horizon T (s)")
 _NODES = Field(51, ge=5, le=301, description="the table's nodes per axis (-)")
@@ -214,6 +194,37 @@ _TABLE_FIELDS = frozenset(
         "u_max",
     }
 )
+
+
+class _TableFields(BaseModel):
+    """The value table's parameters, shared by both kinds' configs (its key must be valid)."""
+
+    model_config = STRICT
+
+    radius: Positive = _RADIUS
+    horizon: float = _HORIZON
+    nodes: int = _NODES
+    table_x_min: Position = Field(_X0, description="the table's domain: least x (m)")
+    table_x_max: Position = Field(_X1, description="the table's domain: largest x (m)")
+    table_y_min: Position = Field(_Y0, description="the table's domain: least y (m)")
+    table_y_max: Position = Field(_Y1, description="the table's domain: largest y (m)")
+    accuracy: Accuracy = _ACCURACY
+
+    def _check_key(self, ve: float, vp: float, ue: float, up: float) -> None:
+        try:
+            ReachKey(
+                ve,
+                vp,
+                ue,
+                up,
+                radius=self.radius,
+                horizon=self.horizon,
+                nodes=self.nodes,
+                domain=(self.table_x_min, self.table_x_max, self.table_y_min, self.table_y_max),
+                accuracy=self.accuracy,
+            )
+        except ConfigError as exc:
+            raise ValueError(f"the value table: {exc}") from None
 
 
 # ---- the pursuer ----------------------------------------------------------------------
@@ -259,7 +270,7 @@ def _static_key(static: Mapping[str, Any], ve: float, vp: float, ue: Any, up: An
     )
 
 
-class HjOptimalPursuerConfig(PursuerConfig, _TableFields):
+class HjOptimalPursuerConfig(_TableFields, PursuerConfig):
     """The HJ-optimal pursuer: its own speed and bound, and the table's other parameters."""
 
     kind: str = Field("hj_optimal", description="which component steers this agent")
@@ -268,14 +279,6 @@ class HjOptimalPursuerConfig(PursuerConfig, _TableFields):
     evader_u_max: float = Field(
         TWO_PI, gt=0, le=MAX_RATE, description="the table's evader turn-rate bound ue_max (rad/s)"
     )
-    radius: Positive = _RADIUS
-    horizon: float = _HORIZON
-    nodes: int = _NODES
-    table_x_min: Position = Field(_X0, description="the table's domain: least x (m)")
-    table_x_max: Position = Field(_X1, description="the table's domain: largest x (m)")
-    table_y_min: Position = Field(_Y0, description="the table's domain: least y (m)")
-    table_y_max: Position = Field(_Y1, description="the table's domain: largest y (m)")
-    accuracy: Accuracy = _ACCURACY
 
     @model_validator(mode="after")
     def _valid_table(self) -> HjOptimalPursuerConfig:
@@ -356,7 +359,7 @@ def _evader_row(s, ints, i, W, A, P, M, X, T):  # type: ignore[no-untyped-def]
     return u, 0.0, 0.0
 
 
-class HjOptimalEvaderConfig(EvaderConfig, _TableFields):
+class HjOptimalEvaderConfig(_TableFields, EvaderConfig):
     """The HJ-optimal evader: its own speed and bound, and the table's other parameters."""
 
     kind: str = Field("hj_optimal", description="which component steers this agent")
@@ -368,14 +371,6 @@ class HjOptimalEvaderConfig(EvaderConfig, _TableFields):
         le=MAX_RATE,
         description="the table's pursuer turn-rate bound up_max (rad/s)",
     )
-    radius: Positive = _RADIUS
-    horizon: float = _HORIZON
-    nodes: int = _NODES
-    table_x_min: Position = Field(_X0, description="the table's domain: least x (m)")
-    table_x_max: Position = Field(_X1, description="the table's domain: largest x (m)")
-    table_y_min: Position = Field(_Y0, description="the table's domain: least y (m)")
-    table_y_max: Position = Field(_Y1, description="the table's domain: largest y (m)")
-    accuracy: Accuracy = _ACCURACY
 
     @model_validator(mode="after")
     def _valid_table(self) -> HjOptimalEvaderConfig:
