@@ -18,9 +18,9 @@ from __future__ import annotations
 import argparse
 import time
 
-from aacas import reach
-from aacas.robustness import COLUMNS, HORIZON, ROWS, Case, case_sweep
-from aacas.sweep import run_sweep
+from aacas.studies import reach
+from aacas.studies.robustness import COLUMNS, HORIZON, ROWS, Case, case_sweep
+from aacas.sweeps.sweep import run_sweep
 
 
 def main() -> None:

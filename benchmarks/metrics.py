@@ -16,10 +16,10 @@ import time
 
 import numpy as np
 
-from aacas.game import GameSetup, simulate
-from aacas.reproduce import sweeps
-from aacas.scenarios import Scenario, build_setup
-from aacas.sweep import cell_groups
+from aacas.engines.game import GameSetup, simulate
+from aacas.outputs.reproduce import sweeps
+from aacas.scenario.models import Scenario, build_setup
+from aacas.sweeps.sweep import cell_groups
 
 
 def paper_setup(metrics: bool) -> GameSetup:

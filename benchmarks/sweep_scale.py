@@ -27,9 +27,9 @@ import time
 from pathlib import Path
 
 import aacas
-from aacas.executors import DaskExecutor, LocalProcesses, prepare
-from aacas.processes import default_workers
-from aacas.store import SweepStore
+from aacas.core.processes import default_workers
+from aacas.sweeps.executors import DaskExecutor, LocalProcesses, prepare
+from aacas.sweeps.store import SweepStore
 
 
 def _config(nx: int, ny: int, nh: int) -> aacas.SweepConfig:

@@ -7,12 +7,12 @@ Prints, side by side:
 1. episode-steps per second of both engines (numpy and the compiled numba one) on
    each paper sweep and on the whole paper as one merged batch, on one CPU and on
    every CPU (threads for the numba engine, processes for numpy);
-2. the scalar reference (``aacas.reference``) on a sample of the same episodes;
+2. the scalar reference (``tests/reference.py``) on a sample of the same episodes;
 3. the *limit kernels*: only the transcendental and square-root work one
    episode-step needs (2 sin, 2 cos, 2 atan2, 1 exp, 3 sqrt per episode-step), on a
    batch of the engine's size, (a) as numpy calls (glibc's scalar sin/cos, numpy's
    SIMD atan2/exp/sqrt) and (b) compiled, with the functions the numba engine uses
-   (``aacas.trig``'s vectorised sin/cos, atan2 and exp, hardware sqrt); each engine
+   (``aacas.core.trig``'s vectorised sin/cos, atan2 and exp, hardware sqrt); each engine
    as a fraction of its own kernel;
 4. scaling: throughput and peak memory from 2,500 to 1,000,000 episodes in one sweep
    (position x heading grids), each size in a fresh process;
@@ -38,19 +38,23 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
+from pathlib import Path
 
 import numba as nb
 import numpy as np
 
 import aacas
-from aacas import trig
+
+# The scalar reference is a test oracle: it lives in tests/.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from aacas.core import trig
+from aacas.core.processes import default_workers
 from aacas.engines.compiled import DEFAULT_ROWS
-from aacas.game import DEFAULT_CHUNK, GameSetup, simulate
-from aacas.processes import default_workers
-from aacas.reference import RefScenario, run_episode
-from aacas.reproduce import sweeps
-from aacas.scenarios import build_setup
-from aacas.sweep import cell_groups
+from aacas.engines.game import DEFAULT_CHUNK, GameSetup, simulate
+from aacas.outputs.reproduce import sweeps
+from aacas.scenario.models import build_setup
+from aacas.sweeps.sweep import cell_groups
+from reference import RefScenario, run_episode  # noqa: E402
 
 ORIGINAL_US_PER_STEP = (669 + 829) / (11.8e6 + 12.7e6) * 1e6  # REFERENCE.md: 61 us
 

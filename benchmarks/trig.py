@@ -2,7 +2,7 @@
 
 Run: ``.venv/bin/python benchmarks/trig.py``
 
-Times, in ns per element (best of 5): ``aacas.trig``'s vectorised ``sincos``,
+Times, in ns per element (best of 5): ``aacas.core.trig``'s vectorised ``sincos``,
 ``atan2`` and ``exp(-x)`` on 128-element arrays (the engine's working rows), glibc's
 ``atan2`` and ``exp`` in the same compiled loop, and numpy's float64 ``sin``, ``cos``,
 ``arctan2`` and ``exp`` on 8,192-element arrays (the numpy engine's batch).
@@ -18,7 +18,7 @@ from collections.abc import Callable
 import numba as nb
 import numpy as np
 
-from aacas import trig
+from aacas.core import trig
 
 
 @nb.njit(error_model="numpy")
@@ -69,9 +69,9 @@ def main() -> None:
     out, out2 = np.empty(128), np.empty(128)
     print("| function | ns per element |\n|---|---|")
     for name, kernel in (
-        ("aacas.trig sincos (sin and cos)", _sincos),
-        ("aacas.trig atan2", _atan2),
-        ("aacas.trig exp", _exp),
+        ("aacas.core.trig sincos (sin and cos)", _sincos),
+        ("aacas.core.trig atan2", _atan2),
+        ("aacas.core.trig exp", _exp),
         ("glibc atan2, compiled loop", _glibc_atan2),
         ("glibc exp, compiled loop", _glibc_exp),
     ):

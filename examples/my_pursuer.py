@@ -17,7 +17,7 @@ from pydantic import Field
 
 import aacas
 from aacas.components import Memory, Params
-from aacas.kinematics import Unicycle
+from aacas.core.kinematics import Unicycle
 
 
 class InterceptConfig(aacas.PursuerConfig):

@@ -23,11 +23,11 @@ import numpy as np
 import pytest
 
 import aacas
-from aacas.agents.collision_course import CollisionCourse, collision_vector
-from aacas.agents.pn import PN, PN_U_MAX, pn_turn_rate
-from aacas.agents.straight import Straight
-from aacas.components import PursuerView, Randoms, component
-from aacas.kinematics import Unicycle
+from aacas.components.agents.collision_course import CollisionCourse, collision_vector
+from aacas.components.agents.pn import PN, PN_U_MAX, pn_turn_rate
+from aacas.components.agents.straight import Straight
+from aacas.components.base import PursuerView, Randoms, component
+from aacas.core.kinematics import Unicycle
 
 ENGINES = ["numpy", "numba"]
 

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import aacas
-from aacas import experiments
-from aacas.scenarios import preset
-from aacas.sweep import field_units
+from aacas.scenario.models import preset
+from aacas.studies import experiments
+from aacas.sweeps.sweep import field_units
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parent.parent
     [
         (lambda: aacas.Axis(feild="pursuer.x", values=[1.0, 2.0]), "did you mean field?"),
         (lambda: aacas.Axis(field="pursuer.x", valuse=[1.0, 2.0]), "did you mean values?"),
-        (lambda: aacas.sweep.Sampling(n=2, methd="sobol"), "did you mean sampling.method?"),
+        (lambda: aacas.sweeps.sweep.Sampling(n=2, methd="sobol"), "did you mean sampling.method?"),
         (
             lambda: aacas.Scenario.from_dict({"evader": {"speeed": 1.0}}, base=preset("paper-v1")),
             "evader.speeed: unknown key; did you mean evader.speed?",

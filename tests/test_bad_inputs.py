@@ -24,7 +24,7 @@ from typer.testing import CliRunner
 
 import aacas
 from aacas.cli import app
-from aacas.scenarios import canonical, preset, scenario_fields
+from aacas.scenario.models import canonical, preset, scenario_fields
 
 runner = CliRunner()
 SEED = 20_260_521
@@ -41,7 +41,7 @@ CATEGORICAL = {
     "evader.kind": ["'acas'", "7"],
     "pursuers[0].kind": ["'lead'", "false"],
 }
-RESERVED = sorted(aacas.sweep.RESERVED_NAMES)
+RESERVED = sorted(aacas.sweeps.sweep.RESERVED_NAMES)
 
 
 def _bad_numbers(spec: Any, rng: random.Random) -> list[str]:
@@ -357,7 +357,7 @@ def _call(case: Case) -> Any:
     if case.door == "axis":
         field, kw = case.payload
         axes = [aacas.Axis(field=field, **kw)]
-        sampling = aacas.sweep.Sampling(n=2) if "range" in kw else None
+        sampling = aacas.sweeps.sweep.Sampling(n=2) if "range" in kw else None
         return aacas.SweepConfig(axes=axes, sampling=sampling)
     if case.door == "simulate":
         return aacas.simulate(aacas.build_setup(sc), **case.payload)

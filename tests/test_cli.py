@@ -253,8 +253,8 @@ def test_plot_bad_variable_and_outcome_needing_a_slice(three_axes: Path) -> None
 
 def _rate_cells(ds: xr.Dataset, by: str | None) -> list[list[str]]:
     """Every cell the rates table of ``by`` should show, as text."""
-    from aacas.analysis import rate_table
     from aacas.cli import _cells
+    from aacas.sweeps.analysis import rate_table
 
     return [[str(r["label"]), *_cells(r)] for r in rate_table(ds, by)]
 
@@ -299,7 +299,7 @@ def small_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _expected_records(ds: xr.Dataset, by: list[str]) -> list[dict[str, object]]:
-    from aacas.analysis import rate_table
+    from aacas.sweeps.analysis import rate_table
 
     out = []
     for group in [None, *by]:

@@ -10,12 +10,12 @@ import pytest
 
 import aacas
 import aacas.engines.compiled
-from aacas.engines.compiled import uniform_row
-from aacas.game import resolve_engine
+from aacas.components.rows import uniform_row
+from aacas.engines.game import resolve_engine
 from conftest import hard_scenario
 
 
-def _setup(base: aacas.Scenario, n: int, seed: int) -> aacas.game.GameSetup:
+def _setup(base: aacas.Scenario, n: int, seed: int) -> aacas.engines.game.GameSetup:
     rng = np.random.default_rng(seed)
     overrides = {
         "evader.heading": rng.uniform(-math.pi, math.pi, n),
@@ -226,11 +226,11 @@ def _jitter_row(s, ints, i, W, A, P, M, E):  # type: ignore[no-untyped-def]
     return 2.0 * err + kick, 0.0, 0.0
 
 
-Jitter.compiled = aacas.components.CompiledRule(row=_jitter_row)
+Jitter.compiled = aacas.components.base.CompiledRule(row=_jitter_row)
 
 
 def test_random_draws_are_the_same_bits_on_both_engines() -> None:
-    keys = aacas.components.episode_keys(11, np.arange(2000))
+    keys = aacas.components.base.episode_keys(11, np.arange(2000))
     steps = np.arange(2000) * 7
 
     @nb.njit
@@ -240,7 +240,7 @@ def test_random_draws_are_the_same_bits_on_both_engines() -> None:
             out[i] = uniform_row(k[i], s[i], stream)
         return out
 
-    u = aacas.components.uniform(keys, steps, 130)
+    u = aacas.components.base.uniform(keys, steps, 130)
     assert np.array_equal(draw(keys.view(np.int64), steps, 130), u)
     assert ((u >= 0) & (u < 1)).all() and abs(u.mean() - 0.5) < 0.02
 

@@ -24,10 +24,10 @@ import pytest
 from pydantic import Field
 
 import aacas
-from aacas.components import CompiledRule
+from aacas.components.base import CompiledRule
+from aacas.core.tables import Grid3, grid_names, grid_tables, interp3, interpolate, read_grid
 from aacas.engines import compiled
-from aacas.setup import GameSetup
-from aacas.tables import Grid3, grid_names, grid_tables, interp3, interpolate, read_grid
+from aacas.scenario.setup import GameSetup
 
 #: Relative position (m) on [-30, 30]^2 every 1 m; heading periodic, 36 nodes.
 GRID = Grid3(
@@ -172,7 +172,7 @@ def test_numpy_and_compiled_engines_agree_with_tables() -> None:
     del CALLS[:]
     a = aacas.simulate(setup, engine="numpy")
     b = aacas.simulate(setup, engine="numba")
-    assert CALLS == [{"law": "sine", "phase": 0.0}] * 2  # once per batch and engine
+    assert CALLS == [{"law": "sine", "phase": 0.0}]  # once per batch, whatever the engines
     same_results(a, b)
     collided = np.count_nonzero(a.outcome == aacas.Outcome.COLLISION)
     assert 0 < collided < len(a.outcome)
@@ -259,7 +259,7 @@ import json, sys
 sys.path.insert(0, {str(Path(__file__).parent)!r})
 import numpy as np, aacas
 from aacas.engines import compiled
-from aacas.setup import GameSetup
+from aacas.scenario.setup import GameSetup
 from test_compiled_tables import scenario, starts
 setup = aacas.build_setup(scenario(phase=-0.9), starts(4, seed=3))
 out = aacas.simulate(setup, engine="numba")
@@ -287,7 +287,7 @@ def test_a_table_a_compiled_rule_names_but_is_not_given_is_an_error() -> None:
 
 def test_tables_are_read_only() -> None:
     setup = aacas.build_setup(scenario(), starts(2))
-    tables = aacas.components.batch_tables(setup.pursuers[0])
+    tables = aacas.components.base.batch_tables(setup.pursuers[0])
     assert not tables["turn"].flags.writeable and tables["turn"].flags.c_contiguous
     assert tables["turn"].dtype == np.float32 and tables["turn.shape"].dtype == np.int64
 

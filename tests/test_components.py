@@ -22,9 +22,9 @@ import aacas
 import aacas.engines
 import aacas.engines.numpy
 from aacas import ConfigError
-from aacas.components import EVADERS, PURSUERS, _instances, kinds
-from aacas.scenarios import scenario_fields
-from aacas.tiles import Tiling, compute_tile
+from aacas.components.base import EVADERS, PURSUERS, _instances, kinds
+from aacas.scenario.models import scenario_fields
+from aacas.sweeps.tiles import Tiling, compute_tile
 
 ROOT = str(Path(__file__).resolve().parent.parent)
 EXAMPLE_EVADERS = {"turn_away": "examples.turn_away"}
@@ -324,10 +324,10 @@ def test_intercept_aims_at_the_predicted_point() -> None:
     from examples.my_pursuer import Intercept
 
     comp = Intercept()
-    target = aacas.kinematics.Unicycle.at(
+    target = aacas.core.kinematics.Unicycle.at(
         np.array([0.0]), np.array([0.0]), np.array([0.5]), np.array([4.0])
     )
-    agent = aacas.kinematics.Unicycle.at(
+    agent = aacas.core.kinematics.Unicycle.at(
         np.array([10.0]), np.array([-3.0]), np.array([0.0]), np.array([4.0])
     )
     params = {"horizon": np.array([2.0])}
@@ -344,8 +344,8 @@ def test_intercept_aims_at_the_predicted_point() -> None:
 
 
 def _random_views(rng: np.random.Generator, n: int, k: int) -> tuple[Any, Any]:
-    U = aacas.kinematics.Unicycle
-    from aacas.components import Goal, Obstacles
+    U = aacas.core.kinematics.Unicycle
+    from aacas.components.base import Goal, Obstacles
 
     def pose() -> Any:
         return U.at(
@@ -571,7 +571,7 @@ def test_the_seed_changes_random_episodes() -> None:
 
 
 def test_random_numbers_are_uniform_and_keyed() -> None:
-    from aacas.components import Randoms, episode_keys
+    from aacas.components.base import Randoms, episode_keys
 
     key = episode_keys(0, np.arange(20_000))
     u = Randoms(key, np.zeros(20_000, dtype=np.int64), 1).uniform()

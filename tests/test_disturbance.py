@@ -1,4 +1,4 @@
-"""The scripted disturbance (aacas.disturbance) on both engines, and falsification over it."""
+"""The scripted disturbance (aacas.components.disturbances) on both engines; falsification."""
 
 from __future__ import annotations
 
@@ -16,9 +16,9 @@ import aacas
 from aacas.cli import app
 from aacas.engines import simulate
 from aacas.engines.compiled import _build
-from aacas.episode import run_episode
-from aacas.falsify import DisturbanceProblem, FalsifyConfig, falsify, problem
-from aacas.scenarios import Scenario, build_setup, field_spec, preset
+from aacas.outputs.episode import run_episode
+from aacas.scenario.models import Scenario, build_setup, field_spec, preset
+from aacas.studies.falsify import DisturbanceProblem, FalsifyConfig, falsify, problem
 
 ENGINES = ["numpy", "numba"]
 runner = CliRunner()

@@ -18,8 +18,9 @@ import aacas
 from aacas import ConfigError
 from aacas.cli import app
 from aacas.engines import record, simulate
-from aacas.episode import run_episode
-from aacas.falsify import (
+from aacas.outputs.episode import run_episode
+from aacas.scenario.models import Scenario, build_setup, preset
+from aacas.studies.falsify import (
     FalsifyConfig,
     FalsifySweep,
     Problem,
@@ -30,7 +31,6 @@ from aacas.falsify import (
     problem,
     search,
 )
-from aacas.scenarios import Scenario, build_setup, preset
 
 runner = CliRunner()
 TWO_PI = 2.0 * math.pi
@@ -202,7 +202,7 @@ def test_list_entries_sweep_per_episode_by_index() -> None:
     np.testing.assert_allclose(outs[0], rates * 0.5, atol=1e-9)
     np.testing.assert_allclose(outs[0], outs[1], atol=1e-12)
     assert sc.get("pursuers[0].rates[3]") == 0.0
-    spec = aacas.scenarios.field_spec("pursuers[0].rates[3]", sc)
+    spec = aacas.scenario.models.field_spec("pursuers[0].rates[3]", sc)
     assert spec.per_episode and spec.units == "rad/s"
 
 
@@ -409,7 +409,7 @@ def test_the_cli_reports_bad_input_in_one_line(tmp_path: Path) -> None:
 
 
 def test_turn_segments_can_cover_less_than_the_episode() -> None:
-    from aacas.falsify import FalsifyConfig, problem
+    from aacas.studies.falsify import FalsifyConfig, problem
 
     sc = aacas.preset("paper-v1", evader__variant="both")
     cfg = FalsifyConfig(turns={"segments": 4, "u_max": 2.0, "duration": 2.0})

@@ -7,15 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from aacas.agents.lead_point import lead_point, lead_point_heading
-from aacas.fields import (
+from aacas.components.agents.lead_point import lead_point, lead_point_heading
+from aacas.components.fields import (
     CONVERGENCE_LAWS,
     RADIUS_LAWS,
     convergence_gain,
     orbit_field,
     safety_radius,
 )
-from aacas.kinematics import Unicycle
+from aacas.core.kinematics import Unicycle
 
 
 @pytest.mark.parametrize("r0", [0.5, 3.0, 8.0, 12.0])
@@ -87,7 +87,7 @@ def test_lead_point_geometry() -> None:
 
 def test_a_registered_law_is_accepted_by_the_config_and_runs() -> None:
     import aacas
-    from aacas.fields import RADIUS_LAWS
+    from aacas.components.fields import RADIUS_LAWS
 
     with pytest.raises(aacas.ConfigError, match="unknown radius law"):
         aacas.preset("paper-v1", evader__radius_law="double")

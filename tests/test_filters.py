@@ -1,4 +1,4 @@
-"""Safety filters on the evader's turn rate (``aacas.filters``): math, engines, guarantees.
+"""Safety filters on the evader's turn rate (``aacas.components.filters``): math, engines.
 
 Checked against things known without the code: a QP solver (OSQP) for the closed-form
 clip, finite differences of exactly integrated motion for the Lie derivatives, the
@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 import aacas
-from aacas import filters
-from aacas.filters import (
+from aacas.components import filters
+from aacas.components.filters import (
     cone_constraint,
     cone_value,
     hocbf_constraint,
@@ -27,8 +27,8 @@ from aacas.filters import (
     qp_clip_row,
     reference_filter,
 )
-from aacas.scenarios import build_setup, scenario_fields
-from aacas.schema import Outcome
+from aacas.core.schema import Outcome
+from aacas.scenario.models import build_setup, scenario_fields
 
 R = 2.0
 
@@ -463,7 +463,7 @@ HJ = {"nodes": 41, "horizon": 2.5}
 
 def test_the_hj_filter_keeps_aacas_outside_the_tube() -> None:
     pytest.importorskip("hj_reachability")
-    from aacas import reach
+    from aacas.studies import reach
 
     margin = 1.0  # above this table's grid error (41 nodes over 36 m, 0.9 m spacing)
     sc = aacas.Scenario.from_dict(

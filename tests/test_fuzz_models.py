@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import aacas
-from aacas.scenarios import canonical, preset, scenario_fields
+from aacas.scenario.models import canonical, preset, scenario_fields
 
 BASE = preset("paper-v1")
 SPECS = scenario_fields(BASE)

@@ -9,7 +9,7 @@ import pytest
 
 import aacas
 import aacas.engines.numpy
-from aacas.game import Outcome, record, step_count_limit
+from aacas.engines.game import Outcome, record, step_count_limit
 from conftest import grid, one
 
 
@@ -62,7 +62,7 @@ def test_46_cells_of_the_position_grid_collide_at_step_one(paper_results) -> Non
     first = ds["steps"].sel(variant="original").values == 1
     assert first.sum() == 46
     assert np.flatnonzero(first.any(axis=1)).max() == 5  # the first six x-columns
-    for variant in aacas.scenarios.VARIANTS:
+    for variant in aacas.scenario.models.VARIANTS:
         steps = ds["steps"].sel(variant=variant).values
         assert (steps == 1).sum() == 46
         assert np.all(ds["collided"].sel(variant=variant).values[first])
@@ -165,8 +165,8 @@ def test_spawned_workers_give_the_same_results(monkeypatch) -> None:
 @pytest.mark.parametrize("engine", ["numpy", "numba"])
 @pytest.mark.parametrize("heading", [20.0, -20.0, 7.0, 20.0 - 6 * math.pi, 1e3])
 def test_a_start_heading_is_the_same_angle_wrapped(engine: str, heading: float) -> None:
-    from aacas.kinematics import wrap_angle
-    from aacas.reference import RefScenario, run_episode
+    from aacas.core.kinematics import wrap_angle
+    from reference import RefScenario, run_episode
 
     sc = aacas.preset("paper-v1", evader__variant="both", pursuer__y=5.0)
     xs = np.linspace(4, 16, 7)

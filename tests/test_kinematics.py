@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from aacas.kinematics import Unicycle, euler_step, heading_rate, wrap_angle, wrap_near
+from aacas.core.kinematics import Unicycle, euler_step, heading_rate, wrap_angle, wrap_near
 
 
 def test_constant_turn_rate_traces_circle_of_radius_v_over_u() -> None:

@@ -9,6 +9,7 @@ a random pursuer does not, and either gives the same bytes however it is cut up.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -21,21 +22,21 @@ from typer.testing import CliRunner
 
 import aacas
 from aacas.cli import app
+from aacas.components.monitors import wcv
+from aacas.core.errors import ConfigError
 from aacas.engines import Trajectories
 from aacas.engines.batch import clock_table
 from aacas.engines.compiled import _build
-from aacas.errors import ConfigError
-from aacas.executors import InProcess, LocalProcesses
-from aacas.metrics import wcv
-from aacas.scenarios import Scenario, build_setup, preset
-from aacas.store import SweepStore
-from aacas.sweep import SweepConfig, run_sweep
+from aacas.scenario.models import Scenario, build_setup, preset
+from aacas.sweeps.executors import InProcess, LocalProcesses
+from aacas.sweeps.store import SweepStore
+from aacas.sweeps.sweep import SweepConfig, run_sweep
 
 METRICS = ("t_closest", "lowc_time", "lowc_duration", "near_collisions")
 runner = CliRunner()
 
 
-# ---- DAIDALUS written out literally (independent of aacas.metrics) -------------------------
+# ---- DAIDALUS written out literally (independent of aacas.components.monitors) ---------
 def tcpa(s: np.ndarray, v: np.ndarray) -> float:
     """Horizontal time of closest approach, NaN for zero relative velocity."""
     vv = float(v @ v)
@@ -251,7 +252,7 @@ def test_engine_metrics_equal_an_independent_computation_on_recorded_trajectorie
 def test_numpy_and_compiled_engines_agree_on_the_metrics(swept: bool) -> None:
     setup = _game(600, seed=1)
     if swept:
-        setup = aacas.GameSetup(**{**setup.__dict__, "swept": True})
+        setup = dataclasses.replace(setup, swept=True)
     a = aacas.simulate(setup, engine="numpy")
     b = aacas.simulate(setup, engine="numba")
     assert np.array_equal(a.outcome, b.outcome) and np.array_equal(a.steps, b.steps)
@@ -270,9 +271,10 @@ def test_without_a_well_clear_table_nothing_is_computed_and_the_kernel_is_unchan
     assert setup.well_clear is None
     out = aacas.simulate(setup, engine="numba")
     assert np.isnan(out.t_closest).all() and (out.near_collisions == -1).all()
-    # The paper's kernel text as before the metrics existed (and so its cache and speed).
+    # The paper's kernel text as before the metrics existed (and so its cache and speed);
+    # the pinned hash changes only with the modules' import paths in its import lines.
     text = _build(setup)[0]
-    assert hashlib.sha256(text.encode()).hexdigest()[:16] == "ef695f0c8fd5c73a"
+    assert hashlib.sha256(text.encode()).hexdigest()[:16] == "2c9b944559de66db"
     on = build_setup(Scenario.from_dict({"well_clear": {}}, base=preset("paper-v1")))
     assert "wd2" in _build(on)[0] and "wd2" not in text
     # The paper's outcomes do not change with the metrics on.
@@ -298,7 +300,7 @@ def test_well_clear_config_errors_name_the_field() -> None:
     # A base table merges with the fields given later.
     sc = Scenario.from_dict({"well_clear": {"tau": 3.0}})
     assert Scenario.from_dict({"well_clear": {"nmac": 2.5}}, base=sc).well_clear == (
-        aacas.metrics.WellClear(tau=3.0, nmac=2.5)
+        aacas.components.monitors.WellClear(tau=3.0, nmac=2.5)
     )
 
 
@@ -344,10 +346,10 @@ def test_a_random_pursuer_repeats_differently_and_the_same_however_it_is_cut(
     # Repeat r of cell c is episode c * R + r: the same as a 1-repeat sweep of R times the cells.
     flat = sep.reshape(-1)
     setups = []
-    for g in aacas.sweep.cell_groups(cfg):
+    for g in aacas.sweeps.sweep.cell_groups(cfg):
         setups.append(build_setup(g.scenario, g.overrides, len(g.cells), episodes=g.cells))
     direct = aacas.simulate(aacas.GameSetup.concat(setups), engine="numba")
-    order = np.concatenate([g.cells for g in aacas.sweep.cell_groups(cfg)])
+    order = np.concatenate([g.cells for g in aacas.sweeps.sweep.cell_groups(cfg)])
     assert direct.min_separation.tobytes() == flat[order].tobytes()
     # Chunk sizes, workers, tiles and executors: the same bytes.
     small = run_sweep(cfg, chunk_size=3, workers=2)
@@ -402,7 +404,7 @@ def test_stores_without_the_metrics_or_repeats_open_and_summarise(tmp_path: Path
 
 
 def test_summary_gives_every_rate_a_wilson_interval_and_metric_statistics(tmp_path: Path) -> None:
-    from aacas.analysis import rates, statistics, wilson_interval
+    from aacas.sweeps.analysis import rates, statistics, wilson_interval
 
     cfg = _sweep("test_compiled:Jitter", 4)
     path = tmp_path / "m.zarr"
@@ -460,7 +462,7 @@ def _nc(ds: xr.Dataset, tmp_path: Path) -> Path:
 
 
 def test_replay_of_a_repeat_draws_that_repeats_numbers() -> None:
-    from aacas.replay import replay
+    from aacas.outputs.replay import replay
 
     cfg = _sweep("test_compiled:Jitter", 4)
     ds = run_sweep(cfg)
@@ -476,7 +478,9 @@ def test_replay_of_a_repeat_draws_that_repeats_numbers() -> None:
 
 def test_a_threshold_needs_or_makes_the_well_clear_table() -> None:
     base = preset("paper-v1")
-    assert base.with_values({"well_clear.tau": 3.0}).well_clear == aacas.metrics.WellClear(tau=3.0)
+    assert base.with_values(
+        {"well_clear.tau": 3.0}
+    ).well_clear == aacas.components.monitors.WellClear(tau=3.0)
     with pytest.raises(ConfigError, match=r"well_clear.tau: the scenario has no well_clear table"):
         SweepConfig.from_dict({"axes": [{"field": "well_clear.tau", "values": [1.0, 2.0]}]})
     cfg = SweepConfig.from_dict(

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import aacas
-from aacas.experiments import PUBLISHED_RESTRICTED, PUBLISHED_TABLE1
-from aacas.paper import PAPER_MAPS, paper_map
+from aacas.outputs.paper import PAPER_MAPS, paper_map
+from aacas.studies.experiments import PUBLISHED_RESTRICTED, PUBLISHED_TABLE1
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT.parent / "shared" / "paper" / "figures"
@@ -20,7 +20,7 @@ FIGURES = ROOT.parent / "shared" / "paper" / "figures"
 def test_table1_rates_are_the_published_ones(paper_results) -> None:
     for test in ("position", "velocity"):
         rates = paper_results[test].aacas.success_rate("variant")
-        for variant in aacas.scenarios.VARIANTS:
+        for variant in aacas.scenario.models.VARIANTS:
             ours = round(float(rates.sel(variant=variant)) * 100, 2)
             assert ours == PUBLISHED_TABLE1[(test, variant)], (test, variant)
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import aacas
-from aacas.reference import RefScenario, run_episode
 from conftest import hard_scenario
+from reference import RefScenario, run_episode
 
 OUTCOME = {0: "collision", 1: "goal", 2: "timeout"}
 
@@ -52,7 +52,7 @@ def _check(base: aacas.Scenario, cases: list[dict[str, float]], engine: str = "a
 @pytest.mark.parametrize("engine", ["numpy", "numba"])
 @pytest.mark.parametrize(
     ("preset", "variant"),
-    [("paper-v1", v) for v in aacas.scenarios.VARIANTS] + [("paper-v2", "both")],
+    [("paper-v1", v) for v in aacas.scenario.models.VARIANTS] + [("paper-v2", "both")],
 )
 def test_random_episodes_agree_with_reference(preset: str, variant: str, engine: str) -> None:
     rng = np.random.default_rng(zlib.crc32(f"{preset}/{variant}".encode()))

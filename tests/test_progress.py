@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from aacas.progress import LogProgress, duration, interval, line
+from aacas.core.progress import LogProgress, duration, interval, line
 
 LINE = re.compile(
     r"^(?P<label>\w+): (?P<done>[\d,]+)/(?P<total>[\d,]+) episodes done, (?P<pct>\d+) %, "

@@ -9,11 +9,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import aacas
-from aacas.game import record
+from aacas.engines.game import record
 
 scenarios = st.fixed_dictionaries(
     {
-        "evader.variant": st.sampled_from(aacas.scenarios.VARIANTS),
+        "evader.variant": st.sampled_from(aacas.scenario.models.VARIANTS),
         "evader.heading": st.floats(-1.5, 1.5),
         "evader.speed": st.floats(1.0, 10.0),
         "evader.goal_y": st.floats(-8.0, 8.0),

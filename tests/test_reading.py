@@ -9,9 +9,9 @@ import pytest
 import xarray as xr
 from typer.testing import CliRunner
 
-from aacas import reading
-from aacas.analysis import rate_table
 from aacas.cli import app
+from aacas.sweeps import reading
+from aacas.sweeps.analysis import rate_table
 
 runner = CliRunner()
 
@@ -144,7 +144,7 @@ def test_event_rates_in_blocks_equal_the_rates_in_memory(budget: int, by: str | 
 def test_statistics_in_blocks_are_exact(
     budget: int, collect: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from aacas.analysis import rates, statistics
+    from aacas.sweeps.analysis import rates, statistics
 
     monkeypatch.setattr(reading, "_COLLECT", collect)  # force the histogram passes
     ds = _with_metrics()

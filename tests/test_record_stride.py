@@ -12,9 +12,9 @@ from typer.testing import CliRunner
 import aacas
 from aacas import engines
 from aacas.cli import app
-from aacas.scenarios import preset
-from aacas.schema import Outcomes
-from aacas.setup import GameSetup
+from aacas.core.schema import Outcomes
+from aacas.scenario.models import preset
+from aacas.scenario.setup import GameSetup
 
 runner = CliRunner()
 

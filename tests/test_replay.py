@@ -11,9 +11,9 @@ from typer.testing import CliRunner
 
 import aacas
 from aacas.cli import app
-from aacas.errors import ConfigError
-from aacas.replay import cell_scenario, parse_cell, pick_cell, replay
-from aacas.sweep import Axis, SweepConfig
+from aacas.core.errors import ConfigError
+from aacas.outputs.replay import cell_scenario, parse_cell, pick_cell, replay
+from aacas.sweeps.sweep import Axis, SweepConfig
 
 runner = CliRunner()
 

@@ -16,7 +16,7 @@ import pytest
 from typer.testing import CliRunner
 
 from aacas.cli import app
-from aacas.report import build
+from aacas.outputs.report import build
 from conftest import Reproduced
 
 runner = CliRunner()
@@ -238,9 +238,9 @@ def test_report_renders_in_chromium(
 
 
 def test_report_of_a_partial_store(tmp_path: Path) -> None:
-    from aacas.executors import InProcess
-    from aacas.store import SweepStore
-    from aacas.sweep import SweepConfig
+    from aacas.sweeps.executors import InProcess
+    from aacas.sweeps.store import SweepStore
+    from aacas.sweeps.sweep import SweepConfig
 
     (tmp_path / "s.toml").write_text(SWEEP)
     cfg = SweepConfig.from_toml(tmp_path / "s.toml")

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import aacas
-from aacas.schema import Outcome
-from aacas.stepper import Stepper
+from aacas.core.schema import Outcome
+from aacas.engines.stepper import Stepper
 
 gym = pytest.importorskip("gymnasium")
 pytest.importorskip("pettingzoo")
@@ -44,7 +44,7 @@ def position_cells(step: int = 5) -> tuple[aacas.Scenario, dict[str, np.ndarray]
     """Every ``step``-th cell of the paper's position test (Figs. 5-8), every variant."""
     axis_x = np.linspace(0.0, 20.0, 50)[::step]
     axis_y = np.linspace(-10.0, 10.0, 50)[::step]
-    v, x, y = np.meshgrid(np.array(aacas.scenarios.VARIANTS, dtype=object), axis_x, axis_y)
+    v, x, y = np.meshgrid(np.array(aacas.scenario.models.VARIANTS, dtype=object), axis_x, axis_y)
     over = {"evader.variant": v.ravel(), "pursuer.x": x.ravel(), "pursuer.y": y.ravel()}
     return aacas.preset("paper-v1"), over
 

@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from aacas import experiments
-from aacas.analysis import wilson_interval
 from aacas.cli import app
-from aacas.robustness import COLUMNS, ROWS, case_scenario, robustness
+from aacas.studies import experiments
+from aacas.studies.robustness import COLUMNS, ROWS, case_scenario, robustness
+from aacas.sweeps.analysis import wilson_interval
 
 runner = CliRunner()
 BY_NAME = {c.name: c for c in COLUMNS}

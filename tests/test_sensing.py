@@ -1,4 +1,4 @@
-"""The evader's sensor and Dryden turbulence (aacas.sensing), on both engines."""
+"""The evader's sensor and Dryden turbulence (aacas.components.sensors), on both engines."""
 
 from __future__ import annotations
 
@@ -12,11 +12,8 @@ import pytest
 import scipy.linalg
 
 import aacas
-from aacas.components import episode_keys
-from aacas.engines.compiled import _build
-from aacas.experiments import position_test
-from aacas.scenarios import Scenario, build_setup, preset, scenario_fields
-from aacas.sensing import (
+from aacas.components.base import episode_keys
+from aacas.components.sensors import (
     FAR,
     TRACKERS,
     SensorState,
@@ -27,7 +24,10 @@ from aacas.sensing import (
     sensor_setup,
     turbulence_setup,
 )
-from aacas.sweep import SweepConfig, run_sweep
+from aacas.engines.compiled import _build
+from aacas.scenario.models import Scenario, build_setup, preset, scenario_fields
+from aacas.studies.experiments import position_test
+from aacas.sweeps.sweep import SweepConfig, run_sweep
 
 ENGINES = ["numpy", "numba"]
 FLIGHT = {"evader": {"sensor": {"preset": "flight"}}}
@@ -87,7 +87,7 @@ def test_bad_sensor_or_turbulence_fields_are_config_errors_naming_them(
 
 def test_kernel_text_has_no_sensor_or_turbulence_when_they_are_off() -> None:
     src = _build(build_setup(preset("paper-v1"), n=2))[0]
-    assert "sense_row" not in src and "gust" not in src and "aacas.sensing" not in src
+    assert "sense_row" not in src and "gust" not in src and "aacas.components.sensors" not in src
     on = _build(build_setup(_with(preset("paper-v1"), {**FLIGHT, **TURB}), n=2))[0]
     assert "sense_row" in on and "move_gust" in on
 

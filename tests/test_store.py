@@ -20,9 +20,9 @@ from typer.testing import CliRunner
 import aacas
 import aacas.engines.numpy
 from aacas.cli import app
-from aacas.executors import InProcess, LocalProcesses
-from aacas.store import SweepStore
-from aacas.tiles import Tiling, tile_shape
+from aacas.sweeps.executors import InProcess, LocalProcesses
+from aacas.sweeps.store import SweepStore
+from aacas.sweeps.tiles import Tiling, tile_shape
 
 runner = CliRunner()
 VARIABLES = ("outcome", "collided", "steps", "end_time", "collision_time", "min_separation")

@@ -20,8 +20,8 @@ from typer.testing import CliRunner
 
 import aacas
 from aacas.cli import app
-from aacas.errors import ConfigError
-from aacas.store import SweepStore
+from aacas.core.errors import ConfigError
+from aacas.sweeps.store import SweepStore
 
 runner = CliRunner()
 
@@ -152,7 +152,7 @@ def test_workers_die_with_their_parent(tmp_path: Path, sig: signal.Signals) -> N
 
 def test_die_with_parent_ends_an_orphan_at_once() -> None:
     # The parent died before the worker armed the death signal: it ends at once.
-    code = "from aacas.processes import die_with_parent; die_with_parent(1); print('alive')"
+    code = "from aacas.core.processes import die_with_parent; die_with_parent(1); print('alive')"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 1 and "alive" not in r.stdout
 
@@ -201,7 +201,7 @@ def test_killed_creation_resumes_to_the_same_store(tmp_path: Path, reference: Pa
     out = tmp_path / "run.zarr"
     code = (
         "import os, zarr, aacas\n"
-        "from aacas.store import SweepStore\n"
+        "from aacas.sweeps.store import SweepStore\n"
         "zarr.consolidate_metadata = lambda *a, **k: os._exit(9)\n"
         f"cfg = aacas.SweepConfig.from_toml({str(cfg)!r})\n"
         f"SweepStore.create_or_resume({str(out)!r}, cfg, 250)\n"

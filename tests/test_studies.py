@@ -12,8 +12,8 @@ import xarray as xr
 from typer.testing import CliRunner
 
 import aacas
-from aacas import studies
 from aacas.cli import app
+from aacas.studies import worst_case as studies
 
 SMALL = {"n": 6, "nodes": 25}
 
@@ -106,7 +106,7 @@ def test_the_hj_pursuer_catches_every_start_in_u() -> None:
     base = studies.test_sweep("position", 12, ("original", "both"))
     table = {"nodes": 41, "horizon": studies.HORIZON}
     col = studies.run_law(base, studies.LAWS[5], reach=table)
-    from aacas.reach import readout
+    from aacas.studies.reach import readout
 
     u = readout(base, **table)["unavoidable"].values
     assert u.sum() >= 4

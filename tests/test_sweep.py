@@ -72,7 +72,7 @@ def test_rates_and_wilson() -> None:
     assert lo < rate < hi
     counts = ds.aacas.counts()
     assert int(counts["collisions"] + counts["goals"] + counts["timeouts"]) == 200
-    assert aacas.analysis.wilson_interval(0, 10)[0] == 0.0
+    assert aacas.sweeps.analysis.wilson_interval(0, 10)[0] == 0.0
 
 
 @pytest.mark.parametrize(

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.interpolate import RegularGridInterpolator
 
-from aacas.tables import Grid3, interp3, interpolate
+from aacas.core.tables import Grid3, interp3, interpolate
 
 GRID = Grid3(lo=(-2.0, 1.0, -math.pi), spacing=(0.5, 0.25, 2 * math.pi / 16), shape=(9, 7, 16))
 

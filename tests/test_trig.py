@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from aacas import trig
+from aacas.core import trig
 
 
 def _ulps(a: np.ndarray, b: np.ndarray) -> np.ndarray:

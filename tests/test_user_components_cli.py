@@ -47,7 +47,7 @@ def _aacas(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
 
 @pytest.fixture(scope="module")
 def expected() -> xr.Dataset:
-    from aacas.components import EVADERS
+    from aacas.components.base import EVADERS
 
     before = dict(EVADERS)
     sys.path.insert(0, str(ROOT))

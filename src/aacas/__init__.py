@@ -11,23 +11,97 @@ Typical use::
     ds.aacas.success_rate("variant")
 """
 
-__version__ = "0.1.0"
+from __future__ import annotations
 
-from aacas import analysis as _analysis  # noqa: E402,F401  (registers the ds.aacas accessor)
-from aacas import experiments  # noqa: E402
-from aacas.components import (  # noqa: E402
-    Evader,
-    EvaderConfig,
-    EvaderView,
-    Pursuer,
-    PursuerConfig,
-    PursuerView,
-    register,
-)
-from aacas.errors import AacasError, ConfigError  # noqa: E402
-from aacas.game import GameSetup, Outcome, Outcomes, record, simulate  # noqa: E402
-from aacas.scenarios import Scenario, build_setup, preset  # noqa: E402
-from aacas.sweep import Axis, SweepConfig, run_sweep, run_sweeps  # noqa: E402
+import importlib
+import sys
+from typing import TYPE_CHECKING, Any
+
+from aacas.core.version import __version__
+
+# The public names, each imported from its module on first use: ``import aacas`` itself
+# loads neither numpy nor xarray, numba or matplotlib, so that the command line starts fast.
+_NAMES: dict[str, str] = {
+    "AacasError": "aacas.core.errors",
+    "ConfigError": "aacas.core.errors",
+    "Evader": "aacas.components.base",
+    "EvaderConfig": "aacas.components.base",
+    "EvaderView": "aacas.components.base",
+    "Pursuer": "aacas.components.base",
+    "PursuerConfig": "aacas.components.base",
+    "PursuerView": "aacas.components.base",
+    "register": "aacas.components.base",
+    "GameSetup": "aacas.scenario.setup",
+    "Outcome": "aacas.core.schema",
+    "Outcomes": "aacas.core.schema",
+    "record": "aacas.engines",
+    "simulate": "aacas.engines",
+    "Scenario": "aacas.scenario.models",
+    "build_setup": "aacas.scenario.models",
+    "preset": "aacas.scenario.models",
+    "Axis": "aacas.sweeps.sweep",
+    "SweepConfig": "aacas.sweeps.sweep",
+    "run_sweep": "aacas.sweeps.sweep",
+    "run_sweeps": "aacas.sweeps.sweep",
+}
+#: Modules reachable as attributes (``aacas.experiments``, ``aacas.studies``, ...).
+_MODULES: dict[str, str] = {
+    "experiments": "aacas.studies.experiments",
+    "analysis": "aacas.sweeps.analysis",
+    **{
+        m: f"aacas.{m}"
+        for m in (
+            "cli",
+            "components",
+            "core",
+            "engines",
+            "outputs",
+            "plots",
+            "rl",
+            "scenario",
+            "studies",
+            "sweeps",
+        )
+    },
+}
+
+if TYPE_CHECKING:
+    from aacas.components.base import (
+        Evader,
+        EvaderConfig,
+        EvaderView,
+        Pursuer,
+        PursuerConfig,
+        PursuerView,
+        register,
+    )
+    from aacas.core.errors import AacasError, ConfigError
+    from aacas.core.schema import Outcome, Outcomes
+    from aacas.engines import record, simulate
+    from aacas.scenario.models import Scenario, build_setup, preset
+    from aacas.scenario.setup import GameSetup
+    from aacas.studies import experiments
+    from aacas.sweeps.sweep import Axis, SweepConfig, run_sweep, run_sweeps
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name, or a subpackage, on first use (PEP 562)."""
+    if name in _NAMES:
+        value = getattr(importlib.import_module(_NAMES[name]), name)
+    elif name in _MODULES:
+        value = importlib.import_module(_MODULES[name])
+    else:
+        raise AttributeError(f"module 'aacas' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_NAMES, *_MODULES])
+
+
+if "xarray" in sys.modules:  # registers the ``ds.aacas`` accessor where xarray is in use
+    importlib.import_module("aacas.sweeps.analysis")
 
 __all__ = [
     "AacasError",

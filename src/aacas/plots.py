@@ -728,7 +728,7 @@ def vector_field(
     """The planner's two vector fields about one obstacle at the origin, side by side.
 
     Left, the go-to-goal field: unit vectors from every point towards ``goal``.
-    Right, the orbit field :func:`aacas.fields.orbit_field` as unit vectors (arrows on
+    Right, the orbit field :func:`aacas.components.fields.orbit_field` as unit vectors (arrows on
     an ``n`` by ``n`` grid and stream lines), with the safety circle ``|e| = r_safe``,
     its limit cycle, and ``ring`` arrows on it: tangent there, pointing outward
     inside the circle and inward outside.
@@ -742,7 +742,7 @@ def vector_field(
         n: arrows per side of the grid (an even number leaves out the centre).
         ring: arrows drawn on the safety circle.
     """
-    from aacas.fields import orbit_field
+    from aacas.components.fields import orbit_field
 
     if direction not in ORBIT_DIRECTIONS:
         raise ValueError(f"direction {direction!r}: choose from {', '.join(ORBIT_DIRECTIONS)}")

@@ -16,10 +16,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from aacas.errors import ConfigError
-from aacas.kinematics import Array, Unicycle
-from aacas.schema import Outcomes
-from aacas.setup import GameSetup
+from aacas.core.errors import ConfigError
+from aacas.core.kinematics import Array, Unicycle
+from aacas.core.lazy import submodule as _submodule
+from aacas.core.schema import Outcomes
+from aacas.scenario.setup import GameSetup
 
 #: Engine names a user can ask for.
 ENGINES = ("auto", "numpy", "numba")
@@ -267,3 +268,8 @@ __all__ = [
     "resolve",
     "simulate",
 ]
+
+
+def __getattr__(name: str) -> object:
+    """Import the module ``name`` of this package on first use."""
+    return _submodule(__name__, name)

@@ -15,9 +15,9 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from aacas.kinematics import Array, Unicycle
-from aacas.schema import COMPUTED, VARIABLES, Outcome, Outcomes
-from aacas.setup import GameSetup
+from aacas.core.kinematics import Array, Unicycle
+from aacas.core.schema import COMPUTED, VARIABLES, Outcome, Outcomes
+from aacas.scenario.setup import GameSetup
 
 #: Refill the working batch once this fraction of its rows has finished.
 REFILL_FRACTION = 16

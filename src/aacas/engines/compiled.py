@@ -4,7 +4,7 @@ For each *game signature* (the evader's kind, the pursuers' kinds and their comp
 parameters, the number of scripted obstacles) the engine writes a small kernel module once, from
 one template (:data:`_TEMPLATE`): the step loop, the Euler moves, the clock, the
 end checks and the refill of finished rows, around the components' compiled rules
-(:class:`aacas.components.CompiledRule`), which it imports and numba inlines. The
+(:class:`aacas.components.base.CompiledRule`), which it imports and numba inlines. The
 module is written to the user cache directory under a hash of its text and of the
 component modules' sources, and numba caches its machine code beside it, so a game
 compiles once per install.
@@ -42,7 +42,7 @@ the desired heading (``steers = "heading"``), or the turn rate ``a`` (rad/s,
 ``"turn_rate"``); ``rare = 1`` asks for the component's scalar ``rare`` pass on
 that row. Results agree with the numpy engine outcome for outcome; trajectories
 differ in the last bits because ``sin``, ``cos``, ``atan2`` and ``exp`` are the
-polynomial approximations of :mod:`aacas.trig`.
+polynomial approximations of :mod:`aacas.core.trig`.
 
 The kernel returns every few hundred thousand episode-steps so that progress is
 reported and Ctrl-C is honoured; its state lives in arrays the caller keeps. It
@@ -64,16 +64,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numba as nb
 import numpy as np
 
-from aacas.components import batch_tables, uniform_scalar
+from aacas.components.filters import HJ_TABLES
+from aacas.components.filters import ROWS as FILTER_ROWS
+from aacas.components.rows import (
+    agent_velocity,
+    obstacle_velocity,
+    uniform_row,
+)
+from aacas.core.schema import Outcomes
 from aacas.engines import extras
 from aacas.engines.batch import Results, clock_table, step_limits
-from aacas.filters import HJ_TABLES, filter_tables
-from aacas.filters import ROWS as FILTER_ROWS
-from aacas.schema import Outcomes
-from aacas.setup import GameSetup
+from aacas.scenario.setup import GameSetup
 
 #: Working rows per thread (a compile-time constant of the kernels). On the development
 #: machine 32-512 rows ran within 11 % of each other; at 128 the working state of the
@@ -130,87 +133,14 @@ def supports(setup: GameSetup) -> str | None:
     return None
 
 
-# ---- rules the template uses -----------------------------------------------------------------
-@nb.njit(inline="always", error_model="numpy")
-def wrap_near(a: float) -> float:
-    """``aacas.kinematics.wrap_near`` for one angle (bit for bit), branch-free."""
-    r = a + math.pi
-    r = r + _TWO_PI if r < 0.0 else (r - _TWO_PI if r >= _TWO_PI else r)
-    return r - math.pi
-
-
-#: :func:`aacas.components.uniform_scalar` compiled, for rules: the same bits as numpy's draws.
-uniform_row = nb.njit(inline="always")(uniform_scalar)
-
-
-@nb.njit(inline="always", error_model="numpy")
-def clip(u: float, u_max: float) -> float:
-    """``u`` clipped to ``[-u_max, u_max]``."""
-    return -u_max if u < -u_max else (u_max if u > u_max else u)
-
-
-@nb.njit(inline="always", error_model="numpy")
-def move(s, rows, dt, swept, heading, A, G, W, ang, start):  # type: ignore[no-untyped-def]
-    """Turn-rate command and one Euler step for one agent (position with the old heading).
-
-    ``heading``: the command in ``ang`` is a desired heading (else a turn rate);
-    ``G = (GAIN, UMAX)``; ``start = (X0, Y0)`` keeps the start for the swept check.
-    """
-    x, y, h, c, sn, v = A[:6]
-    if swept:
-        for i in range(rows):
-            s[start[0] + i] = s[x + i]
-            s[start[1] + i] = s[y + i]
-    for i in range(rows):
-        head = s[h + i]
-        if heading:
-            u = clip(wrap_near(s[ang + i] - head) * s[G[0] + i], s[G[1] + i])
-        else:
-            u = clip(s[ang + i], s[G[1] + i])
-        speed = s[v + i]
-        if W[8]:  # wind (a zero wind changes no bit: v c + 0 = v c)
-            s[x + i] = s[x + i] + (speed * s[c + i] + s[W[4] + i]) * dt
-            s[y + i] = s[y + i] + (speed * s[sn + i] + s[W[5] + i]) * dt
-        else:
-            s[x + i] = s[x + i] + speed * s[c + i] * dt
-            s[y + i] = s[y + i] + speed * s[sn + i] * dt
-        s[h + i] = wrap_near(head + u * dt)
-
-
-@nb.njit(inline="always", error_model="numpy")
-def obstacle_velocity(s, i, W, o):  # type: ignore[no-untyped-def]
-    """Ground velocity (m/s) of obstacle ``o`` as the evader sees it, wind included.
-
-    A pursuer's tuple holds its ``cos``, ``sin`` and speed (``o[6] == 1``); a scripted
-    obstacle's holds its velocity (``o[6] == 0``).
-    """
-    if o[6] == 1:
-        vx = s[o[4] + i] * s[o[2] + i]
-        vy = s[o[4] + i] * s[o[3] + i]
-        if W[8]:
-            return vx + s[W[4] + i], vy + s[W[5] + i]
-        return vx, vy
-    return s[o[2] + i], s[o[3] + i]
-
-
-@nb.njit(inline="always", error_model="numpy")
-def agent_velocity(s, i, W, A):  # type: ignore[no-untyped-def]
-    """Ground velocity (m/s) of the agent ``A`` (the evader, for a pursuer), wind included."""
-    vx = s[A[5] + i] * s[A[3] + i]
-    vy = s[A[5] + i] * s[A[4] + i]
-    if W[8]:
-        return vx + s[W[4] + i], vy + s[W[5] + i]
-    return vx, vy
-
-
 # ---- the kernel template -------------------------------------------------------------------
 _TEMPLATE = '''"""Generated by aacas.engines.compiled for one game signature; do not edit."""
 import math
 import numba as nb
 import numpy as np
 from numpy import inf, nan
-from aacas.engines.compiled import move
-from aacas.trig import atan2_array, sincos_array
+from aacas.components.rows import move
+from aacas.core.trig import atan2_array, sincos_array
 {imports}
 
 _B = {B}
@@ -362,11 +292,11 @@ def _sources(setup: GameSetup) -> str:
     """Hash input: the source of every module whose rules a kernel inlines."""
     mods = {type(setup.evader.component).__module__}
     mods |= {type(p.component).__module__ for p in setup.pursuers}
-    mods |= {"aacas.trig", __name__}
+    mods |= {"aacas.core.trig", "aacas.core.random", "aacas.components.rows", __name__}
     if setup.filter is not None:
-        mods.add("aacas.filters")
+        mods.add("aacas.components.filters")
     if extras.active(setup):
-        mods |= {"aacas.sensing", extras.__name__}
+        mods |= {"aacas.components.sensors", extras.__name__}
     parts = []
     for m in sorted(mods):
         try:
@@ -394,17 +324,8 @@ class Kernel:
 
     def table_args(self, setup: GameSetup) -> tuple[tuple[np.ndarray, ...], ...]:
         """The tables of ``setup``'s batch as the kernel takes them (computed once here)."""
-        agents = (setup.evader, *setup.pursuers)
-        out = []
-        for a, names in self.tables:
-            if a == -1:
-                assert setup.filter is not None
-                ftabs = filter_tables(setup.filter)
-                out.append(tuple(ftabs[name] for name in names))
-                continue
-            given = batch_tables(agents[a])
-            out.append(tuple(given[name] for name in names))
-        return tuple(out)
+        given = setup.tables()
+        return tuple(tuple(given[a][name] for name in names) for a, names in self.tables)
 
 
 def _build(
@@ -628,7 +549,7 @@ def _build(
     else:  # the nominal turn rate, clipped to the filter's bound, then the filter
         frow, reads_tables = FILTER_ROWS[flt.kind]
         F_ROW = _ref(frow, "F_ROW", imports)
-        imports.append("from aacas.engines.compiled import clip, wrap_near")
+        imports.append("from aacas.components.rows import clip, wrap_near")
         TF = ""
         if reads_tables:
             targs_filter.append((-1, HJ_TABLES))
@@ -762,7 +683,7 @@ def _wcv_lines(
     WD: int,
     WT: int,
 ) -> list[str]:
-    """Row code setting ``lost``: loss of well clear with any agent (:func:`aacas.metrics.wcv`).
+    """Row code setting ``lost``: loss of well clear with any agent (``monitors.wcv``).
 
     ``others``: per agent ``(X, Y, a, b, c, moving)``: its position, and either its
     speed, ``cos`` and ``sin`` fields (``moving``, a pursuer) or its velocity fields
@@ -907,7 +828,7 @@ def _table(setup: GameSetup, k: Kernel) -> np.ndarray:
 def warm_up(setup: GameSetup | None = None) -> None:
     """Load (or compile) a kernel now (the paper's game by default), e.g. before forking."""
     if setup is None:
-        from aacas.scenarios import build_setup, preset
+        from aacas.scenario.models import build_setup, preset
 
         setup = build_setup(preset("paper-v1"))
     built = kernel(setup)

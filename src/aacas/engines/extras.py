@@ -1,4 +1,4 @@
-"""Kernel text for the evader's sensor and Dryden turbulence (:mod:`aacas.sensing`).
+"""Kernel text for the evader's sensor and Dryden turbulence (:mod:`aacas.components.sensors`).
 
 :func:`emit` adds fields to a kernel being built by :mod:`aacas.engines.compiled` and
 returns the lines it adds to the step; a game without a sensor and without turbulence
@@ -11,9 +11,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from aacas.disturbance import DisturbanceSetup, kernel_lines
-from aacas.sensing import FAR, SENSOR_STREAMS, TRACKERS, TURBULENCE_STREAMS
-from aacas.setup import GameSetup
+from aacas.components.disturbances import DisturbanceSetup, kernel_lines
+from aacas.components.sensors import FAR, SENSOR_STREAMS, TRACKERS, TURBULENCE_STREAMS
+from aacas.scenario.setup import GameSetup
 
 _SENSOR_COLUMNS = ("sigma", "range", "p_detect", "period", "alpha", "beta", "q", "v0")
 _TURBULENCE_COLUMNS = ("su", "au", "bu", "sv", "f11", "f12", "f21", "f22", "l11", "l21", "l22")
@@ -81,7 +81,8 @@ def emit(
     """
     out = Extras(xv=tuple(obs))
     out.imports.append(
-        "from aacas.sensing import gust_advance, gust_init, gust_world, move_gust, sense_row"
+        "from aacas.components.sensors import "
+        "gust_advance, gust_init, gust_world, move_gust, sense_row"
     )
     wind = W[8] != 0
     truth_v: list[tuple[str, str]] = []

@@ -14,7 +14,7 @@ finished, their rows are refilled with episodes not yet started (each episode ha
 its own step counter, so rows need not be in step); once none are left, finished
 rows are compacted away. ``workers > 1`` splits the episodes over processes.
 
-Each component's tables (:meth:`aacas.components.Component.tables`) are computed once
+Each component's tables (:meth:`aacas.components.base.Component.tables`) are computed once
 per batch, before the first step, and handed to its rule in ``view.tables``.
 """
 
@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from aacas.components import (
+from aacas.components.base import (
     Agent,
     EvaderView,
     Goal,
@@ -39,8 +39,14 @@ from aacas.components import (
     Obstacles,
     PursuerView,
     Randoms,
-    batch_tables,
 )
+from aacas.components.filters import apply as apply_filter
+from aacas.components.monitors import Tracker, wcv
+from aacas.components.sensors import SensorState, TurbulenceSetup, TurbulenceState
+from aacas.core.kinematics import Array, Unicycle, euler_step, heading_rate, wrap_angle
+from aacas.core.obstacles import PolynomialPaths
+from aacas.core.processes import die_with_parent, process_context
+from aacas.core.schema import Outcomes
 from aacas.engines.batch import (
     COMPACT_FRACTION,
     REFILL_FRACTION,
@@ -52,15 +58,7 @@ from aacas.engines.batch import (
     step_limits,
     store_pose,
 )
-from aacas.filters import apply as apply_filter
-from aacas.filters import filter_tables
-from aacas.kinematics import Array, Unicycle, euler_step, heading_rate, wrap_angle
-from aacas.metrics import Tracker, wcv
-from aacas.obstacles import PolynomialPaths
-from aacas.processes import die_with_parent, process_context
-from aacas.schema import Outcomes
-from aacas.sensing import SensorState, TurbulenceSetup, TurbulenceState
-from aacas.setup import GameSetup
+from aacas.scenario.setup import GameSetup, Tables
 
 Mask = NDArray[np.bool_]
 
@@ -139,7 +137,7 @@ def _positions(
 def _violation(
     evader: Unicycle, pursuers: list[Unicycle], s: GameSetup, t: Array, geo: _Geometry
 ) -> NDArray[np.bool_]:
-    """Loss of well clear with any agent (:func:`aacas.metrics.wcv`), ``(B,)``.
+    """Loss of well clear with any agent (:func:`aacas.components.monitors.wcv`), ``(B,)``.
 
     Relative ground velocities, wind included (a zero wind changes no comparison).
     """
@@ -363,7 +361,7 @@ def _moved(
 
 
 def _sensed(b: _Batch, t: Array, dt: float, truth: Obstacles) -> Obstacles:
-    """What the evader's sensor makes of the true ``truth`` (:mod:`aacas.sensing`)."""
+    """What the evader's sensor makes of the true ``truth`` (:mod:`aacas.components.sensors`)."""
     assert b.sense is not None
     s = b.s
     ox, oy = _positions(b.pursuers, s.paths, t)
@@ -419,17 +417,9 @@ def _command(agent: Agent, heading: Array, value: Array, clipped: bool) -> Array
     return u if clip is None else np.clip(u, -clip, clip)
 
 
-#: Each agent's tables (the evader's, then each pursuer's), as :func:`tables_of` gives them.
-Tables = tuple[Mapping[str, NDArray[Any]], ...]
-
-
 def tables_of(setup: GameSetup) -> Tables:
-    """Every agent's tables for the batch (the evader's, then each pursuer's), once.
-
-    With a safety filter, its tables follow (:func:`aacas.filters.filter_tables`).
-    """
-    out = tuple(batch_tables(a) for a in (setup.evader, *setup.pursuers))
-    return out if setup.filter is None else (*out, filter_tables(setup.filter))
+    """Every agent's tables for the batch: :meth:`aacas.scenario.setup.GameSetup.tables`."""
+    return setup.tables()
 
 
 #: Turn rates (rad/s, ``(B,)``) given from outside for the evader and each pursuer, in
@@ -452,7 +442,7 @@ def _step(
 ) -> tuple[Mask, Mask, Mask, Array]:
     """Advance every working row one step; return (collided, reached, timed out, separations).
 
-    ``commands``: turn rates that replace some agents' rules (:mod:`aacas.stepper`);
+    ``commands``: turn rates that replace some agents' rules (:mod:`aacas.engines.stepper`);
     the turn rates applied are then left in ``b.applied``.
     """
     s = b.s
@@ -464,7 +454,9 @@ def _step(
     if b.turb is not None:  # each aircraft's gust this step, from its state at the start
         turb = s.turbulence
         gusts = [b.turb.gust(turb, j, a.cos, a.sin) for j, a in enumerate([evader, *b.pursuers])]
-    elif s.turbulence is not None:  # a scripted disturbance on one aircraft (aacas.disturbance)
+    elif (
+        s.turbulence is not None
+    ):  # a scripted disturbance on one aircraft (aacas.components.disturbances)
         gusts = s.turbulence.gusts(t, 1 + len(b.pursuers))
     if given is None:
         obstacles = _observe(b, t, wind)

@@ -7,7 +7,7 @@
 - :class:`PursuitParallelEnv`: the evader and every pursuer as PettingZoo agents
   (imported on first use).
 
-All run on :class:`aacas.stepper.Stepper`, the numpy engine's step with turn rates
+All run on :class:`aacas.engines.stepper.Stepper`, the numpy engine's step with turn rates
 given from outside. ``import aacas`` imports none of this; see ``docs/rl.md``.
 """
 

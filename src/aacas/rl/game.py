@@ -1,6 +1,6 @@
 """The game behind the reinforcement-learning environments, in batched numpy (no gymnasium).
 
-:class:`Game` holds ``n`` rows of one scenario on a :class:`aacas.stepper.Stepper`:
+:class:`Game` holds ``n`` rows of one scenario on a :class:`aacas.engines.stepper.Stepper`:
 each row its own seed and episode counter, its fixed field values and its random
 start values, and it computes the observations, rewards and ends that the
 environments of :mod:`aacas.rl` return. See ``docs/rl.md`` for the definitions.
@@ -33,13 +33,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from aacas.components import episode_keys, uniform
-from aacas.errors import ConfigError
-from aacas.kinematics import Array
-from aacas.scenarios import PRESETS, Scenario, build_setup, field_spec, preset
-from aacas.schema import Outcome
-from aacas.setup import GameSetup
-from aacas.stepper import Stepper, StepResult
+from aacas.components.base import episode_keys, uniform
+from aacas.core.errors import ConfigError
+from aacas.core.kinematics import Array
+from aacas.core.schema import Outcome
+from aacas.engines.stepper import Stepper, StepResult
+from aacas.scenario.models import PRESETS, Scenario, build_setup, field_spec, preset
+from aacas.scenario.setup import GameSetup
 
 #: The random stream of the start values drawn for ``randomize`` (far from the streams
 #: components draw from: agent ``j``'s are ``64 j`` to ``64 j + 63``).
@@ -76,7 +76,7 @@ def load_scenario(scenario: ScenarioLike) -> Scenario:
         raise ConfigError(
             f"scenario = {str(scenario)!r}: not a preset ({', '.join(PRESETS)}) or a TOML file"
         )
-    from aacas.sweep import load_toml
+    from aacas.sweeps.sweep import load_toml
 
     data = load_toml(path)
     base = preset(str(data.pop("preset", "paper-v1")))

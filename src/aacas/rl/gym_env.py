@@ -19,7 +19,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
-from aacas.errors import ConfigError
+from aacas.core.errors import ConfigError
 from aacas.rl.game import Game, ScenarioLike
 
 #: Seeds drawn for a first ``reset()`` without one are below this.

@@ -1,0 +1,234 @@
+"""Hamilton-Jacobi read-outs on sweeps (``aacas reach``).
+
+The paper's position geometry, start states in air3d coordinates, and the value of
+every cell of a sweep.
+
+The tables themselves (the air3d game, its solve, the disk cache and the world <-> air3d
+transforms) are :mod:`aacas.core.hj`; this module re-exports them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from aacas.core.errors import ConfigError
+from aacas.core.hj import (
+    ACCURACIES,
+    DEFAULT_DOMAIN,
+    INSTALL_HINT,
+    MAX_NODES,
+    TWO_PI,
+    ReachKey,
+    ValueTable,
+    cache_dir,
+    cache_path,
+    closed_loop_set,
+    game_key,
+    hj_version,
+    table_policy,
+    to_relative,
+    to_world,
+    unavoidable_set,
+)
+from aacas.core.kinematics import Array
+
+
+def position_geometry(n: int = 50, preset_name: str = "paper-v1") -> Any:
+    """The paper's position test without its variant axis: the pursuer's start on an n x n grid.
+
+    The evader starts at the origin heading +x toward (20, 0); the pursuer at
+    ``(x_p, y_p)``, x in [0, 20], y in [-10, 10], with the preset's lead-point 'aim'
+    heading. Returns a :class:`aacas.sweeps.sweep.SweepConfig`.
+    """
+    from aacas.scenario.models import preset
+    from aacas.sweeps.sweep import Axis, SweepConfig
+
+    return SweepConfig(
+        name="position",
+        scenario=preset(preset_name),
+        axes=[
+            Axis(field="pursuer.x", linspace=(0.0, 20.0, n)),
+            Axis(field="pursuer.y", linspace=(-10.0, 10.0, n)),
+        ],
+    )
+
+
+def turn_bound(agent: Any, path: str) -> Array:
+    """The largest turn rate an agent of a batch can command (rad/s), per episode.
+
+    Its ``u_max``; for a kind that steers by heading also at most ``gain * pi`` (the
+    heading controller's largest command); a kind that declares ``unbounded_u_max``
+    uses that where ``u_max`` is none.
+
+    Raises:
+        ConfigError: an unbounded turn rate (``path`` names the agent).
+    """
+    u = np.asarray(agent.u_max, dtype=float)
+    if agent.component.steers == "heading":
+        u = np.minimum(u, np.asarray(agent.gain, dtype=float) * math.pi)
+    default = getattr(agent.component, "unbounded_u_max", None)
+    if default is not None:
+        u = np.where(np.isfinite(u), u, float(default))
+    if not np.all(np.isfinite(u)):
+        raise ConfigError(
+            f"{path}.u_max: unbounded turn rate (kind {agent.kind!r}); the game needs a bound"
+        )
+    return np.asarray(u)
+
+
+def start_states(config: Any) -> dict[str, Array]:
+    """Every cell's start states (``(size,)`` arrays in the sweep's flat C order).
+
+    Keys: the evader's and the first pursuer's ``x``, ``y``, ``heading``, ``speed``,
+    ``u_bound`` (:func:`turn_bound`), prefixed ``evader_`` / ``pursuer_``, and
+    ``collision_radius``.
+    """
+    from aacas.scenario.models import build_setup
+    from aacas.sweeps.sweep import cell_groups
+
+    names = ("x", "y", "heading", "speed", "u_bound")
+    out = {f"{r}_{k}": np.full(config.size, np.nan) for r in ("evader", "pursuer") for k in names}
+    out["collision_radius"] = np.full(config.size, np.nan)
+    for group in cell_groups(config):
+        setup = build_setup(group.scenario, group.overrides, len(group.cells), episodes=group.cells)
+        if not setup.pursuers:
+            raise ConfigError("pursuers: the read-out needs a pursuer (none is enabled)")
+        for role, agent, path in (
+            ("evader", setup.evader, "evader"),
+            ("pursuer", setup.pursuers[0], "pursuers[0]"),
+        ):
+            st = agent.state
+            for k, v in (("x", st.x), ("y", st.y), ("heading", st.heading), ("speed", st.speed)):
+                out[f"{role}_{k}"][group.cells] = v
+            out[f"{role}_u_bound"][group.cells] = turn_bound(agent, path)
+        out["collision_radius"][group.cells] = setup.collision_radius
+    return out
+
+
+def readout(
+    config: Any,
+    *,
+    horizon: float = 4.75,
+    nodes: int | tuple[int, int, int] = 51,
+    domain: tuple[float, float, float, float] = DEFAULT_DOMAIN,
+    accuracy: str = "medium",
+    evader_u_max: float | None = None,
+    pursuer_u_max: float | None = None,
+    max_tables: int = 8,
+    cache: bool = True,
+    table: ValueTable | None = None,
+) -> Any:
+    """``U(T)`` read at every start state of a sweep: an ``xarray.Dataset`` on its dims.
+
+    One table per distinct (speeds, turn bounds, collision radius) among the cells;
+    the turn bounds are the agents' (:func:`turn_bound`) unless given.
+
+    Returns:
+        ``value`` (``V`` at the start, NaN outside the table's domain), ``inside``
+        and ``unavoidable`` (inside and ``V <= 0``), with the table parameters in
+        the attributes.
+
+    Raises:
+        ConfigError: more than ``max_tables`` tables needed, a bad parameter, an
+            unbounded turn rate, or the ``[reach]`` extra missing; with ``table``
+            given (read it instead of computing one), cells whose game differs.
+    """
+    from aacas.sweeps.sweep import empty_dataset
+
+    st = start_states(config)
+    ue = st["evader_u_bound"] if evader_u_max is None else np.full(config.size, evader_u_max)
+    up = st["pursuer_u_bound"] if pursuer_u_max is None else np.full(config.size, pursuer_u_max)
+    keys = np.stack(
+        [st["evader_speed"], st["pursuer_speed"], ue, up, st["collision_radius"]], axis=1
+    )
+    unique, inverse = np.unique(keys, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    if len(unique) > max_tables:
+        raise ConfigError(
+            f"this sweep needs {len(unique)} value tables (one per speed, turn-bound and "
+            f"collision-radius combination); at most {max_tables} (max_tables)"
+        )
+
+    def _read_key(row: NDArray[np.float64]) -> ReachKey:
+        ve, vp, ue_, up_, radius = (float(v) for v in row)
+        return ReachKey(
+            ve, vp, ue_, up_, radius, horizon, nodes=nodes, domain=domain, accuracy=accuracy
+        )
+
+    x, y, psi = to_relative(
+        st["evader_x"],
+        st["evader_y"],
+        st["evader_heading"],
+        st["pursuer_x"],
+        st["pursuer_y"],
+        st["pursuer_heading"],
+    )
+    value = np.full(config.size, np.nan)
+    inside = np.zeros(config.size, dtype=bool)
+    tables = []
+    for g, row in enumerate(unique):
+        found = table if table is not None else unavoidable_set(key=_read_key(row), cache=cache)
+        if table is not None:
+            k = table.key
+            game = (k.evader_speed, k.pursuer_speed, k.evader_u_max, k.pursuer_u_max, k.radius)
+            if not np.allclose(row, game, rtol=1e-9, atol=0.0):
+                names = ("v_e", "v_p", "ue_max", "up_max", "R")
+                pairs = ", ".join(f"{n} {a:g}" for n, a in zip(names, row, strict=True))
+                raise ConfigError(f"table: computed for another game than these cells' ({pairs})")
+        tables.append(found)
+        rows = np.flatnonzero(inverse == g)
+        v, ins = found.lookup("value", x[rows], y[rows], psi[rows])
+        value[rows] = np.where(ins, v, np.nan)
+        inside[rows] = ins
+    ds = empty_dataset(config)
+    dims = list(config.dims)
+    shape = config.shape
+    ds["value"] = (dims, value.reshape(shape))
+    ds["value"].attrs.update(
+        {"long_name": "air3d value V at the start (V <= 0: capture unavoidable)", "units": "m"}
+    )
+    ds["inside"] = (dims, inside.reshape(shape))
+    ds["inside"].attrs["long_name"] = "start state inside the table's domain"
+    ds["unavoidable"] = (dims, (inside & (value <= 0.0)).reshape(shape))
+    ds["unavoidable"].attrs["long_name"] = "start state in U(T): capture within T unavoidable"
+    first = tables[0].key
+    ds.attrs.update(
+        {
+            "reach_horizon": first.horizon,
+            "reach_nodes": list(first.shape),
+            "reach_domain": list(first.domain),
+            "reach_accuracy": first.accuracy,
+            "reach_hj_reachability": hj_version(),
+            "reach_tables": json.dumps([t.key.describe() for t in tables]),
+        }
+    )
+    return ds
+
+
+__all__ = [
+    "ACCURACIES",
+    "MAX_NODES",
+    "TWO_PI",
+    "DEFAULT_DOMAIN",
+    "INSTALL_HINT",
+    "ReachKey",
+    "ValueTable",
+    "cache_dir",
+    "cache_path",
+    "closed_loop_set",
+    "game_key",
+    "hj_version",
+    "position_geometry",
+    "readout",
+    "start_states",
+    "turn_bound",
+    "table_policy",
+    "to_relative",
+    "to_world",
+    "unavoidable_set",
+]

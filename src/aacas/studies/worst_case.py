@@ -1,0 +1,493 @@
+"""``aacas study worst-case``: every AACAS variant against every adversary, beside ground truth.
+
+The paper's success rates are rates against one heuristic chaser, the lead-point
+pursuer. This study reruns its position and velocity tests against stronger
+adversaries from the same start states (every pursuer starts with the paper's
+start heading) and writes, per test and variant, the success rate against each one
+next to the unavoidable set ``U(T)`` of the same grid:
+
+- pursuit laws (:data:`LAWS`): the paper's lead point, pure pursuit, proportional
+  navigation (N = 3 and 4), collision course and the HJ-optimal pursuer;
+- searches (:data:`SEARCHES`): a falsification search per cell over the pursuer's
+  piecewise-constant turn rates (:data:`TURNS`; cross-entropy at 300 and 1,500
+  simulations, uniform random at 1,500); a cell fails if any simulation collides;
+- ``any``: the cells that at least one of them catches.
+
+A cell inside ``U(T)`` is lost whatever the evader does; a cell a strong adversary
+catches outside ``U(T)`` is the evader's weakness. ``U(T)`` and the HJ-optimal
+pursuer need the ``[reach]`` extra and one value table per speed pair: the study
+computes them for the position test (one pair) and leaves them out of the velocity
+test (2,500 pairs).
+
+:func:`ground_truth` checks the searches against a second ground truth: for a
+relative-state evader (the HJ-optimal one) every falsified cell must lie in its
+closed-loop reachable set, and the search should find the cells inside it.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import xarray as xr
+
+from aacas.core.errors import ConfigError
+from aacas.scenario.models import VARIANTS, Scenario, preset
+from aacas.studies import experiments
+from aacas.sweeps.sweep import Axis, SweepConfig, run_sweep
+
+#: The paper's pursuer turns at most 2 pi rad/s (gain 2 on a wrapped error).
+PAPER_TURN_BOUND = 2.0 * math.pi
+#: The horizon of ``U(T)``: no evader at 4 m/s ends the position test at its goal sooner (s).
+HORIZON = 4.75
+
+
+@dataclass(frozen=True)
+class Adversary:
+    """One column of the study: a pursuit law (``pursuer``) or a search (``search``).
+
+    Attributes:
+        name: the column key (CSV, file names).
+        label: the column title.
+        pursuer: fields of the first pursuer (its ``kind`` and parameters) for a law.
+        search: the ``[falsify]`` table of a per-cell search (:data:`TURNS` by default).
+        reach: needs value tables (the ``[reach]`` extra, one table per speed pair).
+    """
+
+    name: str
+    label: str
+    pursuer: Mapping[str, Any] | None = None
+    search: Mapping[str, Any] | None = None
+    reach: bool = False
+
+
+LAWS: tuple[Adversary, ...] = (
+    Adversary("lead_point", "lead point (paper)", {"kind": "lead_point"}),
+    Adversary("pure_pursuit", "pure pursuit", {"kind": "pure_pursuit"}),
+    Adversary("pn3", "PN, N = 3", {"kind": "pn", "N": 3.0}),
+    Adversary("pn4", "PN, N = 4", {"kind": "pn", "N": 4.0}),
+    Adversary("collision_course", "collision course", {"kind": "collision_course"}),
+    Adversary("hj_optimal", "HJ-optimal", {"kind": "hj_optimal"}, reach=True),
+)
+#: The searched turn rates: 20 constant rates over the first 5 s (0.25 s each; the last
+#: is held), within the paper's bound.
+TURNS: dict[str, Any] = {"segments": 20, "u_max": PAPER_TURN_BOUND, "duration": 5.0}
+SEARCHES: tuple[Adversary, ...] = (
+    Adversary("ce300", "falsification, CE, 300", search={"method": "ce", "budget": 300}),
+    Adversary("ce1500", "falsification, CE, 1,500", search={"method": "ce", "budget": 1500}),
+    Adversary("random1500", "uniform random, 1,500", search={"method": "random", "budget": 1500}),
+)
+ADVERSARIES: tuple[Adversary, ...] = LAWS + SEARCHES
+TESTS = ("position", "velocity")
+#: The class counts of a map held against ``U(T)``, in the order of ``plots.REACH_CLASSES``.
+CLASS_COLUMNS = ("caught_in_U", "caught_outside_U", "escaped_in_U", "escaped_outside_U")
+
+
+def adversary_sweep(
+    base: SweepConfig, adversary: Adversary, reach: Mapping[str, Any] | None = None
+) -> SweepConfig:
+    """``base`` with its first pursuer steered by ``adversary``'s law, from the same starts.
+
+    A pursuer that starts with ``heading = "aim"`` keeps the paper's start heading
+    (``aim_lead`` = the preset's lead) whatever the new kind's own aim; ``reach``
+    sets the HJ-optimal pursuer's table fields (``nodes``, ``horizon``, ...).
+    """
+    if adversary.pursuer is None:
+        raise ValueError(f"{adversary.name} is a search, not a pursuit law")
+    first = base.scenario.pursuer
+    values: dict[str, Any] = {"pursuer.kind": adversary.pursuer["kind"]}
+    if adversary.pursuer["kind"] != first.kind and first.heading == "aim":
+        values["pursuer.aim_lead"] = float(getattr(first, "lead", 0.0))
+    scenario = base.scenario.with_values(values)
+    rest = {f"pursuer.{k}": v for k, v in adversary.pursuer.items() if k != "kind"}
+    if adversary.reach:
+        rest.update({f"pursuer.{k}": v for k, v in (reach or {}).items()})
+    if rest:
+        scenario = scenario.with_values(rest)
+    return base.model_copy(update={"scenario": scenario, "name": f"{base.name}, {adversary.name}"})
+
+
+def _with_variant(failed: xr.DataArray, base: SweepConfig) -> xr.DataArray:
+    """A map with a ``variant`` dim (a one-variant test holds its variant in the scenario)."""
+    if "variant" in failed.dims:
+        return failed
+    return failed.expand_dims(variant=[str(getattr(base.scenario.evader, "variant", ""))])
+
+
+def test_sweep(test: str, n: int = 50, variants: Sequence[str] = VARIANTS) -> SweepConfig:
+    """The paper's ``position`` or ``velocity`` test on an ``n x n`` grid."""
+    if test == "position":
+        return experiments.position_test(tuple(variants), n)
+    if test == "velocity":
+        return experiments.velocity_test(tuple(variants), n)
+    raise ConfigError(f"test {test!r}: choose from {', '.join(TESTS)}")
+
+
+@dataclass
+class Column:
+    """One adversary's results on one test: per-cell failures (collisions found)."""
+
+    adversary: Adversary
+    failed: xr.DataArray
+    seconds: float
+
+    def rate(self, variant: str) -> float:
+        """Success rate (%) of ``variant``: cells not failed / cells."""
+        return float(100.0 * (1.0 - self.failed.sel(variant=variant).mean()))
+
+
+@dataclass
+class Study:
+    """The study's results: per test, its columns and (where computed) ``U(T)``."""
+
+    variants: tuple[str, ...]
+    columns: dict[str, list[Column]] = field(default_factory=dict)
+    unavoidable: dict[str, xr.DataArray] = field(default_factory=dict)
+    files: list[Path] = field(default_factory=list)
+
+    def classes(self, test: str, column: Column, variant: str) -> dict[str, int] | None:
+        """Cells of ``variant``'s map in each class of :data:`CLASS_COLUMNS` (None: no U)."""
+        u = self.unavoidable.get(test)
+        if u is None:
+            return None
+        f = column.failed.sel(variant=variant).values.astype(bool)
+        uu = u.values.astype(bool)
+        counts = (f & uu, f & ~uu, ~f & uu, ~f & ~uu)
+        return {k: int(c.sum()) for k, c in zip(CLASS_COLUMNS, counts, strict=True)}
+
+
+def run_law(
+    base: SweepConfig,
+    adversary: Adversary,
+    *,
+    engine: str = "auto",
+    workers: int = 1,
+    reach: Mapping[str, Any] | None = None,
+) -> Column:
+    """Sweep ``base`` against a pursuit law; a cell fails if it ends in a collision."""
+    start = time.perf_counter()
+    ds = run_sweep(adversary_sweep(base, adversary, reach), engine=engine, workers=workers)
+    failed = _with_variant(ds["collided"], base)
+    return Column(adversary, failed, time.perf_counter() - start)
+
+
+def run_search(
+    base: SweepConfig, adversary: Adversary, *, engine: str = "auto", workers: int = 1
+) -> Column:
+    """A falsification search per cell of ``base``; a cell fails if any simulation collides."""
+    from aacas.studies.falsify import FalsifyConfig, FalsifySweep, falsify_grid
+
+    if adversary.search is None:
+        raise ValueError(f"{adversary.name} is a pursuit law, not a search")
+    start = time.perf_counter()
+    table = {"turns": TURNS, **adversary.search}
+    config = FalsifySweep.model_validate(
+        {**base.model_dump(), "falsify": FalsifyConfig(**table).model_dump()}
+    )
+    ds = falsify_grid(config, engine=engine, workers=workers)
+    failed = _with_variant(ds["falsified"], base)
+    return Column(adversary, failed, time.perf_counter() - start)
+
+
+def _any(columns: list[Column]) -> Column:
+    failed = columns[0].failed.astype(bool)
+    for c in columns[1:]:
+        failed = failed | c.failed.astype(bool)
+    return Column(Adversary("any", "any of these"), failed, sum(c.seconds for c in columns))
+
+
+def worst_case(
+    out: Path | None = None,
+    *,
+    n: int = 50,
+    tests: Sequence[str] = TESTS,
+    variants: Sequence[str] = VARIANTS,
+    adversaries: Sequence[Adversary] = ADVERSARIES,
+    nodes: int = 91,
+    engine: str = "auto",
+    workers: int = 1,
+    log: Callable[[str], None] = lambda line: None,
+) -> Study:
+    """Run the study; with ``out``, write its tables, maps and data there.
+
+    Args:
+        out: folder for ``worst-case.md``, ``worst-case.csv``, ``worst-case-TEST.nc``
+            and one PNG per test and variant.
+        n: grid points per axis.
+        tests: ``position`` and/or ``velocity``.
+        variants: AACAS variants.
+        adversaries: the columns (:data:`ADVERSARIES`).
+        nodes: ``U(T)``'s and the HJ-optimal pursuer's grid nodes per axis.
+        engine: the simulation engine.
+        workers: CPUs.
+        log: called with a line per finished column.
+    """
+    for test in tests:
+        test_sweep(test, 2, VARIANTS)  # an unknown test fails before any work
+    study = Study(tuple(variants))
+    reach = {"nodes": nodes, "horizon": HORIZON}
+    for test in tests:
+        base = test_sweep(test, n, variants)
+        with_reach = test == "position"
+        if with_reach and any(a.reach for a in adversaries):
+            from aacas.studies.reach import readout
+
+            start = time.perf_counter()
+            u = readout(base, horizon=HORIZON, nodes=nodes)["unavoidable"]
+            study.unavoidable[test] = u.isel(variant=0, drop=True) if "variant" in u.dims else u
+            took = time.perf_counter() - start
+            size = int(study.unavoidable[test].sum())
+            log(f"{test}: U({HORIZON:g} s) on {nodes}^3: {size} cells ({took:.1f} s)")
+        cols = []
+        for adv in adversaries:
+            if adv.reach and not with_reach:
+                log(f"{test}: {adv.label}: not computed (one value table per speed pair)")
+                continue
+            if adv.pursuer is not None:
+                col = run_law(base, adv, engine=engine, workers=workers, reach=reach)
+            else:
+                col = run_search(base, adv, engine=engine, workers=workers)
+            rates = ", ".join(f"{v} {col.rate(v):.2f}" for v in variants)
+            log(f"{test}: {adv.label}: {rates} ({col.seconds:.1f} s)")
+            cols.append(col)
+        if len(cols) > 1:
+            cols.append(_any(cols))
+        study.columns[test] = cols
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        study.files += write_tables(study, out)
+        study.files += write_data(study, out)
+        study.files += write_figures(study, out)
+    return study
+
+
+def write_tables(study: Study, out: Path) -> list[Path]:
+    """``worst-case.csv`` (a row per test, variant and adversary) and ``worst-case.md``."""
+    published = experiments.PUBLISHED_TABLE1
+    csv_path = out / "worst-case.csv"
+    with csv_path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(
+            ["test", "variant", "adversary", "success_%", "failed_cells", "cells", "seconds"]
+            + list(CLASS_COLUMNS)
+        )
+        for test, cols in study.columns.items():
+            for v in study.variants:
+                for c in cols:
+                    f = c.failed.sel(variant=v)
+                    classes = study.classes(test, c, v)
+                    extra = list(classes.values()) if classes else [""] * len(CLASS_COLUMNS)
+                    w.writerow(
+                        [test, v, c.adversary.name, f"{c.rate(v):.2f}", int(f.sum()), f.size]
+                        + [f"{c.seconds:.1f}"]
+                        + extra
+                    )
+    md = [
+        "# AACAS against stronger adversaries",
+        "",
+        "Success rate (%) = cells without a collision / cells; for a search, a cell fails "
+        "if any of its simulations collides. `any` = cells that at least one adversary "
+        "catches.",
+        "",
+    ]
+    for test, cols in study.columns.items():
+        md += [f"## {test} test", ""]
+        u = study.unavoidable.get(test)
+        if u is not None:
+            size = int(u.sum())
+            md += [
+                f"U({HORIZON:g} s), where capture is unavoidable: {size} of {u.size} cells "
+                f"({100.0 * size / u.size:.2f} %); the best any evader can do is "
+                f"{100.0 * (1 - size / u.size):.2f} %.",
+                "",
+            ]
+        md.append("| variant | paper | " + " | ".join(c.adversary.label for c in cols) + " |")
+        md.append("|---|---|" + "---|" * len(cols))
+        for v in study.variants:
+            paper = published.get((test, v))
+            cells = ["" if paper is None else f"{paper:.2f}"] + [f"{c.rate(v):.2f}" for c in cols]
+            md.append(f"| {v} | " + " | ".join(cells) + " |")
+        md.append("")
+        if u is not None:
+            md += [
+                "Cells per class (caught in U / caught outside U / escaped in U / escaped "
+                "outside U):",
+                "",
+                "| variant | " + " | ".join(c.adversary.label for c in cols) + " |",
+                "|---|" + "---|" * len(cols),
+            ]
+            for v in study.variants:
+                parts = []
+                for c in cols:
+                    k = study.classes(test, c, v)
+                    assert k is not None
+                    parts.append(" / ".join(str(x) for x in k.values()))
+                md.append(f"| {v} | " + " | ".join(parts) + " |")
+            md.append("")
+        times = ", ".join(f"{c.adversary.label} {c.seconds:.1f} s" for c in cols[:-1])
+        md += [f"Wall time: {times}.", ""]
+    md_path = out / "worst-case.md"
+    md_path.write_text("\n".join(md))
+    return [csv_path, md_path]
+
+
+def write_data(study: Study, out: Path) -> list[Path]:
+    """``worst-case-TEST.nc``: ``failed`` per adversary, variant and cell (and ``U(T)``)."""
+    paths = []
+    for test, cols in study.columns.items():
+        failed = xr.concat(
+            [c.failed.astype(bool) for c in cols],
+            dim=xr.DataArray([c.adversary.name for c in cols], dims="adversary"),
+        )
+        ds = xr.Dataset({"failed": failed})
+        ds["failed"].attrs["long_name"] = "a collision found (a law's sweep, or a search)"
+        if test in study.unavoidable:
+            ds["unavoidable"] = study.unavoidable[test]
+            ds["unavoidable"].attrs["long_name"] = f"start state in U({HORIZON:g} s)"
+        ds.attrs["title"] = f"{test} test against each adversary"
+        path = out / f"worst-case-{test}.nc"
+        ds.to_netcdf(path)
+        paths.append(path)
+    return paths
+
+
+def write_figures(study: Study, out: Path) -> list[Path]:
+    """One PNG per test and variant: a map per adversary (held against ``U(T)`` if known)."""
+    import matplotlib.pyplot as plt
+
+    from aacas.plots import failure_map, reach_map
+
+    paths = []
+    for test, cols in study.columns.items():
+        x, y = [str(d) for d in cols[0].failed.dims if d != "variant"]
+        u = study.unavoidable.get(test)
+        for v in study.variants:
+            ncols = min(4, len(cols))
+            nrows = -(-len(cols) // ncols)
+            fig, axes = plt.subplots(
+                nrows, ncols, figsize=(4.2 * ncols, 4.6 * nrows + 1.2), squeeze=False
+            )
+            for ax, c in zip(axes.flat, cols, strict=False):
+                f = c.failed.sel(variant=v).astype(bool)
+                title = f"{c.adversary.label}: {c.rate(v):.2f} %"
+                if u is not None:
+                    reach_map(f, u, x, y, ax=ax, title=title, legend=ax is axes.flat[0])
+                else:
+                    ds = xr.Dataset({"collided": f})
+                    failure_map(ds, x, y, ax=ax, title=title, var="collided", legend=False)
+            for ax in axes.flat[len(cols) :]:
+                ax.set_visible(False)
+            fig.suptitle(f"{test} test, AACAS {v}: cells each adversary catches")
+            fig.tight_layout()
+            path = out / f"worst-case-{test}-{v}.png"
+            fig.savefig(path, dpi=90)
+            plt.close(fig)
+            paths.append(path)
+    return paths
+
+
+# ---- a second ground truth: the closed-loop set of a relative-state evader ----------------
+@dataclass
+class GroundTruth:
+    """Falsification held against the closed-loop set ``B`` of the HJ-optimal evader.
+
+    Attributes:
+        value: ``B``'s value at each start (``<= 0``: in ``B``).
+        falsified: cells the search caught.
+        band: the grid-error band (m): cells with ``|value| <= band`` are not judged.
+        sound: falsified cells outside ``B`` beyond the band (should be 0).
+        recall: falsified share of the cells inside ``B`` beyond the band.
+        caught_in_u: share of ``U(T)``'s cells the HJ-optimal pursuer catches.
+        seconds: wall time of the search (s).
+    """
+
+    value: xr.DataArray
+    falsified: xr.DataArray
+    band: float
+    sound: int
+    recall: float
+    inside: int
+    caught_in_u: float
+    seconds: float
+
+
+def ground_truth(
+    *,
+    n: int = 50,
+    nodes: int = 91,
+    budget: int = 1500,
+    band: float = 0.25,
+    engine: str = "auto",
+    workers: int = 1,
+) -> GroundTruth:
+    """The position grid, the HJ-optimal evader (goal far away) and episodes of ``T``.
+
+    ``B`` is the set from which the optimal pursuer catches that evader within ``T``;
+    a search over the pursuer's turns (:data:`TURNS`, over ``T``) that collides from
+    outside ``B`` is unsound, and one that misses cells inside it lacks recall.
+    """
+    from aacas.studies import reach
+    from aacas.studies.falsify import FalsifyConfig, FalsifySweep, falsify_grid
+
+    table = {"nodes": nodes, "horizon": HORIZON}
+    key = reach.game_key(4.0, 4.0, PAPER_TURN_BOUND, PAPER_TURN_BOUND, **table)
+    u = reach.unavoidable_set(key=key)
+    closed = reach.closed_loop_set(reach.table_policy(u), key, name="hj_optimal-evader")
+    scenario = Scenario.from_dict(
+        {
+            "t_max": HORIZON,
+            "evader": {"kind": "hj_optimal", "goal_x": 1000.0, **table},
+            "pursuers": [{"kind": "lead_point", "u_max": PAPER_TURN_BOUND}],
+        },
+        base=preset("paper-v1"),
+    )
+    base = SweepConfig(
+        name="ground truth",
+        scenario=scenario,
+        axes=[
+            Axis(field="pursuer.x", linspace=(0.0, 20.0, n)),
+            Axis(field="pursuer.y", linspace=(-10.0, 10.0, n)),
+        ],
+    )
+    value = reach.readout(base, table=closed, horizon=HORIZON, nodes=nodes)["value"]
+    turns = {**TURNS, "duration": HORIZON}
+    config = FalsifySweep.model_validate(
+        {
+            **base.model_dump(),
+            "falsify": FalsifyConfig(method="ce", budget=budget, turns=turns).model_dump(),
+        }
+    )
+    start = time.perf_counter()
+    falsified = falsify_grid(config, engine=engine, workers=workers)["falsified"]
+    seconds = time.perf_counter() - start
+    v = value.values
+    f = falsified.values.astype(bool)
+    judged_in = v < -band
+    sound = int((f & (v > band)).sum())
+    recall = float(f[judged_in].mean()) if judged_in.any() else math.nan
+    # every cell of U(T) is caught by the HJ-optimal pursuer (against AACAS both)
+    hj = adversary_sweep(test_sweep("position", n, ("both", "original")), LAWS[-1], table)
+    caught = run_sweep(hj, engine=engine, workers=workers)["collided"].values.astype(bool)
+    in_u = reach.readout(hj, horizon=HORIZON, nodes=nodes)["unavoidable"].values.astype(bool)
+    share = float(caught[in_u].mean()) if in_u.any() else math.nan
+    return GroundTruth(value, falsified, band, sound, recall, int(judged_in.sum()), share, seconds)
+
+
+__all__ = [
+    "ADVERSARIES",
+    "LAWS",
+    "SEARCHES",
+    "TURNS",
+    "Adversary",
+    "Column",
+    "GroundTruth",
+    "Study",
+    "adversary_sweep",
+    "ground_truth",
+    "worst_case",
+]
