@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -46,6 +46,7 @@ from pydantic import BaseModel, Field, model_serializer
 
 from aacas.components.filters import FilterConfig
 from aacas.components.sensors import SensorConfig
+from aacas.core import batching
 from aacas.core.errors import ConfigError
 from aacas.core.kinematics import Array, Unicycle
 from aacas.core.random import Randoms, episode_keys, uniform, uniform_scalar
@@ -453,13 +454,7 @@ class Agent:
 
     def take(self, index: NDArray[np.intp]) -> Agent:
         """Rows ``index``."""
-        return replace(
-            self,
-            state=self.state.take(index),
-            gain=self.gain[index],
-            u_max=self.u_max[index],
-            params={k: v[index] for k, v in self.params.items()},
-        )
+        return batching.take(self, index)
 
     @staticmethod
     def concat(agents: list[Agent]) -> Agent:
@@ -474,19 +469,7 @@ class Agent:
             raise ValueError("cannot merge agents with different parameters")
         if any(a.static != first.static for a in agents):
             raise ValueError("cannot merge agents with different static fields")
-        return Agent(
-            first.component,
-            Unicycle(
-                *(
-                    np.concatenate([getattr(a.state, f.name) for a in agents])
-                    for f in fields(first.state)
-                )
-            ),
-            np.concatenate([a.gain for a in agents]),
-            np.concatenate([a.u_max for a in agents]),
-            {k: np.concatenate([a.params[k] for a in agents]) for k in first.params},
-            first.static,
-        )
+        return batching.concat(agents)
 
 
 def batch_tables(agent: Agent) -> dict[str, NDArray[Any]]:

@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, Field, field_validator, model_validator
 
+from aacas.core.batching import concat, take
 from aacas.core.errors import ConfigError
 from aacas.core.kinematics import Array
 from aacas.core.units import MAX_ENTRIES, MAX_RATE, STRICT, NonNegative, Positive
@@ -124,17 +125,12 @@ class DisturbanceSetup:
 
     def take(self, index: NDArray[np.intp]) -> DisturbanceSetup:
         """Rows ``index``."""
-        return DisturbanceSetup(self.agent, self.segment[index], self.dx[index], self.dy[index])
+        return take(self, index)
 
     @staticmethod
     def concat(parts: list[DisturbanceSetup]) -> DisturbanceSetup:
         """One batch over the episodes of ``parts`` (their static values agree)."""
-        return DisturbanceSetup(
-            parts[0].agent,
-            np.concatenate([p.segment for p in parts]),
-            np.concatenate([p.dx for p in parts]),
-            np.concatenate([p.dy for p in parts]),
-        )
+        return concat(parts)
 
     def velocity(self, t: Array) -> tuple[Array, Array]:
         """The disturbance (m/s) at clock ``t`` (s, ``(B,)``): value ``floor(t / segment)``."""

@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, Field, model_validator
 
+from aacas.core.batching import concat, take
 from aacas.core.errors import ConfigError
 from aacas.core.hj import ACCURACIES, DEFAULT_DOMAIN, TWO_PI, ReachKey, to_relative, unavoidable_set
 from aacas.core.kinematics import Array
@@ -296,22 +297,12 @@ class EvaderFilter:
 
     def take(self, index: NDArray[np.intp]) -> EvaderFilter:
         """Rows ``index``."""
-        return EvaderFilter(
-            self.static,
-            *(getattr(self, k)[index] for k in _ARRAYS),
-        )
+        return take(self, index)
 
     @staticmethod
     def concat(parts: list[EvaderFilter]) -> EvaderFilter:
         """One filter over the episodes of ``parts`` (they must share ``static``)."""
-        if any(p.static != parts[0].static for p in parts):
-            raise ValueError("cannot merge batches with different filters")
-        return EvaderFilter(
-            parts[0].static, *(np.concatenate([getattr(p, k) for p in parts]) for k in _ARRAYS)
-        )
-
-
-_ARRAYS = ("radius", "margin", "bound", "alpha1", "alpha2", "gamma", "amax")
+        return concat(parts)
 
 
 def pursuer_bound(component: Any, gain: Array, u_max: Array) -> Array:

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numba as nb
@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, Field, model_validator
 
+from aacas.core.batching import concat, take
 from aacas.core.kinematics import Array
 from aacas.core.random import uniform, uniform_scalar
 from aacas.core.units import STRICT, NonNegative, Positive, Rate
@@ -194,29 +195,6 @@ def _lateral(tau: Array, dt: float) -> tuple[Array, ...]:
 
 
 # ---- batches -------------------------------------------------------------------------------
-def _take(obj: Any, index: NDArray[np.intp]) -> Any:
-    return replace(
-        obj,
-        **{
-            f.name: getattr(obj, f.name)[index]
-            for f in fields(obj)
-            if isinstance(getattr(obj, f.name), np.ndarray)
-        },
-    )
-
-
-def _concat(parts: list[Any]) -> Any:
-    first = parts[0]
-    return replace(
-        first,
-        **{
-            f.name: np.concatenate([getattr(p, f.name) for p in parts])
-            for f in fields(first)
-            if isinstance(getattr(first, f.name), np.ndarray)
-        },
-    )
-
-
 @dataclass(frozen=True)
 class SensorSetup:
     """The evader's sensor for a batch: ``(B,)`` arrays, and what is static.
@@ -252,12 +230,12 @@ class SensorSetup:
 
     def take(self, index: NDArray[np.intp]) -> SensorSetup:
         """Rows ``index``."""
-        return _take(self, index)
+        return take(self, index)
 
     @staticmethod
     def concat(parts: list[SensorSetup]) -> SensorSetup:
         """One sensor over the episodes of ``parts`` (their static values agree)."""
-        return _concat(parts)
+        return concat(parts)
 
 
 def sensor_setup(cfg: SensorConfig, dt: float, n: int) -> SensorSetup:
@@ -314,12 +292,12 @@ class TurbulenceSetup:
 
     def take(self, index: NDArray[np.intp]) -> TurbulenceSetup:
         """Rows ``index``."""
-        return _take(self, index)
+        return take(self, index)
 
     @staticmethod
     def concat(parts: list[TurbulenceSetup]) -> TurbulenceSetup:
         """One batch over the episodes of ``parts``."""
-        return _concat(parts)
+        return concat(parts)
 
 
 def turbulence_setup(cfg: TurbulenceConfig, speeds: list[Array], dt: float) -> TurbulenceSetup:

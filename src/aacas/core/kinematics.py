@@ -7,10 +7,12 @@ in rad/s, time in s. Every array has a leading batch axis (one row per episode).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+
+from aacas.core.batching import take
 
 Array = NDArray[np.float64]
 
@@ -61,7 +63,7 @@ class Unicycle:
 
     def take(self, index: NDArray[np.intp]) -> Unicycle:
         """Return the rows ``index`` of every field (used to compact a batch)."""
-        return Unicycle(*(getattr(self, f.name)[index] for f in fields(self)))
+        return take(self, index)
 
 
 def heading_rate(

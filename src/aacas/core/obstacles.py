@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from aacas.core.batching import take
 from aacas.core.kinematics import Array
 
 
@@ -49,4 +50,4 @@ class PolynomialPaths:
 
     def take(self, index: NDArray[np.intp]) -> PolynomialPaths:
         """Rows ``index``."""
-        return PolynomialPaths(self.coeffs[index])
+        return take(self, index)

@@ -177,14 +177,14 @@ def _nearest(sep: Array) -> Array:
     return sep.min(axis=1) if sep.shape[1] else np.full(sep.shape[0], np.inf)
 
 
-def _wind(s: GameSetup, flags: _Flags) -> tuple[Array, Array, Array] | None:
+def wind_of(s: GameSetup, flags: StepFlags) -> tuple[Array, Array, Array] | None:
     """The disturbance rates of every aircraft (``None`` where the setup has no wind)."""
     if not flags.wind:
         return None
     return s.wind_x, s.wind_y, np.zeros_like(s.wind_x)
 
 
-class _Batch:
+class WorkingBatch:
     """The working rows of a rollout: episode ids, their state, memory and parameters."""
 
     def __init__(self, setup: GameSetup, rows: NDArray[np.intp], clock: Array) -> None:
@@ -202,7 +202,7 @@ class _Batch:
         self.finished = np.zeros(len(rows), dtype=bool)
         self.geo = self._start(self.evader, self.pursuers, self.s, float(clock[0]))
         self.agent_sep = self.geo.distance.copy()
-        #: The turn rates (rad/s) of the last step run with ``commands`` (:func:`_step`).
+        #: The turn rates (rad/s) of the last step run with ``commands`` (:func:`step`).
         self.applied: tuple[Array, tuple[Array, ...]] | None = None
         self.daa = _tracker(self.evader, self.pursuers, self.s, float(clock[0]), self.geo)
         sensor, turb = self.s.sensor, self.s.turbulence
@@ -305,7 +305,7 @@ def _put_memory(target: Memory, rows: NDArray[np.intp], source: Memory) -> None:
         v[rows] = source[k]
 
 
-def _observe(b: _Batch, t: Array, wind: tuple[Array, Array, Array] | None) -> Obstacles:
+def observe(b: WorkingBatch, t: Array, wind: tuple[Array, Array, Array] | None) -> Obstacles:
     """What the evader sees of the other agents at the start of the step, ``(B, K)``."""
     vxs: list[Array] = []
     vys: list[Array] = []
@@ -360,7 +360,7 @@ def _moved(
     return wind[0] + gx, wind[1] + gy, wind[2]
 
 
-def _sensed(b: _Batch, t: Array, dt: float, truth: Obstacles) -> Obstacles:
+def _sensed(b: WorkingBatch, t: Array, dt: float, truth: Obstacles) -> Obstacles:
     """What the evader's sensor makes of the true ``truth`` (:mod:`aacas.components.sensors`)."""
     assert b.sense is not None
     s = b.s
@@ -375,7 +375,7 @@ def _sensed(b: _Batch, t: Array, dt: float, truth: Obstacles) -> Obstacles:
 
 
 @dataclass(frozen=True)
-class _Flags:
+class StepFlags:
     """What holds for a whole setup and lets a step skip work without changing any result.
 
     Attributes:
@@ -390,7 +390,8 @@ class _Flags:
     clip: tuple[bool, ...]
 
     @staticmethod
-    def of(s: GameSetup) -> _Flags:
+    def of(s: GameSetup) -> StepFlags:
+        """The flags of a setup."""
         agents = [s.evader, *s.pursuers]
         steers = [a.component.steers for a in agents]
         max_turn = max(float(np.max(a.gain, initial=0.0)) for a in agents) * math.pi * s.dt
@@ -398,7 +399,7 @@ class _Flags:
             max_turn = max(max_turn, float(np.max(s.filter.bound, initial=0.0)) * s.dt)
         # A bounded turn per step keeps headings within [-2 pi, 2 pi] before the wrap,
         # where the cheaper wrap is the original's bit for bit.
-        return _Flags(
+        return StepFlags(
             small_turn=max_turn < math.pi and all(x == "heading" for x in steers),
             wind=bool(np.any(s.wind_x != 0.0) or np.any(s.wind_y != 0.0)),
             clip=tuple(bool(np.isfinite(a.u_max).any()) for a in agents),
@@ -423,7 +424,7 @@ def tables_of(setup: GameSetup) -> Tables:
 
 
 #: Turn rates (rad/s, ``(B,)``) given from outside for the evader and each pursuer, in
-#: place of their rules' (``None``: the agent's own rule), as :func:`_step` takes them.
+#: place of their rules' (``None``: the agent's own rule), as :func:`step` takes them.
 Commands = tuple[Array | None, tuple[Array | None, ...]]
 
 
@@ -432,11 +433,11 @@ def _given(agent: Agent, u: Array) -> Array:
     return np.clip(np.asarray(u, dtype=float), -agent.u_max, agent.u_max)
 
 
-def _step(
-    b: _Batch,
+def step(
+    b: WorkingBatch,
     clock: Array,
     dt: float,
-    flags: _Flags,
+    flags: StepFlags,
     tables: Tables,
     commands: Commands | None = None,
 ) -> tuple[Mask, Mask, Mask, Array]:
@@ -447,7 +448,7 @@ def _step(
     """
     s = b.s
     t = clock.take(b.steps, mode="clip")
-    wind = _wind(s, flags)
+    wind = wind_of(s, flags)
     evader = b.evader
     given = None if commands is None else commands[0]
     gusts: list[tuple[Array, Array] | None] | None = None
@@ -459,7 +460,7 @@ def _step(
     ):  # a scripted disturbance on one aircraft (aacas.components.disturbances)
         gusts = s.turbulence.gusts(t, 1 + len(b.pursuers))
     if given is None:
-        obstacles = _observe(b, t, wind)
+        obstacles = observe(b, t, wind)
         if gusts is not None:
             obstacles = _with_gusts(obstacles, gusts[1:])
         if b.sense is not None:
@@ -516,7 +517,7 @@ def _step(
 
 
 def _filtered(
-    b: _Batch,
+    b: WorkingBatch,
     u: Array,
     obstacles: Obstacles,
     wind: tuple[Array, Array, Array] | None,
@@ -542,7 +543,7 @@ def _filtered(
 
 
 def _store(
-    results: Results, b: _Batch, done: Mask, code: NDArray[np.int8], sep: Array, clock: Array
+    results: Results, b: WorkingBatch, done: Mask, code: NDArray[np.int8], sep: Array, clock: Array
 ) -> None:
     ids = b.ids[done]
     agent_sep = b.agent_sep[done]
@@ -578,24 +579,24 @@ def rollout(
     if tables is None:
         tables = tables_of(setup)
     clock = clock_table(setup.dt, float(np.max(setup.t_max, initial=setup.dt)))
-    flags = _Flags.of(setup)
+    flags = StepFlags.of(setup)
     results = Results(setup)
     n = setup.n
     if n == 0:
         return results.outcomes()
     first = min(n, chunk_size) if frames is None else n
-    b = _Batch(setup, np.arange(first), clock)
+    b = WorkingBatch(setup, np.arange(first), clock)
     pending = first
     refill_at = max(1, len(b.ids) // REFILL_FRACTION)
     if frames is not None:
         frames.append(_frame(b, clock))
-    step = 0
+    steps = 0
     with np.errstate(all="ignore"):
         while len(b.ids):
-            collided, reached, timeout, sep = _step(b, clock, setup.dt, flags, tables)
-            step += 1
+            collided, reached, timeout, sep = step(b, clock, setup.dt, flags, tables)
+            steps += 1
             done = (collided | reached | timeout) & ~b.finished
-            if frames is not None and (step % stride == 0 or bool((b.finished | done).all())):
+            if frames is not None and (steps % stride == 0 or bool((b.finished | done).all())):
                 frames.append(_frame(b, clock))
             if not done.any():
                 continue
@@ -619,7 +620,7 @@ def rollout(
     return results.outcomes()
 
 
-def _frame(b: _Batch, clock: Array) -> tuple[Any, ...]:
+def _frame(b: WorkingBatch, clock: Array) -> tuple[Any, ...]:
     n = len(b.ids)
     ox, oy = (
         (np.zeros((n, 0)), np.zeros((n, 0)))
@@ -712,4 +713,16 @@ def _parallel(
     return merge_parts(Results(setup), list(zip(parts, outs, strict=True)))
 
 
-__all__ = ["DEFAULT_CHUNK", "Tables", "rollout", "run", "supports", "tables_of"]
+__all__ = [
+    "DEFAULT_CHUNK",
+    "StepFlags",
+    "Tables",
+    "WorkingBatch",
+    "observe",
+    "rollout",
+    "run",
+    "step",
+    "supports",
+    "tables_of",
+    "wind_of",
+]

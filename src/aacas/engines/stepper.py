@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 from aacas.components.base import Goal, Obstacles
 from aacas.core.kinematics import Array, Unicycle
 from aacas.engines.batch import clock_table, end_codes
-from aacas.engines.numpy import Tables, _Batch, _Flags, _observe, _step, _wind, tables_of
+from aacas.engines.numpy import StepFlags, Tables, WorkingBatch, observe, step, tables_of, wind_of
 from aacas.scenario.setup import GameSetup
 
 
@@ -82,11 +82,11 @@ class Stepper:
         self.setup = setup
         self.clock = clock_table(setup.dt, self.t_max)
         self.tables = tables_of(setup) if tables is None else tables
-        self._flags = _Flags.of(setup)
+        self._flags = StepFlags.of(setup)
         # Outside commands carry no bound on their turn per step: use the general wrap
         # (bit for bit the same wherever the cheaper one applies).
         self._free = replace(self._flags, small_turn=False)
-        self._batch = _Batch(setup, np.arange(setup.n), self.clock)
+        self._batch = WorkingBatch(setup, np.arange(setup.n), self.clock)
         self.outcome = np.full(setup.n, -1, dtype=np.int8)
 
     # ---- state ----------------------------------------------------------------------
@@ -148,7 +148,7 @@ class Stepper:
     def obstacles(self) -> Obstacles:
         """What the evader observes now of the other agents, ``(B, K)`` (as its rule sees it)."""
         b = self._batch
-        return _observe(b, self.t, _wind(b.s, self._flags))
+        return observe(b, self.t, wind_of(b.s, self._flags))
 
     def obstacle_positions(self) -> tuple[Array, Array]:
         """Positions (m) of the scripted obstacles now, each ``(B, K_obstacles)``."""
@@ -210,7 +210,7 @@ class Stepper:
         outside = given_e is not None or any(u is not None for u in given_p)
         flags = self._free if outside else self._flags
         with np.errstate(all="ignore"):
-            collided, reached, timeout, sep = _step(
+            collided, reached, timeout, sep = step(
                 b, self.clock, self.dt, flags, self.tables, (given_e, given_p)
             )
         ended = (collided | reached | timeout) & ~b.finished

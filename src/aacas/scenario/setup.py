@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 
 from aacas.components.base import Agent, batch_tables
 from aacas.components.filters import EvaderFilter, filter_tables
+from aacas.core import batching
 from aacas.core.kinematics import Array, Unicycle
 from aacas.core.obstacles import PolynomialPaths
 
@@ -128,45 +129,13 @@ class GameSetup:
         first = setups[0]
         if any(s.static_key() != first.static_key() for s in setups):
             raise ValueError("cannot merge batches that differ in static settings")
-        values: dict[str, Any] = {}
-        for f in fields(first):
-            if not f.init:
-                continue
-            parts = [getattr(s, f.name) for s in setups]
-            v = parts[0]
-            if isinstance(v, np.ndarray):
-                values[f.name] = np.concatenate(parts)
-            elif isinstance(v, Agent):
-                values[f.name] = Agent.concat(parts)
-            elif isinstance(v, tuple):
-                values[f.name] = tuple(Agent.concat(list(a)) for a in zip(*parts, strict=True))
-            elif isinstance(v, EvaderFilter):
-                values[f.name] = EvaderFilter.concat(parts)
-            elif isinstance(v, PolynomialPaths):
-                values[f.name] = PolynomialPaths(np.concatenate([p.coeffs for p in parts]))
-            elif v is not None and hasattr(type(v), "concat"):  # sensor, turbulence
-                values[f.name] = type(v).concat(parts)
-            else:
-                values[f.name] = v
-        out = GameSetup(**values)
+        out = batching.concat(setups)
         out._tables.extend(first._tables)
         return out
 
     def take(self, index: NDArray[np.intp]) -> GameSetup:
         """The episodes ``index`` of this batch."""
-        values: dict[str, Any] = {}
-        for f in fields(self):
-            if not f.init:
-                continue
-            v = getattr(self, f.name)
-            if isinstance(v, np.ndarray):
-                v = v[index]
-            elif isinstance(v, tuple):
-                v = tuple(a.take(index) for a in v)
-            elif hasattr(v, "take"):
-                v = v.take(index)
-            values[f.name] = v
-        out = GameSetup(**values)
+        out = batching.take(self, index)
         out._tables.extend(self._tables)
         return out
 
