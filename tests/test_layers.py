@@ -72,3 +72,29 @@ def test_the_cycle_finder_finds_a_circle() -> None:
     assert _cycles(graph) == []
     graph.add_import(importer="p.c", imported="p.a")
     assert _cycles(graph) == [["p.a", "p.b", "p.c"]]
+
+
+def _fresh(code: str) -> str:
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return out.stdout.strip()
+
+
+def test_the_command_line_starts_without_the_heavy_libraries() -> None:
+    loaded = _fresh(
+        "import sys, aacas.cli; "
+        "print(sorted(m for m in ('numpy', 'xarray', 'numba', 'matplotlib', 'zarr', 'scipy', "
+        "'pydantic', 'dask') if m in sys.modules))"
+    )
+    assert loaded == "[]"
+
+
+def test_the_accessor_is_there_whichever_is_imported_first() -> None:
+    check = "print(hasattr(xarray.Dataset(), 'aacas'))"
+    assert _fresh(f"import aacas, xarray; {check}") == "True"
+    assert _fresh(f"import xarray, aacas; {check}") == "True"
+    assert _fresh("import aacas; print(aacas.Scenario.__name__, aacas.experiments.__name__)") == (
+        "Scenario aacas.studies.experiments"
+    )

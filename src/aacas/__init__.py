@@ -14,6 +14,8 @@ Typical use::
 from __future__ import annotations
 
 import importlib
+import importlib.abc
+import importlib.util
 import sys
 from typing import TYPE_CHECKING, Any
 
@@ -100,8 +102,35 @@ def __dir__() -> list[str]:
     return sorted([*globals(), *_NAMES, *_MODULES])
 
 
-if "xarray" in sys.modules:  # registers the ``ds.aacas`` accessor where xarray is in use
+class _AccessorOnXarray(importlib.abc.MetaPathFinder):
+    """Registers the ``ds.aacas`` accessor as soon as xarray is imported, not before.
+
+    ``import aacas`` does not load xarray (the command line starts without it); a user
+    who imports xarray, before or after ``aacas``, still finds ``ds.aacas`` on every
+    Dataset.
+    """
+
+    def find_spec(self, name: str, path: Any = None, target: Any = None) -> Any:
+        if name != "xarray":
+            return None
+        sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(name)
+        if spec is None or spec.loader is None:
+            return spec
+        run = spec.loader.exec_module
+
+        def exec_module(module: Any) -> None:
+            run(module)
+            importlib.import_module("aacas.sweeps.analysis")
+
+        spec.loader.exec_module = exec_module  # type: ignore[method-assign]
+        return spec
+
+
+if "xarray" in sys.modules:
     importlib.import_module("aacas.sweeps.analysis")
+elif not any(isinstance(f, _AccessorOnXarray) for f in sys.meta_path):
+    sys.meta_path.insert(0, _AccessorOnXarray())
 
 __all__ = [
     "AacasError",
