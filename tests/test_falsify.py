@@ -8,22 +8,26 @@ import sys
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
 import aacas
-from aacas import ConfigError
+from aacas import AacasError, ConfigError
 from aacas.cli import app
 from aacas.engines import record, simulate
 from aacas.outputs.episode import run_episode
 from aacas.scenario.models import Scenario, build_setup, preset
 from aacas.studies.falsify import (
+    OPTIMISERS,
     FalsifyConfig,
     FalsifySweep,
+    Method,
+    Optimiser,
     Problem,
+    UniformRandom,
     compute_cells,
     falsify,
     falsify_grid,
@@ -95,6 +99,106 @@ def test_a_search_stops_at_its_first_falsification() -> None:
     assert res.falsified[0] and res.best_rho[0] < 0
     assert res.simulations[0] < 5000 and res.simulations[0] % 50 == 0
     assert 0 < res.first_falsified[0] <= res.simulations[0]
+
+
+# ---- the optimisers' ask-tell protocol --------------------------------------------------------
+CENTRE = np.array([1.0, -2.0, 0.5])
+
+
+def minimise(opt: Optimiser, budget: int, population: int) -> tuple[float, np.ndarray]:
+    """Drive ``opt`` by hand on ``|x - CENTRE|^2`` over [-5, 5]^3: the best value and point."""
+    best, best_x, used = math.inf, np.full(3, np.nan), 0
+    while used < budget:
+        n = min(population, budget - used)
+        x = opt.ask(n)
+        assert x.shape == (n, 3) and np.all((x >= -5.0) & (x <= 5.0))
+        f = ((x - CENTRE) ** 2).sum(axis=1)
+        opt.tell(x, f)
+        if f.min() < best:
+            best, best_x = float(f.min()), x[np.argmin(f)]
+        used += n
+    return best, best_x
+
+
+@pytest.mark.parametrize(
+    ("method", "tol_f", "tol_x"), [("ce", 5e-3, 0.05), ("cmaes", 1e-8, 1e-3), ("random", 1.0, 1.0)]
+)
+def test_each_optimiser_minimises_a_quadratic_through_ask_and_tell(
+    method: str, tol_f: float, tol_x: float
+) -> None:
+    config = cfg(method=method, budget=2010, population=50)
+    lo, hi = np.full(3, -5.0), np.full(3, 5.0)
+    opt = OPTIMISERS[method](config, lo, hi, 0)
+    assert isinstance(opt, Optimiser)
+    best, x = minimise(opt, 2010, 50)  # the last population is short: 10
+    assert best < tol_f
+    np.testing.assert_allclose(x, CENTRE, atol=tol_x)
+    again, _ = minimise(OPTIMISERS[method](config, lo, hi, 0), 2010, 50)
+    assert again == best  # the same seed and cell: the same candidates
+    other, _ = minimise(OPTIMISERS[method](config, lo, hi, 1), 2010, 50)
+    assert other != best  # another cell: its own random numbers
+
+
+def test_every_method_has_its_optimiser() -> None:
+    assert set(OPTIMISERS) == set(get_args(Method))
+
+
+class Compass:
+    """A user's optimiser: compass search from the box's centre, its step halved when stuck."""
+
+    def __init__(self, config: FalsifyConfig, lo: np.ndarray, hi: np.ndarray, cell: int) -> None:
+        self.x, self.step, self.f = (lo + hi) / 2.0, (hi - lo) / 4.0, math.inf
+        self.cell = cell
+
+    def ask(self, n: int) -> np.ndarray:
+        d = self.x.size
+        moves = np.concatenate([np.zeros((1, d)), np.eye(d), -np.eye(d)]) * self.step
+        return (self.x + moves)[np.arange(n) % (2 * d + 1)]
+
+    def tell(self, x: np.ndarray, rho: np.ndarray) -> None:
+        assert x.shape == (rho.size, self.x.size)
+        if rho.min() < self.f:
+            self.f, self.x = float(rho.min()), x[np.argmin(rho)]
+        else:
+            self.step = self.step / 2.0
+
+
+def test_a_user_optimiser_class_runs_through_the_protocol() -> None:
+    made: list[Compass] = []
+
+    def compass(config: FalsifyConfig, lo: np.ndarray, hi: np.ndarray, cell: int) -> Compass:
+        made.append(Compass(config, lo, hi, cell))
+        return made[-1]
+
+    config = cfg(method="cmaes", budget=605, population=10, stop_at_first=False)
+    res = search(sphere([0.5, -4.0], cells=2), config, np.array([3, 9]), optimiser=compass)
+    assert [m.cell for m in made] == [3, 9]  # one per cell, keyed by its grid index
+    assert res.simulations.tolist() == [605, 605]
+    np.testing.assert_allclose(res.decision, [[0.5, -4.0]] * 2, atol=1e-3)
+    assert res.best_rho.tolist() == [m.f for m in made]
+    # The class itself, on a scenario: the search's bookkeeping is the optimiser's.
+    found = falsify(paper(pursuer__x=14.0, pursuer__y=6.0), cfg(budget=120), optimiser=Compass)
+    assert found.simulations == 120 or (found.falsified and found.simulations % 50 == 0)
+    assert found.history.attrs["optimiser"] == "Compass"
+    assert found.history["best_rho"].values[-1] == found.best_rho
+
+
+def test_a_registered_optimiser_passed_in_is_the_method() -> None:
+    sc = paper(pursuer__x=14.0, pursuer__y=6.0)
+    config = cfg(budget=150, stop_at_first=False)
+    given = falsify(sc, config, optimiser=UniformRandom)  # method "ce", replaced
+    named = falsify(sc, config.model_copy(update={"method": "random"}))
+    assert given.best_rho == named.best_rho and given.decision == named.decision
+    assert given.history.equals(named.history)  # values, not attributes
+
+
+def test_an_optimiser_asking_the_wrong_shape_is_an_error() -> None:
+    class Short(UniformRandom):
+        def ask(self, n: int) -> np.ndarray:
+            return super().ask(n)[:-1]
+
+    with pytest.raises(AacasError, match=r"optimiser Short: asked for 50 candidates of 2"):
+        search(sphere([0.0, 0.0]), cfg(), optimiser=Short)
 
 
 # ---- the objective ------------------------------------------------------------------------------

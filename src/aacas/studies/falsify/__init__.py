@@ -29,15 +29,17 @@ Decision variables (one of them per search):
 Methods: cross-entropy (``ce``: a diagonal Gaussian clipped to the box, refitted to
 the elite fraction with smoothing, its spread floored; the first iteration is
 uniform), CMA-ES (``cmaes``, the ``cma`` package, in unit coordinates) and uniform
-random sampling (``random``). Each iteration is one population per search; a grid
-of searches (:func:`falsify_grid`, :class:`FalsifyStore`) simulates every live
-cell's population in one engine batch. Every cell's random numbers come from its
-own generator keyed by ``(seed, cell)``, so a search gives the same result whatever
-the batch or tile it runs in.
+random sampling (``random``), each an :class:`Optimiser` (asked for a population, told
+its robustness); :func:`falsify` and :func:`search` take another as ``optimiser``.
+Each iteration is one population per search; a grid of searches
+(:func:`falsify_grid`, :class:`FalsifyStore`) simulates every live cell's population
+in one engine batch. Every cell's random numbers come from its own generator keyed
+by ``(seed, cell)``, so a search gives the same result whatever the batch or tile it
+runs in.
 
 The package's modules: :mod:`~aacas.studies.falsify.config` (the ``[falsify]``
 table), :mod:`~aacas.studies.falsify.problems` (decision vectors as scenarios, their
-robustness), :mod:`~aacas.studies.falsify.optimisers` (the methods),
+robustness), :mod:`~aacas.studies.falsify.optimisers` (the methods, one ask-tell protocol),
 :mod:`~aacas.studies.falsify.searches` (:func:`search`, :func:`falsify`),
 :mod:`~aacas.studies.falsify.grid` (worst-case maps) and
 :mod:`~aacas.studies.falsify.io` (the files).
@@ -63,11 +65,22 @@ from aacas.studies.falsify.grid import (
     open_grid,
 )
 from aacas.studies.falsify.io import load, load_config, scenario_toml, write_outputs
+from aacas.studies.falsify.optimisers import (
+    OPTIMISERS,
+    Cmaes,
+    CrossEntropy,
+    Optimiser,
+    OptimiserFactory,
+    UniformRandom,
+)
 from aacas.studies.falsify.problems import DisturbanceProblem, Problem, decision_names, problem
 from aacas.studies.falsify.searches import FalsifyResult, SearchResult, falsify, search
 
 __all__ = [
+    "OPTIMISERS",
     "BangBangSearch",
+    "Cmaes",
+    "CrossEntropy",
     "DECISION_DIM",
     "DEFAULT_TILE_CELLS",
     "DisturbanceProblem",
@@ -79,10 +92,13 @@ __all__ = [
     "MAX_BUDGET",
     "MAX_POPULATION",
     "Method",
+    "Optimiser",
+    "OptimiserFactory",
     "Problem",
     "RESULT_ARRAYS",
     "SearchResult",
     "TurnSearch",
+    "UniformRandom",
     "compute_cells",
     "decision_names",
     "falsify",

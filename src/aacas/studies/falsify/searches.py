@@ -8,9 +8,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import xarray as xr
 
+from aacas.core.errors import AacasError
 from aacas.scenario.models import Scenario
 from aacas.studies.falsify.config import FalsifyConfig
-from aacas.studies.falsify.optimisers import _Cmaes
+from aacas.studies.falsify.optimisers import OPTIMISERS, Optimiser, OptimiserFactory
 from aacas.studies.falsify.problems import Problem, problem
 from aacas.sweeps.sweep import SweepConfig
 
@@ -49,8 +50,13 @@ def search(
     engine: str = "auto",
     workers: int = 1,
     history: bool = False,
+    optimiser: OptimiserFactory | None = None,
 ) -> SearchResult:
     """Run one search per cell of ``prob``, every live cell's population in one batch.
+
+    Each cell has its own optimiser, asked for a population and told its robustness
+    every iteration (:class:`~aacas.studies.falsify.optimisers.Optimiser`); a cell's
+    search ends at its budget or, with ``stop_at_first``, at its first ``rho < 0``.
 
     Args:
         prob: the problem (``C`` cells).
@@ -60,32 +66,27 @@ def search(
         engine: the simulation engine.
         workers: CPUs per batch.
         history: keep the per-iteration history (of cell 0).
+        optimiser: makes each cell's optimiser, ``optimiser(config, lo, hi, cell)``
+            (default: ``config.method``'s, from
+            :data:`~aacas.studies.falsify.optimisers.OPTIMISERS`).
+
+    Raises:
+        AacasError: an optimiser's candidates are not ``(n, D)``.
     """
     lo, hi = prob.lo, prob.hi
     n_cells, dims = lo.shape
     ids = np.arange(n_cells) if cells is None else np.asarray(cells, dtype=np.int64)
-    span = hi - lo
-    rngs = [np.random.default_rng([config.seed, int(c)]) for c in ids]
+    make = OPTIMISERS[config.method] if optimiser is None else optimiser
+    opts = [make(config, lo[i], hi[i], int(c)) for i, c in enumerate(ids)]
     best = np.full(n_cells, np.inf)
     best_x = np.full((n_cells, dims), np.nan)
     used = np.zeros(n_cells, dtype=np.int64)
     first = np.full(n_cells, -1, dtype=np.int64)
-    mu = lo + span / 2.0
-    sigma = span / math.sqrt(12.0)
-    es = _Cmaes(config, ids, dims) if config.method == "cmaes" else None
     hist: dict[str, list[float]] = {"best_rho": [], "mean_rho": [], "simulations": []}
     live = np.arange(n_cells)
-    iteration = 0
     while live.size:
         n = int(min(config.population, config.budget - used[live[0]]))
-        L, H, S = lo[live, None, :], hi[live, None, :], span[live, None, :]
-        if es is not None:
-            x = L + S * es.ask(live)[:, :n]
-        elif config.method == "random" or iteration == 0:
-            x = L + S * np.stack([rngs[c].random((n, dims)) for c in live])
-        else:
-            z = np.stack([rngs[c].standard_normal((n, dims)) for c in live])
-            x = np.clip(mu[live, None, :] + sigma[live, None, :] * z, L, H)
+        x = np.stack([_asked(opts[c], n, dims) for c in live])
         xd = prob.decode(x)
         rho = prob.evaluate(live, xd, engine, workers)
         j = np.argmin(rho, axis=1)
@@ -101,22 +102,24 @@ def search(
             hist["best_rho"].append(float(best[0]))
             hist["mean_rho"].append(float(rho[0].mean()) if live[0] == 0 else math.nan)
             hist["simulations"].append(float(used[0]))
-        if config.method == "ce":
-            k = max(1, math.ceil(config.elite * n))
-            order = np.argsort(rho, axis=1, kind="stable")[:, :k]
-            elite = np.take_along_axis(xd, order[..., None], axis=1)
-            a = config.alpha
-            mu[live] = a * elite.mean(axis=1) + (1.0 - a) * mu[live]
-            sigma[live] = a * elite.std(axis=1) + (1.0 - a) * sigma[live]
-            sigma[live] = np.maximum(sigma[live], config.sigma_floor * span[live])
-        elif es is not None and n == config.population:
-            es.tell(live, rho)
+        for c, x_c, rho_c in zip(live, xd, rho, strict=True):
+            opts[c].tell(x_c, rho_c)
         done = used[live] >= config.budget
         if config.stop_at_first:
             done |= best[live] < 0.0
         live = live[~done]
-        iteration += 1
     return SearchResult(best, best_x, used, first, hist if history else {})
+
+
+def _asked(opt: Optimiser, n: int, dims: int) -> np.ndarray:
+    """``opt``'s ``n`` candidates, checked to be ``(n, dims)``."""
+    x = np.asarray(opt.ask(n), dtype=float)
+    if x.shape != (n, dims):
+        raise AacasError(
+            f"optimiser {type(opt).__name__}: asked for {n} candidates of {dims} decision "
+            f"variables, got an array of shape {x.shape}"
+        )
+    return x
 
 
 @dataclass(frozen=True)
@@ -158,6 +161,7 @@ def falsify(
     *,
     engine: str = "auto",
     workers: int | None = None,
+    optimiser: OptimiserFactory | None = None,
 ) -> FalsifyResult:
     """Search one scenario (a sweep config's base scenario) for a collision.
 
@@ -166,6 +170,8 @@ def falsify(
         config: the search.
         engine: ``auto``, ``numpy`` or ``numba``.
         workers: CPUs per batch (default: all).
+        optimiser: makes the search's optimiser in place of ``config.method``'s (as
+            :func:`search`); its name is the history's ``optimiser`` attribute.
 
     Returns:
         The best robustness, its decision vector and counterexample, the simulations
@@ -173,7 +179,14 @@ def falsify(
     """
     scenario = target.scenario if isinstance(target, SweepConfig) else target
     prob = problem(scenario, config)
-    res = search(prob, config, engine=engine, workers=workers_or_default(workers), history=True)
+    res = search(
+        prob,
+        config,
+        engine=engine,
+        workers=workers_or_default(workers),
+        history=True,
+        optimiser=optimiser,
+    )
     x = res.decision[0]
     hist = xr.Dataset(
         {
@@ -187,6 +200,8 @@ def falsify(
     hist["mean_rho"].attrs.update(long_name="mean robustness of the iteration", units="m")
     hist["simulations"].attrs.update(long_name="simulations so far")
     hist.attrs.update(falsify=config.model_dump_json(), scenario=scenario.model_dump_json())
+    if optimiser is not None:
+        hist.attrs["optimiser"] = getattr(optimiser, "__qualname__", repr(optimiser))
     return FalsifyResult(
         best_rho=float(res.best_rho[0]),
         decision={k: float(v) for k, v in zip(prob.names, x, strict=True)},
