@@ -2,15 +2,22 @@
 
 from __future__ import annotations
 
+import csv
+import errno
+import os
+import stat
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 import xarray as xr
 from typer.testing import CliRunner
 
 from aacas.cli import app
+from aacas.core.errors import ConfigError
 from conftest import Reproduced
 
 runner = CliRunner()
@@ -409,3 +416,105 @@ def test_fields_plot_writes_a_small_png(tmp_path: Path) -> None:
     ]:
         r = runner.invoke(app, ["fields-plot", "--out", str(tmp_path / "x.png"), *args])
         assert r.exit_code == 2 and needle in r.stderr, r.output
+
+
+# ---- one atomic write ---------------------------------------------------------------------
+
+
+def _half_then_fail(error: BaseException) -> Callable[[Path], None]:
+    """A writer that writes part of its file, then fails with ``error``."""
+
+    def write(tmp: Path) -> None:
+        tmp.write_bytes(b"half a file")
+        raise error
+
+    return write
+
+
+@pytest.mark.parametrize(
+    "error",
+    [OSError(errno.ENOSPC, "No space left on device"), KeyboardInterrupt(), ValueError("bug")],
+)
+def test_an_atomic_write_that_fails_midway_leaves_the_old_file(
+    tmp_path: Path, error: BaseException
+) -> None:
+    from aacas.core.atomic import write_file
+
+    out = tmp_path / "result.nc"
+    out.write_bytes(b"the old file")
+    if isinstance(error, OSError):
+        with pytest.raises(ConfigError) as exc:
+            write_file(out, _half_then_fail(error), "--out")
+        assert str(exc.value) == f"--out {out}: cannot write it: No space left on device"
+    else:
+        with pytest.raises(type(error)):
+            write_file(out, _half_then_fail(error))
+    assert out.read_bytes() == b"the old file"
+    assert [p.name for p in tmp_path.iterdir()] == ["result.nc"]  # no temporary left
+
+
+def test_an_atomic_write_puts_a_normal_file_in_place(tmp_path: Path) -> None:
+    from aacas.core.atomic import atomic_open, atomic_path, write_text
+
+    seen: list[Path] = []
+    old = os.umask(0o022)
+    try:
+        with atomic_path(tmp_path / "a.png") as tmp:
+            seen.append(tmp)
+            assert tmp.parent == tmp_path and tmp.name.startswith(".a.png.writing-")
+            assert tmp.suffix == ".png"  # writers that pick a format by the suffix still do
+            tmp.write_text("new")
+        write_text(tmp_path / "b.txt", "text")
+        with atomic_open(tmp_path / "c.csv", newline="") as fh:
+            csv.writer(fh).writerow(["x", 1])
+    finally:
+        os.umask(old)
+    assert not seen[0].exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.png", "b.txt", "c.csv"]
+    for name in ("a.png", "b.txt", "c.csv"):
+        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o644  # not mkstemp's 0600
+    assert (tmp_path / "c.csv").read_bytes() == b"x,1\r\n"
+
+
+def test_a_command_whose_write_fails_keeps_the_old_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from PIL import Image
+
+    out = tmp_path / "fields.png"
+    out.write_bytes(b"the old map")
+
+    save = Image.Image.save
+
+    def full_disk(self: Any, fp: Any, *args: Any, **kwargs: Any) -> None:
+        if not isinstance(fp, str | os.PathLike):  # matplotlib's own PNG, in memory
+            return save(self, fp, *args, **kwargs)
+        Path(fp).write_bytes(b"\x89PNG half")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(Image.Image, "save", full_disk)
+    r = runner.invoke(app, ["fields-plot", "--out", str(out)])
+    assert r.exit_code == 2
+    assert r.stderr.strip() == f"error: --out {out}: cannot write it: No space left on device"
+    assert out.read_bytes() == b"the old map"
+    assert [p.name for p in tmp_path.iterdir()] == ["fields.png"]
+
+
+def test_outputs_are_checked_before_any_work(tmp_path: Path) -> None:
+    from aacas.core.atomic import check_output, check_output_file, check_output_folder
+
+    plain = tmp_path / "plain"
+    plain.write_text("x")
+    cases: list[tuple[Callable[[Path, str], None], Path, str]] = [
+        (check_output, tmp_path / "no" / "s.zarr", f"--out {tmp_path}/no/s.zarr: no such folder"),
+        (check_output, plain / "s.zarr", f"--out {plain}/s.zarr: not a folder: {plain}"),
+        (check_output_file, tmp_path, f"--out {tmp_path}: a folder, not a file"),
+        (check_output_folder, plain, f"--out {plain}: a file, not a folder"),
+    ]
+    for check, path, message in cases:
+        with pytest.raises(ConfigError) as exc:
+            check(path, "--out")
+        assert str(exc.value).startswith(message), exc.value
+    check_output_folder(tmp_path / "new", "--out")  # to be made: fine
+    r = runner.invoke(app, ["study", "robustness", "--out", str(plain)])
+    assert r.exit_code == 2 and r.stderr.strip() == f"error: --out {plain}: a file, not a folder"

@@ -25,7 +25,14 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from aacas.core.errors import AacasError, ConfigError
+from aacas.core.atomic import (
+    check_output,
+    check_output_file,
+    check_output_folder,
+    write_file,
+    write_text,
+)
+from aacas.core.errors import AacasError, ConfigError, first_line
 
 app = typer.Typer(
     add_completion=False,
@@ -532,9 +539,9 @@ def sweep(
     cfg.check_size(cfg.size if out.suffix == ".nc" else tile_size)
     _check_engine(engine, cfg.scenario)
     if out.suffix == ".nc":
-        _check_output_file(out)
+        check_output_file(out)
     if figure is not None:
-        _check_output_file(figure, "--figure")
+        check_output_file(figure, "--figure")
     if dask is not None or dask_local is not None:
         from aacas.sweeps.executors import DaskExecutor
 
@@ -544,9 +551,9 @@ def sweep(
             ds = run_sweep(
                 cfg, progress=advance, workers=workers or default_workers(), engine=engine
             )
-        _write_file(out, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
+        write_file(out, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"), "--out")
     else:
-        _check_output_folder(out)
+        check_output(out)
         executor = _executor(workers, dask, dask_local, engine)  # Dask connects here
         try:
             with SweepStore.create_or_resume(out, cfg, tile_size, engine) as store:
@@ -630,9 +637,7 @@ def falsify_command(
 
     cfg = load_config(config, overrides)
     folder = out or Path("falsify")
-    _check_output_folder(folder)
-    if folder.exists() and not folder.is_dir():
-        raise ConfigError(f"--out {folder}: a file, not a folder")
+    check_output_folder(folder)
     t0 = time.perf_counter()
     result = falsify(target, cfg, engine=engine, workers=workers)
     wall = time.perf_counter() - t0
@@ -655,7 +660,7 @@ def _falsify_grid(cfg: Any, out: Path, tile_size: int, workers: int | None, engi
     """A worst-case map into the store ``out``: one search per cell, resumable."""
     from aacas.studies.falsify import open_grid
 
-    _check_output_folder(out)
+    check_output(out)
     with open_grid(out, cfg, tile_size=tile_size, engine=engine, workers=workers) as store:
         missing = store.missing()
         todo = sum(store.tile_cells(t) for t in missing)
@@ -682,37 +687,6 @@ def _falsify_grid(cfg: Any, out: Path, tile_size: int, workers: int | None, engi
     )
 
 
-def _check_output_folder(out: Path, option: str = "--out") -> None:
-    """Fail before any work if ``out``'s folder is missing or not writable."""
-    parent = out.parent
-    if not parent.is_dir():
-        what = "not a folder" if parent.exists() else "no such folder"
-        raise ConfigError(f"{option} {out}: {what}: {parent}")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ConfigError(f"{option} {out}: cannot write in {parent} (permission denied)")
-
-
-def _check_output_file(out: Path, option: str = "--out") -> None:
-    """Fail before any work if the file ``out`` cannot be written."""
-    _check_output_folder(out, option)
-    if out.is_dir():
-        raise ConfigError(f"{option} {out}: a folder, not a file")
-    if out.exists() and not os.access(out, os.W_OK):
-        raise ConfigError(f"{option} {out}: cannot overwrite it (permission denied)")
-
-
-def _write_file(out: Path, write: Callable[[Path], Any], option: str = "--out") -> None:
-    """Write ``out`` whole or not at all: into a hidden sibling, then renamed into place."""
-    tmp = out.with_name(f".{out.name}.writing-{os.getpid()}{out.suffix}")
-    try:
-        write(tmp)
-        os.replace(tmp, out)
-    except OSError as exc:
-        raise ConfigError(f"{option} {out}: cannot write it: {exc.strerror or exc}") from None
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 def _save_figure(fig: Any, out: Path, option: str = "--out", palette: bool = False) -> None:
     """Save ``fig`` by its suffix; ``palette``: a PNG of 256 colours (a third of the size)."""
     fmt = out.suffix.lstrip(".").lower() or "png"
@@ -720,9 +694,9 @@ def _save_figure(fig: Any, out: Path, option: str = "--out", palette: bool = Fal
     if fmt not in supported:
         raise ConfigError(f"{option} {out}: unknown image format {fmt!r}; use .png, .pdf or .svg")
     if palette and fmt == "png":
-        _write_file(out, lambda tmp: _save_palette_png(fig, tmp), option)
+        write_file(out, lambda tmp: _save_palette_png(fig, tmp), option)
     else:
-        _write_file(out, lambda tmp: fig.savefig(tmp, dpi=110, format=fmt), option)
+        write_file(out, lambda tmp: fig.savefig(tmp, dpi=110, format=fmt), option)
 
 
 def _save_palette_png(fig: Any, path: Path) -> None:
@@ -824,11 +798,6 @@ def verify(
     )
 
 
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return f"{exc.__class__.__name__}: {text[0]}" if text else exc.__class__.__name__
-
-
 def _open_result(store: Path) -> Any:
     """The result in ``store``, lazily: its arrays are read when used, block by block.
 
@@ -870,7 +839,7 @@ def _reading(store: Path) -> Iterator[None]:
         raise
     except Exception as exc:  # noqa: BLE001 - damaged chunks or metadata
         raise ConfigError(
-            f"{store}: cannot read its results ({_first_line(exc)}); "
+            f"{store}: cannot read its results ({first_line(exc)}); "
             f"check it with 'aacas verify {store}'"
         ) from None
 
@@ -993,7 +962,7 @@ def plot(
     title names the slice and its success rate. With --reach, each cell is classed
     by whether it collided and whether capture was unavoidable there.
     """
-    _check_output_file(out)
+    check_output_file(out)
     if var not in PLOT_VARIABLES:
         raise ConfigError(f"--var {var}: choose from {', '.join(PLOT_VARIABLES)}")
     with _reading(store):  # chunk by chunk: memory does not grow with the store
@@ -1065,7 +1034,7 @@ def fields_plot(
         raise ConfigError(f"--r-safe {r_safe:g}: must be a positive number of metres")
     if not (0 <= k_conv < math.inf):
         raise ConfigError(f"--k-conv {k_conv:g}: must be zero or positive")
-    _check_output_file(out)
+    check_output_file(out)
     fig = vector_field(r_safe, k_conv, direction)
     _save_figure(fig, out, palette=True)
     console.print(f"wrote {out}", highlight=False)
@@ -1092,7 +1061,7 @@ def _reach_figure(
         with xr.open_dataset(path) as f:
             u = f["unavoidable"].load()
     except (OSError, ValueError, KeyError) as exc:
-        raise ConfigError(f"--reach {path}: not a map of U(T) ({_first_line(exc)})") from None
+        raise ConfigError(f"--reach {path}: not a map of U(T) ({first_line(exc)})") from None
     caught = select(ds[["collided", "outcome"]], sel)
     rest = [d for d in caught["collided"].dims if d not in (x, y)]
     if rest:
@@ -1257,9 +1226,9 @@ def replay(
     else:
         console.print(f"replayed: {title} (as stored)", highlight=False)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "scenario.json").write_text(result.scenario.model_dump_json(indent=2))
+    write_text(out / "scenario.json", result.scenario.model_dump_json(indent=2), "--out")
     fig = draw(result.scenario, result.outcomes, result.trajectories, title)
-    fig.savefig(out / "trajectory.png", dpi=110)
+    _save_figure(fig, out / "trajectory.png")
     wrote = [out / "trajectory.png", out / "scenario.json"]
     for path in (gif, mp4):
         if path is not None:
@@ -1334,7 +1303,7 @@ def reach(
         cfg = cfg.with_values(values)
     if not (math.isfinite(horizon) and horizon > 0):
         raise ConfigError(f"--horizon {horizon}: must be a positive number of seconds")
-    _check_output_file(out)
+    check_output_file(out)
     t0 = time.perf_counter()
     ds = hj_reach.readout(
         cfg,
@@ -1351,7 +1320,7 @@ def reach(
         ds = _closed_loop_readout(hj_reach, cfg, ds, evader_policy, horizon, nodes)
         label = f"the closed-loop set of {evader_policy!r} ({horizon:g} s)"
     seconds = time.perf_counter() - t0
-    _write_file(out, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
+    write_file(out, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"), "--out")
     count = int(ds["unavoidable"].sum())
     outside = int((~ds["inside"]).sum())
     tables = json.loads(ds.attrs["reach_tables"])
@@ -1398,7 +1367,7 @@ def _closed_loop_readout(
         try:
             fn = getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as exc:
-            raise ConfigError(f"--evader-policy {policy}: {_first_line(exc)}") from None
+            raise ConfigError(f"--evader-policy {policy}: {first_line(exc)}") from None
         if not callable(fn):
             raise ConfigError(f"--evader-policy {policy}: not a function")
         name = None  # a user's function: computed afresh, not cached under its name
@@ -1458,7 +1427,7 @@ def study_worst_case(
     from aacas.studies import worst_case as studies
 
     _check_engine(engine)
-    _check_output_folder(out)
+    check_output_folder(out)
     chosen = [t.strip() for t in tests.split(",") if t.strip()]
     for t in chosen:
         if t not in studies.TESTS:
@@ -1570,7 +1539,7 @@ def study_robustness(
     _check_engine(engine)
     rows = _pick("--controllers", controllers, robustness.ROWS)
     cols = _pick("--conditions", conditions, robustness.COLUMNS)
-    _check_output_folder(out)
+    check_output_folder(out)
     table = robustness.robustness(
         out,
         n=n,

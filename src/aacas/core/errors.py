@@ -9,3 +9,9 @@ class AacasError(Exception):
 
 class ConfigError(AacasError, ValueError):
     """A configuration value is invalid; the message names the field and the value."""
+
+
+def first_line(exc: BaseException) -> str:
+    """``Class: first line of the message`` (just the class where there is no message)."""
+    text = str(exc).strip().splitlines()
+    return f"{exc.__class__.__name__}: {text[0]}" if text else exc.__class__.__name__

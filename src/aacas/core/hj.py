@@ -30,7 +30,6 @@ import hashlib
 import json
 import math
 import os
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -40,6 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from aacas.core.atomic import write_file
 from aacas.core.errors import ConfigError
 from aacas.core.kinematics import Array, wrap_angle
 from aacas.core.tables import Grid3, interpolate
@@ -301,20 +301,16 @@ _ARRAYS = ("value", "dv_dpsi", "s_e")
 def _save(table: ValueTable) -> Path:
     path = cache_path(table.key)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:  # a file object: savez adds no suffix
             np.savez(
                 f,
                 key=np.array(json.dumps(table.key.describe(), sort_keys=True)),
                 **{k: getattr(table, k) for k in _ARRAYS},
             )
-        os.chmod(tmp, 0o644)  # mkstemp's 0600 would hide the cache from other users
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+
+    return write_file(path, write)
 
 
 def _cached(key: ReachKey, compute: Callable[[], ValueTable], cache: bool) -> ValueTable:

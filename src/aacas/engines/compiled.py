@@ -73,6 +73,7 @@ from aacas.components.rows import (
     obstacle_velocity,
     uniform_row,
 )
+from aacas.core.atomic import write_text
 from aacas.core.schema import Outcomes
 from aacas.engines import extras
 from aacas.engines.batch import Results, clock_table, step_limits
@@ -772,9 +773,7 @@ def kernel(setup: GameSetup) -> Kernel:
         folder.mkdir(parents=True, exist_ok=True)
         path = folder / f"k_{digest}.py"
         if not path.exists() or path.read_text() != src:
-            tmp = folder / f".k_{digest}.{os.getpid()}.tmp"
-            tmp.write_text(src)
-            os.replace(tmp, path)
+            write_text(path, src)
         name = f"aacas_kernel_{digest}"
         spec = importlib.util.spec_from_file_location(name, path)
         assert spec is not None and spec.loader is not None

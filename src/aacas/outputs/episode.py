@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aacas.core.atomic import write_file, write_text
 from aacas.core.schema import Outcome, Outcomes
 from aacas.engines import Trajectories, record
 from aacas.scenario.models import Scenario, build_setup
@@ -69,16 +70,14 @@ class Episode:
         out.mkdir(parents=True, exist_ok=True)
         cols = self.columns()
         csv = out / "trajectory.csv"
-        np.savetxt(
+        table = np.column_stack(list(cols.values()))
+        write_file(
             csv,
-            np.column_stack(list(cols.values())),
-            delimiter=",",
-            header=",".join(cols),
-            comments="",
-            fmt="%.9g",
+            lambda tmp: np.savetxt(
+                tmp, table, delimiter=",", header=",".join(cols), comments="", fmt="%.9g"
+            ),
         )
-        config = out / "scenario.json"
-        config.write_text(self.scenario.model_dump_json(indent=2))
+        config = write_text(out / "scenario.json", self.scenario.model_dump_json(indent=2))
         sc = self.scenario
         fig = trajectories(
             self.trajectories,
@@ -86,8 +85,7 @@ class Episode:
             goal=(sc.evader.goal_x, sc.evader.goal_y),
             collision_radius=sc.collision_radius,
         )
-        png = out / "trajectory.png"
-        fig.savefig(png, dpi=110)
+        png = write_file(out / "trajectory.png", lambda tmp: fig.savefig(tmp, dpi=110))
         return [csv, png, config]
 
 

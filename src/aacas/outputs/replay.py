@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from aacas.core.atomic import write_file
 from aacas.core.errors import ConfigError
 from aacas.engines.game import Outcome, Outcomes, Trajectories, record
 from aacas.scenario.models import Scenario, build_setup
@@ -239,7 +240,7 @@ def animate(
     )
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
-        save_animation(anim, path, fps=fps)
+        write_file(path, lambda tmp: save_animation(anim, tmp, fps=fps))
     except RuntimeError as exc:
         raise ConfigError(str(exc)) from None
     finally:

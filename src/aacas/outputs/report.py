@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from aacas.core.atomic import write_text
 from aacas.core.errors import ConfigError
 
 #: Written by ``aacas reproduce`` next to ``table1.csv``: version, timings, steps, configs.
@@ -173,15 +174,13 @@ def write_run_file(
     configs: Mapping[str, str],
 ) -> Path:
     """Write ``run.json`` (version, timings, episode-steps, configs) into ``folder``."""
-    path = folder / RUN_FILE
     data = {
         "aacas_version": _version(),
         "episode_steps": int(episode_steps),
         "timings_s": {k: round(float(v), 4) for k, v in timings.items()},
         "configs": {k: json.loads(v) for k, v in configs.items()},
     }
-    path.write_text(json.dumps(data, indent=2) + "\n")
-    return path
+    return write_text(folder / RUN_FILE, json.dumps(data, indent=2) + "\n")
 
 
 def _run_info(folder: Path) -> dict[str, Any]:
@@ -564,5 +563,4 @@ def write(source: Path, out: Path, display: str | None = None) -> Path:
     """Write the report of ``source`` to ``out``; return ``out``."""
     text = build(source, display)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(text, encoding="utf-8")
-    return out
+    return write_text(out, text, encoding="utf-8")

@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import xarray as xr
 
+from aacas.core.atomic import atomic_open, write_file, write_text
 from aacas.core.processes import default_workers, process_context
 from aacas.engines import numba_available
 from aacas.outputs.paper import paper_map
@@ -115,7 +116,7 @@ def write_tables(rows: list[Row], out: Path) -> list[Path]:
         "cells_differing_from_figure",
     ]
     csv_path = out / "table1.csv"
-    with csv_path.open("w", newline="") as fh:
+    with atomic_open(csv_path, newline="") as fh:
         w = csv.writer(fh)
         w.writerow(header)
         for r in rows:
@@ -176,7 +177,7 @@ def write_tables(rows: list[Row], out: Path) -> list[Path]:
             f"{r.goals} | {r.timeouts} | {diff} |"
         )
     md_path = out / "table1.md"
-    md_path.write_text("\n".join(md) + "\n")
+    write_text(md_path, "\n".join(md) + "\n")
     return [csv_path, md_path]
 
 
@@ -251,7 +252,7 @@ def _draw(job: _Figure) -> Path:
             suptitle=job.title,
             y_down=True,
         )
-    fig.savefig(job.path, dpi=job.dpi)
+    write_file(job.path, lambda tmp: fig.savefig(tmp, dpi=job.dpi))
     plt.close(fig)
     return job.path
 
@@ -268,7 +269,7 @@ def _output(job: _Figure | _NetCDF) -> tuple[Path, str, float]:
     """Write one output; return its path, kind ('figures' or 'io') and CPU seconds."""
     t0 = time.process_time()
     if isinstance(job, _NetCDF):
-        job.data.to_netcdf(job.path, engine="h5netcdf")
+        write_file(job.path, lambda tmp: job.data.to_netcdf(tmp, engine="h5netcdf"))
         return job.path, "io", time.process_time() - t0
     return _draw(job), "figures", time.process_time() - t0
 

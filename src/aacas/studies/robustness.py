@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from aacas.core.atomic import atomic_open, write_file, write_text
 from aacas.core.errors import ConfigError
 from aacas.scenario.models import preset
 from aacas.sweeps.analysis import wilson_interval
@@ -269,7 +270,7 @@ def robustness(
 def write_tables(table: Table, out: Path) -> list[Path]:
     """``robustness.csv`` (a row per controller and condition) and ``robustness.md``."""
     csv_path = out / "robustness.csv"
-    with csv_path.open("w", newline="") as fh:
+    with atomic_open(csv_path, newline="") as fh:
         w = csv.writer(fh)
         w.writerow(
             [
@@ -351,7 +352,7 @@ def write_tables(table: Table, out: Path) -> list[Path]:
     if reps:
         md += ["", f"Episodes per start: {reps}; one elsewhere."]
     md_path = out / "robustness.md"
-    md_path.write_text("\n".join(md) + "\n")
+    write_text(md_path, "\n".join(md) + "\n")
     return [csv_path, md_path]
 
 
@@ -369,7 +370,7 @@ def write_data(table: Table, out: Path) -> list[Path]:
         attrs={"long_name": "share of the start's episodes that collided", "units": "1"},
     )
     path = out / "robustness.nc"
-    da.to_dataset().to_netcdf(path)
+    write_file(path, lambda tmp: da.to_dataset().to_netcdf(tmp))
     return [path]
 
 
@@ -402,7 +403,7 @@ def write_figure(table: Table, out: Path) -> list[Path]:
     fig.suptitle("Position test: collision share per start (black = always)", y=0.995)
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.975))
     path = out / "robustness.png"
-    fig.savefig(path, dpi=80)
+    write_file(path, lambda tmp: fig.savefig(tmp, dpi=80))
     plt.close(fig)
     return [path]
 

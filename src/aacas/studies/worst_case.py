@@ -27,6 +27,7 @@ closed-loop reachable set, and the search should find the cells inside it.
 from __future__ import annotations
 
 import csv
+import functools
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -36,6 +37,7 @@ from typing import Any
 
 import xarray as xr
 
+from aacas.core.atomic import atomic_open, write_file, write_text
 from aacas.core.errors import ConfigError
 from aacas.scenario.models import VARIANTS, Scenario, preset
 from aacas.studies import experiments
@@ -270,7 +272,7 @@ def write_tables(study: Study, out: Path) -> list[Path]:
     """``worst-case.csv`` (a row per test, variant and adversary) and ``worst-case.md``."""
     published = experiments.PUBLISHED_TABLE1
     csv_path = out / "worst-case.csv"
-    with csv_path.open("w", newline="") as fh:
+    with atomic_open(csv_path, newline="") as fh:
         w = csv.writer(fh)
         w.writerow(
             ["test", "variant", "adversary", "success_%", "failed_cells", "cells", "seconds"]
@@ -332,7 +334,7 @@ def write_tables(study: Study, out: Path) -> list[Path]:
         times = ", ".join(f"{c.adversary.label} {c.seconds:.1f} s" for c in cols[:-1])
         md += [f"Wall time: {times}.", ""]
     md_path = out / "worst-case.md"
-    md_path.write_text("\n".join(md))
+    write_text(md_path, "\n".join(md))
     return [csv_path, md_path]
 
 
@@ -351,7 +353,7 @@ def write_data(study: Study, out: Path) -> list[Path]:
             ds["unavoidable"].attrs["long_name"] = f"start state in U({HORIZON:g} s)"
         ds.attrs["title"] = f"{test} test against each adversary"
         path = out / f"worst-case-{test}.nc"
-        ds.to_netcdf(path)
+        write_file(path, ds.to_netcdf)
         paths.append(path)
     return paths
 
@@ -385,7 +387,7 @@ def write_figures(study: Study, out: Path) -> list[Path]:
             fig.suptitle(f"{test} test, AACAS {v}: cells each adversary catches")
             fig.tight_layout()
             path = out / f"worst-case-{test}-{v}.png"
-            fig.savefig(path, dpi=90)
+            write_file(path, functools.partial(fig.savefig, dpi=90))
             plt.close(fig)
             paths.append(path)
     return paths
