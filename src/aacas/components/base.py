@@ -46,7 +46,7 @@ from pydantic import BaseModel, Field, model_serializer
 
 from aacas.components.filters import FilterConfig
 from aacas.components.sensors import SensorConfig
-from aacas.core.errors import ConfigError
+from aacas.core.errors import ConfigError, first_line
 from aacas.core.kinematics import Array, Unicycle
 from aacas.core.random import Randoms, episode_keys, uniform, uniform_scalar
 from aacas.core.units import (
@@ -413,6 +413,37 @@ def component(role: str, kind: str) -> Any:
     return instance
 
 
+def unimportable_component(data: Any) -> str | None:
+    """Why a config's data cannot be read now, if a ``"module:Class"`` kind's module is gone.
+
+    Walks the data (nested tables and lists, as a stored config's JSON holds them) for
+    ``kind`` entries of the form ``"module:Class"`` and imports each module.
+
+    Returns:
+        One line for the first whose module does not import (``written with the
+        component 'pkg.mod:Cls', whose module 'pkg.mod' cannot be imported now
+        (ModuleNotFoundError: ...)``), or ``None``.
+    """
+    stack = [data]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, Mapping):
+            kind = item.get("kind")
+            if isinstance(kind, str) and ":" in kind:
+                module = kind.partition(":")[0]
+                try:
+                    importlib.import_module(module)
+                except Exception as exc:  # noqa: BLE001 - not found, or fails as it imports
+                    return (
+                        f"written with the component {kind!r}, whose module {module!r} cannot "
+                        f"be imported now ({first_line(exc)}); install it or put it on PYTHONPATH"
+                    )
+            stack.extend(reversed(list(item.values())))
+        elif isinstance(item, list):
+            stack.extend(reversed(item))
+    return None
+
+
 def kinds(role: str) -> list[str]:
     """The registered kinds of a role."""
     _load_builtins()
@@ -550,4 +581,5 @@ __all__ = [
     "register",
     "uniform",
     "uniform_scalar",
+    "unimportable_component",
 ]

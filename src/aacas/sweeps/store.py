@@ -46,6 +46,7 @@ from typing import Any, ClassVar
 import numpy as np
 import xarray as xr
 
+from aacas.components.base import unimportable_component
 from aacas.core.errors import AacasError, ConfigError
 from aacas.core.schema import RESULT_VARIABLES, VARIABLES, Outcome, result_variables
 from aacas.sweeps.executors import Executor, InProcess
@@ -247,16 +248,42 @@ class SweepStore:
     def open(cls, path: str | Path) -> SweepStore:
         """Open an existing store (raises :class:`ConfigError` if it is not one)."""
         p = Path(path)
+        return cls.from_identity(p, cls.identity(p))
+
+    @classmethod
+    def identity(cls, path: str | Path) -> dict[str, Any]:
+        """The store's identity as written: its ``config`` (JSON text), tiling, engine, format.
+
+        Read from the manifest, or from the root attributes where there is none (format 1).
+
+        Raises:
+            ConfigError: ``path`` is missing or not a store.
+        """
+        p = Path(path)
         if not p.exists():
             raise ConfigError(f"no such store: {p}")
         if not p.is_dir():
             raise ConfigError(f"{p} is not an aacas sweep store (a file, not a folder)")
         manifest = p / MANIFEST
         try:
-            if manifest.is_file():
-                attrs = json.loads(manifest.read_text())
-            else:
-                attrs = cls._root_attrs(p)
+            attrs = json.loads(manifest.read_text()) if manifest.is_file() else cls._root_attrs(p)
+            if not isinstance(attrs, dict):
+                raise TypeError("not a table")
+            str(attrs["config"])
+        except (OSError, KeyError, ValueError, TypeError) as exc:
+            raise cls._not_a_store(p, exc) from None
+        return attrs
+
+    @classmethod
+    def from_identity(cls, path: str | Path, attrs: dict[str, Any]) -> SweepStore:
+        """The store at ``path`` with the identity :meth:`identity` read.
+
+        Raises:
+            ConfigError: the identity is not a store's of this class, or its config
+                names a component whose module cannot be imported now.
+        """
+        p = Path(path)
+        try:
             config = cls.config_class.model_validate_json(str(attrs["config"]))
             shape: Any = attrs["aacas_shape"]
             block: Any = attrs["aacas_tile"]
@@ -264,9 +291,18 @@ class SweepStore:
             engine = attrs.get("aacas_engine")
             fmt = int(attrs.get("aacas_store_format", 1))
         except (OSError, KeyError, ValueError, TypeError) as exc:
-            what = "no zarr.json" if not (p / "zarr.json").exists() else exc.__class__.__name__
-            raise ConfigError(f"{p} is not an aacas sweep store ({what})") from None
+            why = None
+            with contextlib.suppress(KeyError, ValueError, TypeError):
+                why = unimportable_component(json.loads(str(attrs["config"])))
+            if why is not None:
+                raise ConfigError(f"{p}: {why}") from None
+            raise cls._not_a_store(p, exc) from None
         return cls(p, config, tiling, None if engine is None else str(engine), fmt)
+
+    @staticmethod
+    def _not_a_store(p: Path, exc: Exception) -> ConfigError:
+        what = "no zarr.json" if not (p / "zarr.json").exists() else exc.__class__.__name__
+        return ConfigError(f"{p} is not an aacas sweep store ({what})")
 
     @staticmethod
     def _root_attrs(p: Path) -> dict[str, Any]:
