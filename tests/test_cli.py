@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import errno
 import os
+import re
 import stat
 import subprocess
 import sys
@@ -518,3 +519,82 @@ def test_outputs_are_checked_before_any_work(tmp_path: Path) -> None:
     check_output_folder(tmp_path / "new", "--out")  # to be made: fine
     r = runner.invoke(app, ["study", "robustness", "--out", str(plain)])
     assert r.exit_code == 2 and r.stderr.strip() == f"error: --out {plain}: a file, not a folder"
+
+
+# ---- one result opener ----------------------------------------------------------------------
+
+
+def test_a_wrong_result_is_named_with_its_cause(tmp_path: Path) -> None:
+    import json
+
+    import numpy as np
+
+    from aacas.sweeps.results import open_result
+    from aacas.sweeps.store import MANIFEST, SweepStore
+    from aacas.sweeps.sweep import SweepConfig
+
+    folder_nc = tmp_path / "folder.nc"
+    folder_nc.mkdir()
+    (tmp_path / "text.nc").write_text("not NetCDF")
+    (tmp_path / "empty.nc").write_bytes(b"")
+    (tmp_path / "classic.nc").write_bytes(b"CDF\x01" + bytes(28))
+    (tmp_path / "plain").mkdir()
+    cfg = SweepConfig.from_toml(_write(tmp_path, SWEEP))
+    # A store and a .nc file written with a user's component whose module is gone now.
+    gone = cfg.model_dump_json().replace('"kind":"aacas"', '"kind":"gone_module_xyz:Evader"')
+    SweepStore.create_or_resume(tmp_path / "gone.zarr", cfg, 10).close()
+    manifest = json.loads((tmp_path / "gone.zarr" / MANIFEST).read_text())
+    manifest["config"] = gone
+    (tmp_path / "gone.zarr" / MANIFEST).write_text(json.dumps(manifest))
+    ds = xr.Dataset({"outcome": (("pursuer_x",), np.zeros(3, np.int8))}, attrs={"config": gone})
+    ds.to_netcdf(tmp_path / "gone.nc", engine="h5netcdf")
+    xr.Dataset({"unavoidable": (("x",), np.zeros(2, bool))}).to_netcdf(
+        tmp_path / "reach.nc", engine="h5netcdf"
+    )
+    module = "written with the component 'gone_module_xyz:Evader', whose module 'gone_module_xyz'"
+    cases = {
+        "missing.zarr": "no such store or file: {p}",
+        "folder.nc": "{p}: a folder, not a netCDF file (and not an aacas sweep store",
+        "text.nc": "{p} is not a NetCDF file (no HDF5 signature)",
+        "empty.nc": "{p} is not a NetCDF file (an empty file)",
+        "classic.nc": "{p} is not a NetCDF file (a classic netCDF-3 file",
+        "plain": "{p} is not an aacas sweep store (no zarr.json)",
+        "sweep.toml": "{p} is not an aacas sweep store (a file, not a folder)",
+        "gone.zarr": "{p}: " + module + " cannot be imported now (ModuleNotFoundError",
+        "reach.nc": "{p} is a netCDF file but not an aacas sweep result (no outcome)",
+    }
+    for name, message in cases.items():
+        p = tmp_path / name
+        with pytest.raises(ConfigError) as exc:
+            open_result(p)
+        assert str(exc.value).startswith(message.format(p=p)), exc.value
+        png = str(tmp_path / "m.png")
+        for command in (
+            ["summary", str(p)],
+            ["plot", str(p), "--x", "a", "--y", "b", "--out", png],
+        ):
+            r = runner.invoke(app, command)
+            lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+            assert r.exit_code == 2 and len(lines) == 1, (command, r.output)
+            assert message.format(p=p) in lines[0]
+    # A .nc file's config is read when a command needs it: report and replay say why not.
+    gone_nc = tmp_path / "gone.nc"
+    message = f"{gone_nc}: {module} cannot be imported now (ModuleNotFoundError"
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        open_result(gone_nc).sweep_config()
+    for command in (
+        ["report", str(gone_nc), "--out", str(tmp_path / "r.html")],
+        ["replay", str(gone_nc), "--cell", "pursuer_x=0", "--out", str(tmp_path / "r")],
+    ):
+        r = runner.invoke(app, command)
+        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        assert r.exit_code == 2 and len(lines) == 1 and message in lines[0], r.output
+    r = runner.invoke(app, ["summary", str(gone_nc)])
+    assert r.exit_code == 0 and "3 of 3 episodes computed" in r.stdout, r.output
+    ds.attrs["config"] = cfg.model_dump_json()
+    ds.to_netcdf(tmp_path / "fine.nc", engine="h5netcdf")
+    r = runner.invoke(app, ["verify", str(tmp_path / "fine.nc")])
+    assert r.exit_code == 2 and "a netCDF file has no tiles or checksums" in r.stderr
+    opened = open_result(tmp_path / "fine.nc")
+    assert (opened.kind, opened.store, opened.config) == ("sweep", None, cfg)
+    opened.close()

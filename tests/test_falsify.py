@@ -346,6 +346,102 @@ def test_the_cli_maps_a_grid_and_resumes(tmp_path: Path) -> None:
     assert r.exit_code == 0 and "nothing to do" in r.output, r.output
 
 
+def test_a_grid_store_opens_as_a_worst_case_map(tmp_path: Path) -> None:
+    import json
+
+    from aacas.sweeps.results import FALSIFY_GRID, MapStore, map_table, open_result
+
+    toml = tmp_path / "g.toml"
+    toml.write_text(
+        'name = "g"\n[scenario.evader]\nvariant = "both"\n'
+        '[[axes]]\nfield = "pursuer.x"\nlinspace = [2.0, 15.0, 3]\n'
+        '[[axes]]\nfield = "pursuer.y"\nlinspace = [-5.0, 5.0, 2]\n'
+        f"[falsify]\nbudget = 50\npopulation = 25\nturns = {{ segments = {K}, u_max = 3.0 }}\n"
+    )
+    out = tmp_path / "g.zarr"
+    r = runner.invoke(app, ["falsify", str(toml), "--grid", "--out", str(out), "--tile-size", "2"])
+    assert r.exit_code == 0, r.output
+    with open_grid(out, FalsifySweep.from_toml(toml), tile_size=2) as written:
+        expected = written.dataset().load()
+
+    result = open_result(out)
+    assert result.kind == FALSIFY_GRID and isinstance(result.store, MapStore)
+    assert result.name == "g" and result.search["budget"] == 50
+    assert [a.dim for a in result.sweep_config().grid_axes] == ["pursuer_x", "pursuer_y"]
+    assert result.store.verify() == {} and result.store.verify_metadata() == []
+    ds = result.load()
+    np.testing.assert_array_equal(ds["best_rho"].values, expected["best_rho"].values)
+    rows = map_table(ds, "pursuer_x")
+    assert [r["cells"] for r in rows] == [2, 2, 2]
+    assert sum(r["falsified"] for r in rows) == int(expected["falsified"].sum())
+    least = float(expected["best_rho"].min())
+
+    # summary: the cells falsified and the least robustness, as a table or as data
+    r = runner.invoke(app, ["summary", str(out), "--by", "pursuer_y"])
+    assert r.exit_code == 0, r.output
+    assert "g: 6 of 6 cells computed, a ce search of 50 simulations each" in r.stdout
+    assert f"{least:.4g}" in r.stdout and "by pursuer_y" in r.stdout
+    r = runner.invoke(app, ["summary", str(out), "--by", "pursuer_x", "--format", "json"])
+    assert r.exit_code == 0, r.output
+    records = json.loads(r.stdout)
+    assert [x["label"] for x in records] == ["all", "2", "8.5", "15"]
+    assert records[0]["least_rho"] == least and records[0]["cells"] == 6
+    assert records[0]["falsified"] == int(expected["falsified"].sum())
+    assert records[0]["simulations"] == int(expected["simulations"].sum())
+    r = runner.invoke(app, ["summary", str(out), "--by", "nope"])
+    assert r.exit_code == 2 and "--by nope: 'nope' is not a grid axis of the map" in r.stderr
+
+    # plot: the least robustness per cell (the default), or the cells falsified
+    for var in (None, "falsified"):
+        png = tmp_path / f"{var}.png"
+        args = ["plot", str(out), "--x", "pursuer_x", "--y", "pursuer_y", "--out", str(png)]
+        r = runner.invoke(app, args + ([] if var is None else ["--var", var]))
+        assert r.exit_code == 0, r.output
+        assert f"of 6 cells falsified; least rho {least:.4g} m. Wrote {png}" in r.stdout
+        assert png.read_bytes()[:4] == b"\x89PNG"
+    r = runner.invoke(
+        app, ["plot", str(out), "--x", "pursuer_x", "--y", "pursuer_y", "--var", "outcome"]
+    )
+    assert r.exit_code == 2 and "--var outcome: a falsify --grid map has best_rho" in r.stderr
+
+    # report: a page of its own; verify: checked as a sweep's store
+    page = tmp_path / "g.html"
+    r = runner.invoke(app, ["report", str(out), "--out", str(page)])
+    assert r.exit_code == 0, r.output
+    text = page.read_text()
+    assert "aacas worst-case map report: g" in text and "<h2>Worst-case maps</h2>" in text
+    assert text.count("data:image/png;base64,") == 2 and f"<td>{least:.4g}</td>" in text
+    r = runner.invoke(app, ["verify", str(out)])
+    assert r.exit_code == 0 and "all 3 finished tiles intact" in r.stdout, r.output
+    (out / "best_rho" / "c" / "1" / "0").unlink()  # tile 1's chunk of best_rho is lost
+    r = runner.invoke(app, ["summary", str(out)])
+    assert r.exit_code == 2 and "tile 1 is written but 1 tile(s) lack chunk files" in r.stderr
+    r = runner.invoke(app, ["verify", str(out)])
+    assert r.exit_code == 1 and "damaged tile 1: best_rho/c/1/0 (best_rho) is missing" in r.stdout
+    r = runner.invoke(app, ["verify", str(out), "--repair", "--workers", "1"])
+    assert r.exit_code == 0 and "1 tiles recomputed" in r.stdout, r.output
+    np.testing.assert_array_equal(open_result(out).load()["best_rho"], expected["best_rho"])
+
+    # replay cannot apply: one line that says why
+    r = runner.invoke(app, ["replay", str(out), "--cell", "pursuer_x=2,pursuer_y=5"])
+    assert r.exit_code == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "a falsify --grid map holds one search per cell" in r.stderr
+
+
+def test_a_grid_in_a_netcdf_file_opens_as_a_worst_case_map(tmp_path: Path) -> None:
+    from aacas.outputs.report import build
+    from aacas.sweeps.results import FALSIFY_GRID, map_table, open_result
+
+    ds = falsify_grid(grid_config(budget=50), workers=1)
+    path = tmp_path / "map.nc"
+    ds.to_netcdf(path, engine="h5netcdf")
+    result = open_result(path)
+    assert (result.kind, result.store, result.search["budget"]) == (FALSIFY_GRID, None, 50)
+    assert map_table(result.dataset())[0]["least_rho"] == float(ds["best_rho"].min())
+    assert "aacas worst-case map report: sweep" in build(path)
+    result.close()
+
+
 # ---- bad input ------------------------------------------------------------------------------
 BAD_TABLES = [
     ({"budget": 0, "turns": {"segments": 3}}, "falsify.budget"),

@@ -292,6 +292,60 @@ def failure_map(
     return fig
 
 
+def search_map(
+    ds: xr.Dataset,
+    x: str,
+    y: str,
+    *,
+    var: str = "best_rho",
+    where: Mapping[str, Any] | None = None,
+    ax: Axes | None = None,
+    title: str | None = None,
+    marks: Mapping[str, Any] | None = None,
+    y_down: bool = False,
+    legend: bool = True,
+) -> Figure:
+    """Draw a worst-case map (``aacas falsify --grid``): one per-cell result over two dims.
+
+    Cells not computed yet are blank. Other dims are selected by ``where`` or
+    averaged, as in :func:`failure_map`.
+
+    Args:
+        ds: the map, with ``best_rho``, ``falsified`` and ``simulations`` per cell.
+        x: dim along the horizontal axis.
+        y: dim along the vertical axis.
+        var: ``best_rho`` (the least robustness found, m; < 0: a collision),
+            ``falsified`` (the fraction where averaged), ``simulations`` or
+            ``first_falsified``.
+        where: ``{dim: value}`` selections (nearest value) of other dims.
+        ax: axes to draw into (a new figure otherwise).
+        title: axes title.
+        marks: the evader start, goal and collision circle (:func:`failure_map`).
+        y_down: the paper's orientation, ``y`` growing downward.
+        legend: draw the key below the axes.
+    """
+    done = ds["simulations"] >= 0
+    view = xr.Dataset(
+        {
+            var: ds[var].where(done),  # NaN where not computed yet
+            "collided": ds["falsified"].where(done),
+        }
+    )
+    view[var].attrs.update(ds[var].attrs)
+    return failure_map(
+        view,
+        x,
+        y,
+        where=where,
+        ax=ax,
+        title=title,
+        marks=marks,
+        var=var,
+        y_down=y_down,
+        legend=legend,
+    )
+
+
 def _finish(ax: Axes, ds: xr.Dataset, x: str, y: str, title: str | None, y_down: bool) -> None:
     """Orientation (``y_down``: the paper's), axis labels with units, title."""
     if y_down != ax.yaxis_inverted():

@@ -373,27 +373,41 @@ def _rate_groups(ds: Any, by: list[str] | None) -> list[tuple[str | None, list[d
     return groups
 
 
+def _number(value: Any) -> float | None:
+    """A float for JSON and CSV: ``None`` for NaN (no episodes, no value)."""
+    return None if math.isnan(float(value)) else float(value)
+
+
+def _write_records(records: list[dict[str, Any]], names: Sequence[str], fmt: str) -> None:
+    """Machine-readable rows on stdout, and nothing else: JSON (a list) or CSV (a header)."""
+    if fmt == "json":
+        sys.stdout.write(json.dumps(records, indent=2) + "\n")
+    else:
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=list(names), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(records)
+        sys.stdout.write(buffer.getvalue())
+    sys.stdout.flush()
+
+
 def _record(group: str | None, r: dict[str, Any]) -> dict[str, Any]:
     """One machine-readable row: rates as fractions, ``None`` where there are no episodes."""
-
-    def number(value: Any) -> float | None:
-        return None if math.isnan(float(value)) else float(value)
-
     out = {
         "by": group,
         "label": str(r["label"]),
         "episodes": int(r["episodes"]),
         "successes": int(r["successes"]),
-        "success_rate": number(r["rate"]),
-        "wilson_low": number(r["low"]),
-        "wilson_high": number(r["high"]),
+        "success_rate": _number(r["rate"]),
+        "wilson_low": _number(r["low"]),
+        "wilson_high": _number(r["high"]),
         "collisions": int(r["collisions"]),
         "goals": int(r["goals"]),
         "timeouts": int(r["timeouts"]),
     }
     for key in METRIC_RATE_FIELDS:
         if key in r:
-            out[key] = int(r[key]) if key in ("lowc", "nmac") else number(r[key])
+            out[key] = int(r[key]) if key in ("lowc", "nmac") else _number(r[key])
     return out
 
 
@@ -434,12 +448,16 @@ def _print_rates_lines(group: str | None, rows: list[dict[str, Any]], title: str
 
 
 def _print_table(group: str | None, rows: list[dict[str, Any]], title: str) -> None:
-    table = _rates_table(group, rows, title)
+    _print_fitting(_rates_table(group, rows, title), lambda: _print_rates_lines(group, rows, title))
+
+
+def _print_fitting(table: Table, narrow: Callable[[], None]) -> None:
+    """``table`` where it fits the console's width, else the ``narrow`` layout."""
     natural = console.measure(table, options=console.options.update_width(1_000_000))
     if natural.maximum <= console.width:
         console.print(table)
     else:
-        _print_rates_lines(group, rows, title)
+        narrow()
 
 
 def _print_rates(
@@ -457,16 +475,8 @@ def _print_rates(
     groups = _rate_groups(ds, by)
     if fmt in ("csv", "json"):
         records = [_record(group, r) for group, rows in groups for r in rows]
-        if fmt == "json":
-            sys.stdout.write(json.dumps(records, indent=2) + "\n")
-        else:
-            buffer = io.StringIO()
-            names = [*RATE_FIELDS, *(k for k in METRIC_RATE_FIELDS if records and k in records[0])]
-            writer = csv.DictWriter(buffer, fieldnames=names, lineterminator="\n")
-            writer.writeheader()
-            writer.writerows(records)
-            sys.stdout.write(buffer.getvalue())
-        sys.stdout.flush()
+        names = [*RATE_FIELDS, *(k for k in METRIC_RATE_FIELDS if records and k in records[0])]
+        _write_records(records, names, fmt)
         return
     for group, rows in groups:
         if group is None and brief:
@@ -577,7 +587,7 @@ def sweep(
         dims = [a.dim for a in cfg.grid_axes][-2:]
         if len(dims) < 2:
             raise ConfigError("--figure needs two grid axes; use 'aacas plot' for samples")
-        fig = failure_map(ds, dims[0], dims[1], title=cfg.name, marks=_marks(ds, *dims))
+        fig = failure_map(ds, dims[0], dims[1], title=cfg.name, marks=_marks(cfg, *dims))
         _save_figure(fig, figure, "--figure")
         info.print(f"wrote {figure}", highlight=False)
 
@@ -736,7 +746,9 @@ def _run_store(store: Any, executor: Any, todo: int, label: str, out: str) -> No
 @_guarded
 @_writes
 def verify(
-    store: Annotated[Path, typer.Argument(help="Zarr store written by 'aacas sweep'.")],
+    store: Annotated[
+        Path, typer.Argument(help="Zarr store written by 'aacas sweep' or 'falsify --grid'.")
+    ],
     repair: Annotated[
         bool, typer.Option(help="Recompute the damaged tiles (and rebuild damaged metadata).")
     ] = False,
@@ -748,10 +760,16 @@ def verify(
 
     Prints one line per damaged tile or metadata file; exit status 1 if any, 0 if
     none. With --repair, recomputes only what is damaged (with the store's engine).
+    A falsify --grid map's store is checked and repaired the same way.
     """
-    from aacas.sweeps.store import SweepStore
+    from aacas.sweeps.results import FALSIFY_GRID, open_result
 
-    s = SweepStore.open(store)
+    opened = open_result(store)
+    if opened.store is None:
+        raise ConfigError(
+            f"{store}: a netCDF file has no tiles or checksums; 'aacas verify' checks a Zarr store"
+        )
+    s = opened.store
     if not repair:
         bad_meta = s.verify_metadata()
         try:
@@ -780,10 +798,19 @@ def verify(
         return
     from aacas.sweeps.store import resolve_store_engine
 
-    engine = s.engine or "auto"
-    if s.engine is not None and resolve_store_engine(s.config, "auto") == s.engine:
-        engine = "auto"  # as the sweep ran it, group by group
-    executor = _executor(workers, None, None, engine)
+    executor: Any = None
+    if opened.kind == FALSIFY_GRID:  # the searches recompute in this process
+        from aacas.studies.falsify import FalsifyStore
+
+        grid = FalsifyStore.open(store)
+        assert isinstance(grid, FalsifyStore)
+        grid.workers = _study_workers(workers)
+        s = grid
+    else:
+        engine = s.engine or "auto"
+        if s.engine is not None and resolve_store_engine(s.config, "auto") == s.engine:
+            engine = "auto"  # as the sweep ran it, group by group
+        executor = _executor(workers, None, None, engine)
     with s:
         s.lock()
         fixed_meta, fixed = s.repair(executor)
@@ -798,74 +825,35 @@ def verify(
     )
 
 
-def _open_result(store: Path) -> Any:
-    """The result in ``store``, lazily: its arrays are read when used, block by block.
-
-    Read it inside :func:`_reading` so that a damaged chunk is one clean error.
-    """
-    import xarray as xr
-
-    if not store.exists():
-        raise ConfigError(f"no such store or file: {store}")
-    if store.suffix == ".nc" and store.is_file():
-        try:
-            return xr.open_dataset(store, engine="h5netcdf")
-        except Exception as exc:  # noqa: BLE001 - h5py's many ways to fail
-            raise ConfigError(f"{store} is not a NetCDF file ({exc.__class__.__name__})") from None
-    from aacas.sweeps.store import SweepStore
-
-    result = SweepStore.open(store)
-    with _reading(store):
-        ds = xr.open_zarr(str(result.path), chunks=None)
-        done = result.done()
-    # Cheap: a written tile whose chunk file is gone would read as 'not computed'.
-    lost = [t for t in range(result.tiling.count) if done[t] and not result._complete(t)]
-    if lost:
-        raise ConfigError(
-            f"{store}: cannot read its results (tile {lost[0]} is written but "
-            f"{len(lost)} tile(s) lack chunk files); check it with 'aacas verify {store}'"
-        )
-    if "outcome" not in ds:
-        raise ConfigError(f"{store} is not an aacas sweep store (no outcome array)")
-    return ds
-
-
-@contextmanager
-def _reading(store: Path) -> Iterator[None]:
-    """Reading a store's arrays: a damaged chunk or metadata file is one clean error."""
-    try:
-        yield
-    except (ConfigError, KeyboardInterrupt, typer.Exit):
-        raise
-    except Exception as exc:  # noqa: BLE001 - damaged chunks or metadata
-        raise ConfigError(
-            f"{store}: cannot read its results ({first_line(exc)}); "
-            f"check it with 'aacas verify {store}'"
-        ) from None
-
-
 @app.command()
 @_guarded
 def summary(
-    store: Annotated[Path, typer.Argument(help="Zarr store (or .nc) written by 'aacas sweep'.")],
+    store: Annotated[
+        Path,
+        typer.Argument(help="Zarr store (or .nc) written by 'aacas sweep' or 'falsify --grid'."),
+    ],
     by: ByOption = None,
     fmt: FormatOption = "table",
 ) -> None:
     """Success rates with Wilson intervals, overall and by any axis.
 
     --format csv or json prints one record per row (the overall one, then each --by
-    axis's) and nothing else on stdout.
+    axis's) and nothing else on stdout. Of a worst-case map (falsify --grid): the
+    cells falsified, with Wilson intervals, and the least robustness found.
     """
-    import json as _json
-
     _check_format(fmt)
     from aacas.sweeps.reading import computed
+    from aacas.sweeps.results import FALSIFY_GRID, open_result, reading
 
-    ds = _open_result(store)
-    cfg = _json.loads(ds.attrs.get("config", "{}"))
-    with _reading(store):  # block by block: memory does not grow with the store
+    result = open_result(store)
+    ds = result.dataset()
+    if result.kind == FALSIFY_GRID:
+        with reading(store):
+            _print_map(result, ds, by, fmt)
+        return
+    with reading(store):  # block by block: memory does not grow with the store
         done, total = computed(ds)
-        title = f"{cfg.get('name', store.name)}: {done:,} of {total:,} episodes computed"
+        title = f"{result.name}: {done:,} of {total:,} episodes computed"
         if "repeat" in ds.dims:
             title += f" ({ds.sizes['repeat']:,} repeats per cell)"
         _print_rates(ds, by, title, fmt)
@@ -901,6 +889,72 @@ def _print_statistics(ds: Any) -> None:
     console.print(stats)
 
 
+def _print_map(result: Any, ds: Any, by: list[str] | None, fmt: str) -> None:
+    """A worst-case map's summary: the cells falsified and the least robustness, by axis."""
+    from aacas.sweeps.results import MAP_FIELDS, map_table
+
+    groups: list[tuple[str | None, list[dict[str, Any]]]] = []
+    for group in [None, *(by or [])]:
+        try:
+            groups.append((group, map_table(ds, group)))
+        except ValueError as exc:
+            raise ConfigError(f"--by {group}: {exc}") from None
+    if fmt in ("csv", "json"):
+        floats = ("falsified_rate", "wilson_low", "wilson_high", "least_rho", "median_rho")
+        records = [
+            {k: _number(v) if k in floats else v for k, v in r.items()}
+            for _, rows in groups
+            for r in rows
+        ]
+        _write_records(records, MAP_FIELDS, fmt)
+        return
+    search = result.search
+    total = int(ds["best_rho"].size)
+    title = (
+        f"{result.name}: {groups[0][1][0]['cells']:,} of {total:,} cells computed, a "
+        f"{search.get('method', '?')} search of {search.get('budget', '?'):,} simulations "
+        "each (falsify --grid); rho = min separation - collision radius (m), < 0: a collision"
+    )
+    for group, rows in groups:
+        table = Table(
+            title=title if group is None else f"by {group}", box=box.SIMPLE_HEAD, pad_edge=False
+        )
+        table.add_column(group or "cells", justify="left", no_wrap=True)
+        for col in ("n", "falsified", "%", "95 % Wilson", "least rho", "median rho", "sims"):
+            table.add_column(col, justify="right", no_wrap=True)
+        for r in rows:
+            table.add_row(str(r["label"]), *_map_cells(r))
+        _print_fitting(table, functools.partial(_print_map_lines, group, rows, table.title))
+
+
+def _map_cells(r: dict[str, Any]) -> list[str]:
+    """A worst-case map row's cells after the label (rates in %)."""
+    rate, low, high = (float(r[k]) * 100 for k in ("falsified_rate", "wilson_low", "wilson_high"))
+    return [
+        f"{int(r['cells']):,}",
+        f"{int(r['falsified']):,}",
+        f"{rate:.2f}",
+        f"{low:.2f}-{high:.2f}",
+        f"{float(r['least_rho']):.4g}",
+        f"{float(r['median_rho']):.4g}",
+        f"{int(r['simulations']):,}",
+    ]
+
+
+def _print_map_lines(group: str | None, rows: list[dict[str, Any]], title: Any) -> None:
+    """The narrow layout of a worst-case map's summary: one line per row."""
+    console.print(str(title), highlight=False, soft_wrap=True)
+    for r in rows:
+        n, hit, rate, interval, least, median, sims = _map_cells(r)
+        label = f"{group} {r['label']}" if group else str(r["label"])
+        console.print(
+            f"  {label}: {hit} of {n} cells falsified ({rate} %, 95 % Wilson {interval}); "
+            f"least rho {least} m, median {median} m; {sims} simulations",
+            highlight=False,
+            soft_wrap=True,
+        )
+
+
 def _parse_where(items: list[str] | None) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for item in items or []:
@@ -929,7 +983,10 @@ PLOT_VARIABLES = (
 @app.command()
 @_guarded
 def plot(
-    store: Annotated[Path, typer.Argument(help="Zarr store (or .nc) written by 'aacas sweep'.")],
+    store: Annotated[
+        Path,
+        typer.Argument(help="Zarr store (or .nc) written by 'aacas sweep' or 'falsify --grid'."),
+    ],
     x: Annotated[str, typer.Option("--x", help="Axis along the horizontal.")],
     y: Annotated[str, typer.Option("--y", help="Axis along the vertical.")],
     where: Annotated[
@@ -938,13 +995,15 @@ def plot(
     out: Annotated[Path, typer.Option(help="PNG to write.")] = Path("map.png"),
     bins: Annotated[int, typer.Option(min=2, help="Bins per sampled axis.")] = 40,
     var: Annotated[
-        str,
+        str | None,
         typer.Option(
-            help="What to map: collided (collision or not), outcome (collision / goal / "
-            "time-out), min_separation, collision_time, or a DAA metric (t_closest, "
-            "lowc_time, lowc_duration, near_collisions)."
+            help="What to map: collided (collision or not; the default), outcome (collision "
+            "/ goal / time-out), min_separation, collision_time, or a DAA metric (t_closest, "
+            "lowc_time, lowc_duration, near_collisions). Of a falsify --grid map: best_rho "
+            "(the least robustness found, m; the default), falsified, simulations or "
+            "first_falsified."
         ),
-    ] = "collided",
+    ] = None,
     y_down: Annotated[
         bool, typer.Option("--y-down", help="The paper's orientation: y grows downward.")
     ] = False,
@@ -960,12 +1019,15 @@ def plot(
 
     Other grid axes are selected with --where (nearest value) or averaged over; the
     title names the slice and its success rate. With --reach, each cell is classed
-    by whether it collided and whether capture was unavoidable there.
+    by whether it collided and whether capture was unavoidable there. Of a worst-case
+    map (falsify --grid): a per-cell result, the title the cells falsified.
     """
     check_output_file(out)
-    if var not in PLOT_VARIABLES:
+    from aacas.sweeps.results import MAP_VARIABLES, reading
+
+    if var is not None and var not in (*PLOT_VARIABLES, *MAP_VARIABLES):
         raise ConfigError(f"--var {var}: choose from {', '.join(PLOT_VARIABLES)}")
-    with _reading(store):  # chunk by chunk: memory does not grow with the store
+    with reading(store):  # chunk by chunk: memory does not grow with the store
         fig, title = _plot(store, x, y, where, bins, var, y_down, reach)
     _save_figure(fig, out)
     console.print(f"{title.replace(chr(10), '; ')}. Wrote {out}", highlight=False)
@@ -977,35 +1039,91 @@ def _plot(
     y: str,
     where: list[str] | None,
     bins: int,
-    var: str,
+    var: str | None,
     y_down: bool,
     reach: Path | None,
 ) -> tuple[Any, str]:
     """``aacas plot``'s figure and title, from the store read chunk by chunk (Dask)."""
     from aacas.plots import describe_selection, failure_map, reach_map, sample_map, select
     from aacas.sweeps.reading import lazy_variables
+    from aacas.sweeps.results import FALSIFY_GRID, open_result
 
-    ds = lazy_variables(_open_result(store), ["outcome", "collided", var])
+    result = open_result(store)
     sel = _parse_where(where)
+    if result.kind == FALSIFY_GRID:
+        return _plot_map(result, x, y, sel, var, y_down, reach)
+    var = var or "collided"
+    if var not in PLOT_VARIABLES:
+        raise ConfigError(f"--var {var}: choose from {', '.join(PLOT_VARIABLES)}")
+    config = result.config
+    ds = lazy_variables(result.dataset(), ["outcome", "collided", var])
     for key in sel:
         if key not in ds.dims or key == "sample":
             raise ConfigError(f"--where {key}: not a grid axis; axes: {list(ds['outcome'].dims)}")
     title = _plot_title(ds, x, y, sel, describe_selection(ds, sel), select)
     if reach is not None:
-        return _reach_figure(ds, reach, x, y, sel, title, y_down, select, reach_map), title
+        figure = _reach_figure(ds, config, reach, x, y, sel, title, y_down, select, reach_map)
+        return figure, title
     try:
         if x in ds["outcome"].dims and y in ds["outcome"].dims:
             fig = failure_map(
-                ds, x, y, where=sel, title=title, var=var, y_down=y_down, marks=_marks(ds, x, y)
+                ds, x, y, where=sel, title=title, var=var, y_down=y_down, marks=_marks(config, x, y)
             )
         else:
             if var != "collided":
                 raise ConfigError("--var: a map of samples shows the collision fraction only")
             fig = sample_map(
-                ds, x, y, bins=bins, where=sel, title=title, y_down=y_down, marks=_marks(ds, x, y)
+                ds,
+                x,
+                y,
+                bins=bins,
+                where=sel,
+                title=title,
+                y_down=y_down,
+                marks=_marks(config, x, y),
             )
     except (ValueError, KeyError) as exc:
         raise ConfigError(f"cannot draw that map: {exc}") from None
+    return fig, title
+
+
+def _plot_map(
+    result: Any,
+    x: str,
+    y: str,
+    sel: dict[str, Any],
+    var: str | None,
+    y_down: bool,
+    reach: Path | None,
+) -> tuple[Any, str]:
+    """``aacas plot`` of a worst-case map: a per-cell result over two grid axes."""
+    from aacas.plots import describe_selection, search_map, select
+    from aacas.sweeps.results import MAP_VARIABLES, map_table
+
+    if reach is not None:
+        raise ConfigError(
+            f"--reach: holds a sweep's collisions against U(T); {result.path} is a falsify "
+            "--grid map (one search per cell, no episodes); see 'aacas study ground-truth'"
+        )
+    var = var or "best_rho"
+    if var not in MAP_VARIABLES:
+        raise ConfigError(f"--var {var}: a falsify --grid map has {', '.join(MAP_VARIABLES)}")
+    ds = result.dataset()
+    dims = [str(d) for d in ds["best_rho"].dims]
+    for key in [*sel, x, y]:
+        if key not in dims:
+            option = "--where" if key in sel else "--x" if key == x else "--y"
+            raise ConfigError(f"{option} {key}: not a grid axis of the map; axes: {dims}")
+    part = select(ds[list(MAP_VARIABLES)], sel)
+    row = map_table(part)[0]
+    rest = [d for d in dims if d not in (x, y) and d not in sel]
+    slice_ = describe_selection(ds, sel) + ([f"averaged over {', '.join(rest)}"] if rest else [])
+    least = f"least rho {row['least_rho']:.4g} m" if row["cells"] else "none computed yet"
+    title = result.name + (f": {'; '.join(slice_)}" if slice_ else "")
+    title += f"\n{row['falsified']:,} of {row['cells']:,} cells falsified; {least}"
+    fig = search_map(
+        ds, x, y, var=var, where=sel, title=title, y_down=y_down, marks=_marks(result.config, x, y)
+    )
     return fig, title
 
 
@@ -1042,6 +1160,7 @@ def fields_plot(
 
 def _reach_figure(
     ds: Any,
+    config: Any,
     path: Path,
     x: str,
     y: str,
@@ -1077,7 +1196,7 @@ def _reach_figure(
     if extra:
         raise ConfigError(f"--reach {path}: select {', '.join(map(str, extra))} with --where")
     return reach_map(
-        caught["collided"], u, x, y, title=title, y_down=y_down, marks=_marks(ds, x, y)
+        caught["collided"], u, x, y, title=title, y_down=y_down, marks=_marks(config, x, y)
     )
 
 
@@ -1097,14 +1216,11 @@ def _plot_title(
     return "\n".join(lines)
 
 
-def _marks(ds: Any, x: str, y: str) -> dict[str, Any] | None:
+def _marks(config: Any, x: str, y: str) -> dict[str, Any] | None:
     """Evader start, goal and collision circle on a map of the pursuer's start position."""
     from aacas.outputs.report import map_marks
-    from aacas.sweeps.sweep import SweepConfig
 
-    if "config" not in ds.attrs:
-        return None
-    return map_marks(SweepConfig.model_validate_json(ds.attrs["config"]), x, y)
+    return None if config is None else map_marks(config, x, y)
 
 
 @app.command("list-fields")
@@ -1204,13 +1320,19 @@ def replay(
         parse_cell,
     )
     from aacas.outputs.replay import replay as run_replay
-    from aacas.outputs.report import open_result
+    from aacas.sweeps.results import FALSIFY_GRID, open_result
 
     for path in (gif, mp4):
         if path is not None:
             check_animation_path(path)
-    config, ds = open_result(store)
-    result = run_replay(config, ds, parse_cell(cell))
+    opened = open_result(store)
+    if opened.kind == FALSIFY_GRID:
+        raise ConfigError(
+            f"{store}: a falsify --grid map holds one search per cell (its best decision "
+            "vector), not an episode to re-simulate; replay works on a sweep's cells"
+        )
+    config = opened.sweep_config()
+    result = run_replay(config, opened.load(), parse_cell(cell))
     console.print(f"cell: {result.cell.describe()}", highlight=False)
     stored = outcome_name(result.stored)
     title = episode_title(result.outcomes)

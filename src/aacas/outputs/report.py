@@ -10,7 +10,12 @@ PNGs, the style sheet is inline and there is no script. It is made from
 - a sweep store (a ``.zarr`` folder written by ``aacas sweep``) or a ``.nc`` file:
   the config, the success rates with 95 % Wilson intervals (overall and by each
   grid axis), the outcome counts, failure maps over the last two grid axes, and a
-  few collision cells with the ``aacas replay`` command that re-simulates each.
+  few collision cells with the ``aacas replay`` command that re-simulates each;
+- a worst-case map (the store of ``aacas falsify --grid``): the cells falsified with
+  95 % Wilson intervals and the least robustness found (overall and by each grid
+  axis), maps of both, the search and the config.
+
+Stores and files are opened by :func:`aacas.sweeps.results.open_result`.
 """
 
 from __future__ import annotations
@@ -315,25 +320,6 @@ def _figure_caption(stem: str) -> str:
 # ---- a sweep store or .nc file --------------------------------------------------------------
 
 
-def open_result(path: Path) -> tuple[Any, Any]:
-    """A sweep result and its config: ``(SweepConfig, Dataset)`` from a store or ``.nc``."""
-    import xarray as xr
-
-    from aacas.sweeps.sweep import SweepConfig
-
-    if not path.exists():
-        raise ConfigError(f"no such store or file: {path}")
-    if path.suffix == ".nc":
-        ds = xr.open_dataset(path, engine="h5netcdf").load()
-        if "config" not in ds.attrs:
-            raise ConfigError(f"{path} has no sweep config in its attributes")
-        return SweepConfig.model_validate_json(ds.attrs["config"]), ds
-    from aacas.sweeps.store import SweepStore
-
-    store = SweepStore.open(path)
-    return store.config, store.dataset().load()
-
-
 def _png(fig: Any, dpi: int = 90) -> bytes:
     import matplotlib.pyplot as plt
 
@@ -452,12 +438,19 @@ def _maps(config: Any, ds: Any) -> list[str]:
 
 
 def store_page(path: Path, source: str | None = None) -> Page:
-    """The report of a sweep store (``.zarr`` folder) or a ``.nc`` result file."""
+    """The report of a sweep store (``.zarr`` folder) or a ``.nc`` result file.
+
+    A worst-case map's store (``aacas falsify --grid``) gets :func:`map_page`.
+    """
     import numpy as np
 
     from aacas.sweeps.analysis import rate_table
+    from aacas.sweeps.results import FALSIFY_GRID, open_result
 
-    config, ds = open_result(path)
+    result = open_result(path)
+    if result.kind == FALSIFY_GRID:
+        return map_page(result, source)
+    config, ds = result.sweep_config(), result.load()
     source = source or str(path)
     page = Page(f"aacas sweep report: {config.name}")
     page.meta.append(f"aacas {_version()}")
@@ -538,6 +531,84 @@ def store_page(path: Path, source: str | None = None) -> Page:
     return page
 
 
+def map_page(result: Any, source: str | None = None) -> Page:
+    """The report of a worst-case map (``aacas falsify --grid``): one search per grid cell.
+
+    The cells falsified with 95 % Wilson intervals and the least robustness found,
+    overall and by each grid axis; maps of the least robustness and of the cells
+    falsified over the last two grid axes; the search and the config.
+    """
+    from aacas.plots import search_map
+    from aacas.sweeps.results import map_table
+
+    config, ds = result.sweep_config(), result.load()
+    search = result.search
+    page = Page(f"aacas worst-case map report: {config.name}")
+    page.meta.append(f"aacas {_version()}")
+    written = ds.attrs.get("aacas_version")
+    if written and written != _version():
+        page.meta.append(f"results written by aacas {written}")
+    page.meta.append(f"{result.path.name}: {int(ds['best_rho'].size):,} cells")
+
+    summary = [
+        "<p>One falsification search per cell. Robustness rho = min separation - collision "
+        "radius (m) of the worst episode found; rho &lt; 0 is a collision, and the cell is "
+        "falsified. Cells not computed yet are left out.</p>"
+    ]
+    groups: list[str | None] = [None] + [a.dim for a in config.grid_axes if ds.sizes[a.dim] <= 20]
+    for group in groups:
+        lines = [
+            [
+                r["label"],
+                f"{r['cells']:,}",
+                f"{r['falsified']:,}",
+                f"{r['falsified_rate'] * 100:.2f}",
+                _wilson(r["falsified"], r["cells"]),
+                f"{r['least_rho']:.4g}",
+                f"{r['median_rho']:.4g}",
+                f"{r['simulations']:,}",
+            ]
+            for r in map_table(ds, group)
+        ]
+        head = [group or "cells", "n", "falsified", "falsified %", "95 % Wilson (%)"]
+        if group is not None:
+            summary.append(f"<p>By {_e(group)}:</p>")
+        summary.append(
+            table([*head, "least rho (m)", "median rho (m)", "simulations"], lines, left=1)
+        )
+    page.add("Summary", "\n".join(summary))
+
+    total = map_table(ds)[0]
+    run = [
+        ("cells computed", f"{total['cells']:,} of {int(ds['best_rho'].size):,}"),
+        ("cells falsified", f"{total['falsified']:,}"),
+        ("simulations", f"{total['simulations']:,}"),
+        ("search", f"{search.get('method', '?')}, {search.get('budget', '?'):,} simulations"),
+        ("dims", ", ".join(f"{d} ({n})" for d, n in ds["best_rho"].sizes.items())),
+    ]
+    page.add("Run", _definitions(run))
+
+    grid = [a.dim for a in config.grid_axes]
+    if len(grid) >= 2:
+        x, y = grid[-2], grid[-1]
+        marks = map_marks(config, x, y)
+        over = f", averaged over {', '.join(grid[:-2])}" if len(grid) > 2 else ""
+        maps = []
+        for var, what in (("best_rho", "least robustness found"), ("falsified", "falsified")):
+            fig = search_map(ds, x, y, var=var, marks=marks, title=f"{config.name}: {what}")
+            maps.append(image(_png(fig), what, f"{what.capitalize()} over {x} and {y}{over}."))
+        page.add("Worst-case maps", "\n".join(maps))
+    else:
+        page.add("Worst-case maps", "<p>No map: a map needs two grid axes.</p>")
+    page.add(
+        "Replay",
+        "<p>A cell holds its search's best decision vector (<code>decision_vector</code>), not "
+        "an episode: <code>aacas replay</code> re-simulates a sweep's cells only.</p>",
+    )
+    page.add("Configuration", _pretty_json(config.model_dump_json()))
+    return page
+
+
 def _definitions(items: Sequence[tuple[str, str]]) -> str:
     return "<dl>" + "".join(f"<dt>{_e(k)}</dt><dd>{_e(v)}</dd>" for k, v in items) + "</dl>"
 
@@ -546,7 +617,10 @@ def _definitions(items: Sequence[tuple[str, str]]) -> str:
 
 
 def build(source: Path, display: str | None = None) -> str:
-    """The report's HTML for a reproduce folder, a sweep store or a ``.nc`` file."""
+    """The report's HTML for a reproduce folder, a sweep store, a ``.nc`` file or a map.
+
+    A worst-case map is a ``falsify --grid`` store.
+    """
     if is_reproduction(source):
         return reproduction_page(source).html()
     if source.suffix == ".nc" or (source.is_dir() and (source / "zarr.json").exists()):
@@ -555,7 +629,7 @@ def build(source: Path, display: str | None = None) -> str:
         raise ConfigError(f"no such folder, store or file: {source}")
     raise ConfigError(
         f"{source} is neither an 'aacas reproduce' folder (no table1.csv), a sweep store "
-        "nor a .nc file"
+        "(or a falsify --grid map) nor a .nc file"
     )
 
 
