@@ -1,7 +1,9 @@
 """Files written whole or not at all, and output paths checked before any work.
 
-Every file the package writes (results, figures, reports, the kernel and value-table
-caches) goes through :func:`atomic_path`: the writer fills a hidden sibling in the
+The plain files the package writes (results, figures, reports, replays, episodes,
+tables, the kernel and value-table caches) go through :func:`atomic_path` (a Zarr
+store has its own protocol, :mod:`aacas.sweeps.store`; ``aacas.studies.falsify``
+still writes its outputs its own way): the writer fills a hidden sibling in the
 same folder (``.NAME.writing-PID-TOKEN.SUFFIX``: the suffix kept, so a writer that
 picks its format by the suffix still does), which is then renamed onto the target
 with :func:`os.replace`. A reader therefore sees the old file or the new one, never a
