@@ -2,15 +2,23 @@
 
 from __future__ import annotations
 
+import csv
+import errno
+import os
+import re
+import stat
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 import xarray as xr
 from typer.testing import CliRunner
 
 from aacas.cli import app
+from aacas.core.errors import ConfigError
 from conftest import Reproduced
 
 runner = CliRunner()
@@ -409,3 +417,184 @@ def test_fields_plot_writes_a_small_png(tmp_path: Path) -> None:
     ]:
         r = runner.invoke(app, ["fields-plot", "--out", str(tmp_path / "x.png"), *args])
         assert r.exit_code == 2 and needle in r.stderr, r.output
+
+
+# ---- one atomic write ---------------------------------------------------------------------
+
+
+def _half_then_fail(error: BaseException) -> Callable[[Path], None]:
+    """A writer that writes part of its file, then fails with ``error``."""
+
+    def write(tmp: Path) -> None:
+        tmp.write_bytes(b"half a file")
+        raise error
+
+    return write
+
+
+@pytest.mark.parametrize(
+    "error",
+    [OSError(errno.ENOSPC, "No space left on device"), KeyboardInterrupt(), ValueError("bug")],
+)
+def test_an_atomic_write_that_fails_midway_leaves_the_old_file(
+    tmp_path: Path, error: BaseException
+) -> None:
+    from aacas.core.atomic import write_file
+
+    out = tmp_path / "result.nc"
+    out.write_bytes(b"the old file")
+    if isinstance(error, OSError):
+        with pytest.raises(ConfigError) as exc:
+            write_file(out, _half_then_fail(error), "--out")
+        assert str(exc.value) == f"--out {out}: cannot write it: No space left on device"
+    else:
+        with pytest.raises(type(error)):
+            write_file(out, _half_then_fail(error))
+    assert out.read_bytes() == b"the old file"
+    assert [p.name for p in tmp_path.iterdir()] == ["result.nc"]  # no temporary left
+
+
+def test_an_atomic_write_puts_a_normal_file_in_place(tmp_path: Path) -> None:
+    from aacas.core.atomic import atomic_open, atomic_path, write_text
+
+    seen: list[Path] = []
+    old = os.umask(0o022)
+    try:
+        with atomic_path(tmp_path / "a.png") as tmp:
+            seen.append(tmp)
+            assert tmp.parent == tmp_path and tmp.name.startswith(".a.png.writing-")
+            assert tmp.suffix == ".png"  # writers that pick a format by the suffix still do
+            tmp.write_text("new")
+        write_text(tmp_path / "b.txt", "text")
+        with atomic_open(tmp_path / "c.csv", newline="") as fh:
+            csv.writer(fh).writerow(["x", 1])
+    finally:
+        os.umask(old)
+    assert not seen[0].exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.png", "b.txt", "c.csv"]
+    for name in ("a.png", "b.txt", "c.csv"):
+        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o644  # not mkstemp's 0600
+    assert (tmp_path / "c.csv").read_bytes() == b"x,1\r\n"
+
+
+def test_a_command_whose_write_fails_keeps_the_old_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from PIL import Image
+
+    out = tmp_path / "fields.png"
+    out.write_bytes(b"the old map")
+
+    save = Image.Image.save
+
+    def full_disk(self: Any, fp: Any, *args: Any, **kwargs: Any) -> None:
+        if not isinstance(fp, str | os.PathLike):  # matplotlib's own PNG, in memory
+            return save(self, fp, *args, **kwargs)
+        Path(fp).write_bytes(b"\x89PNG half")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(Image.Image, "save", full_disk)
+    r = runner.invoke(app, ["fields-plot", "--out", str(out)])
+    assert r.exit_code == 2
+    assert r.stderr.strip() == f"error: --out {out}: cannot write it: No space left on device"
+    assert out.read_bytes() == b"the old map"
+    assert [p.name for p in tmp_path.iterdir()] == ["fields.png"]
+
+
+def test_outputs_are_checked_before_any_work(tmp_path: Path) -> None:
+    from aacas.core.atomic import check_output, check_output_file, check_output_folder
+
+    plain = tmp_path / "plain"
+    plain.write_text("x")
+    cases: list[tuple[Callable[[Path, str], None], Path, str]] = [
+        (check_output, tmp_path / "no" / "s.zarr", f"--out {tmp_path}/no/s.zarr: no such folder"),
+        (check_output, plain / "s.zarr", f"--out {plain}/s.zarr: not a folder: {plain}"),
+        (check_output_file, tmp_path, f"--out {tmp_path}: a folder, not a file"),
+        (check_output_folder, plain, f"--out {plain}: a file, not a folder"),
+    ]
+    for check, path, message in cases:
+        with pytest.raises(ConfigError) as exc:
+            check(path, "--out")
+        assert str(exc.value).startswith(message), exc.value
+    check_output_folder(tmp_path / "new", "--out")  # to be made: fine
+    r = runner.invoke(app, ["study", "robustness", "--out", str(plain)])
+    assert r.exit_code == 2 and r.stderr.strip() == f"error: --out {plain}: a file, not a folder"
+
+
+# ---- one result opener ----------------------------------------------------------------------
+
+
+def test_a_wrong_result_is_named_with_its_cause(tmp_path: Path) -> None:
+    import json
+
+    import numpy as np
+
+    from aacas.sweeps.results import open_result
+    from aacas.sweeps.store import MANIFEST, SweepStore
+    from aacas.sweeps.sweep import SweepConfig
+
+    folder_nc = tmp_path / "folder.nc"
+    folder_nc.mkdir()
+    (tmp_path / "text.nc").write_text("not NetCDF")
+    (tmp_path / "empty.nc").write_bytes(b"")
+    (tmp_path / "classic.nc").write_bytes(b"CDF\x01" + bytes(28))
+    (tmp_path / "plain").mkdir()
+    cfg = SweepConfig.from_toml(_write(tmp_path, SWEEP))
+    # A store and a .nc file written with a user's component whose module is gone now.
+    gone = cfg.model_dump_json().replace('"kind":"aacas"', '"kind":"gone_module_xyz:Evader"')
+    SweepStore.create_or_resume(tmp_path / "gone.zarr", cfg, 10).close()
+    manifest = json.loads((tmp_path / "gone.zarr" / MANIFEST).read_text())
+    manifest["config"] = gone
+    (tmp_path / "gone.zarr" / MANIFEST).write_text(json.dumps(manifest))
+    ds = xr.Dataset({"outcome": (("pursuer_x",), np.zeros(3, np.int8))}, attrs={"config": gone})
+    ds.to_netcdf(tmp_path / "gone.nc", engine="h5netcdf")
+    xr.Dataset({"unavoidable": (("x",), np.zeros(2, bool))}).to_netcdf(
+        tmp_path / "reach.nc", engine="h5netcdf"
+    )
+    module = "written with the component 'gone_module_xyz:Evader', whose module 'gone_module_xyz'"
+    cases = {
+        "missing.zarr": "no such store or file: {p}",
+        "folder.nc": "{p}: a folder, not a netCDF file (and not an aacas sweep store",
+        "text.nc": "{p} is not a NetCDF file (no HDF5 signature)",
+        "empty.nc": "{p} is not a NetCDF file (an empty file)",
+        "classic.nc": "{p} is not a NetCDF file (a classic netCDF-3 file",
+        "plain": "{p} is not an aacas sweep store (no zarr.json)",
+        "sweep.toml": "{p} is not an aacas sweep store (a file, not a folder)",
+        "gone.zarr": "{p}: " + module + " cannot be imported now (ModuleNotFoundError",
+        "reach.nc": "{p} is a netCDF file but not an aacas sweep result (no outcome)",
+    }
+    for name, message in cases.items():
+        p = tmp_path / name
+        with pytest.raises(ConfigError) as exc:
+            open_result(p)
+        assert str(exc.value).startswith(message.format(p=p)), exc.value
+        png = str(tmp_path / "m.png")
+        for command in (
+            ["summary", str(p)],
+            ["plot", str(p), "--x", "a", "--y", "b", "--out", png],
+        ):
+            r = runner.invoke(app, command)
+            lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+            assert r.exit_code == 2 and len(lines) == 1, (command, r.output)
+            assert message.format(p=p) in lines[0]
+    # A .nc file's config is read when a command needs it: report and replay say why not.
+    gone_nc = tmp_path / "gone.nc"
+    message = f"{gone_nc}: {module} cannot be imported now (ModuleNotFoundError"
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        open_result(gone_nc).sweep_config()
+    for command in (
+        ["report", str(gone_nc), "--out", str(tmp_path / "r.html")],
+        ["replay", str(gone_nc), "--cell", "pursuer_x=0", "--out", str(tmp_path / "r")],
+    ):
+        r = runner.invoke(app, command)
+        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        assert r.exit_code == 2 and len(lines) == 1 and message in lines[0], r.output
+    r = runner.invoke(app, ["summary", str(gone_nc)])
+    assert r.exit_code == 0 and "3 of 3 episodes computed" in r.stdout, r.output
+    ds.attrs["config"] = cfg.model_dump_json()
+    ds.to_netcdf(tmp_path / "fine.nc", engine="h5netcdf")
+    r = runner.invoke(app, ["verify", str(tmp_path / "fine.nc")])
+    assert r.exit_code == 2 and "a netCDF file has no tiles or checksums" in r.stderr
+    opened = open_result(tmp_path / "fine.nc")
+    assert (opened.kind, opened.store, opened.config) == ("sweep", None, cfg)
+    opened.close()
