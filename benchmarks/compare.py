@@ -19,10 +19,17 @@ _CHILD = """
 import sys, time
 sys.path.insert(0, {src!r})
 import numpy as np
-from aacas.engines.game import GameSetup, simulate
-from aacas.outputs.reproduce import sweeps
-from aacas.scenario.models import build_setup
-from aacas.sweeps.sweep import cell_groups
+try:  # the layered package
+    from aacas.engines import simulate
+    from aacas.outputs.reproduce import sweeps
+    from aacas.scenario.models import build_setup
+    from aacas.scenario.setup import GameSetup
+    from aacas.sweeps.sweep import cell_groups
+except ImportError:  # a tree from before the layers
+    from aacas.game import GameSetup, simulate
+    from aacas.reproduce import sweeps
+    from aacas.scenarios import build_setup
+    from aacas.sweep import cell_groups
 groups = [g for c in sweeps() for g in cell_groups(c)]
 setups = [build_setup(g.scenario, g.overrides, len(g.cells)) for g in groups]
 s = GameSetup.concat(setups)

@@ -2,8 +2,7 @@
 
 The plain files the package writes (results, figures, reports, replays, episodes,
 tables, the kernel and value-table caches) go through :func:`atomic_path` (a Zarr
-store has its own protocol, :mod:`aacas.sweeps.store`; ``aacas.studies.falsify``
-still writes its outputs its own way): the writer fills a hidden sibling in the
+store has its own protocol, :mod:`aacas.sweeps.store`): the writer fills a hidden sibling in the
 same folder (``.NAME.writing-PID-TOKEN.SUFFIX``: the suffix kept, so a writer that
 picks its format by the suffix still does), which is then renamed onto the target
 with :func:`os.replace`. A reader therefore sees the old file or the new one, never a

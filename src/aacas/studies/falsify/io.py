@@ -7,6 +7,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from aacas.core.atomic import write_file, write_text
 from aacas.core.errors import AacasError, ConfigError
 from aacas.scenario.models import Scenario, preset
 from aacas.studies.falsify.config import FalsifyConfig
@@ -123,12 +124,8 @@ def write_outputs(result: FalsifyResult, out: Path) -> list[Path]:
         f"({'falsified' if result.falsified else 'not falsified'}) after "
         f"{result.simulations} simulations; replay with: aacas simulate {toml.name}\n"
     )
-    toml.write_text(header + scenario_toml(result.counterexample))
-    nc = out / "history.nc"
-    tmp = out / f".history.nc.writing-{id(result)}"
-    try:
-        result.history.to_netcdf(tmp, engine="h5netcdf")
-        tmp.replace(nc)
-    finally:
-        tmp.unlink(missing_ok=True)
+    write_text(toml, header + scenario_toml(result.counterexample))
+    nc = write_file(
+        out / "history.nc", lambda tmp: result.history.to_netcdf(tmp, engine="h5netcdf")
+    )
     return [toml, nc]
