@@ -366,7 +366,7 @@ def test_the_robust_hocbf_keeps_clear_of_a_turning_pursuer() -> None:
         }
     )  # fmt: skip
     setup = build_setup(sc, over)
-    assert setup.filter is not None and np.allclose(setup.filter.amax, 4.0)
+    assert setup.filter is not None and np.allclose(setup.filter.params["amax"], 4.0)
     p, e = setup.pursuers[0].state, setup.evader.state
     dvx, dvy = 4.0 * (e.cos - p.cos), 4.0 * (e.sin - p.sin)
     h, psi1 = hocbf_value(e.x - p.x, e.y - p.y, dvx, dvy, R, 2.0)
@@ -393,9 +393,9 @@ def test_the_robust_bound_comes_from_each_pursuers_turn_bound() -> None:
     flt = build_setup(sc).filter
     assert flt is not None
     # lead_point steers by heading: gain * pi; pure_pursuit: its u_max; scripted: known
-    np.testing.assert_allclose(flt.amax[0], [4.0 * 1.5 * math.pi, 3.0 * 0.8, 0.0])
+    np.testing.assert_allclose(flt.params["amax"][0], [4.0 * 1.5 * math.pi, 3.0 * 0.8, 0.0])
     plain = build_setup(sc.with_values({"evader.filter.robust": False})).filter
-    assert plain is not None and not plain.amax.any()
+    assert plain is not None and not plain.params["amax"].any()
 
 
 # ---- config ---------------------------------------------------------------------------------
@@ -419,7 +419,7 @@ def test_filter_fields_are_sweepable_and_checked() -> None:
     assert other.evader.filter is not None and other.evader.filter.gamma == 3.0
     # the radius defaults to the collision radius, plus the margin
     flt = build_setup(sc.with_values({"collision_radius": 1.5, "evader.filter.margin": 0.2})).filter
-    assert flt is not None and np.allclose(flt.radius, 1.7)
+    assert flt is not None and np.allclose(flt.params["radius"], 1.7)
     # the evader's kind can change under its filter
     assert sc.with_values({"evader.kind": "straight"}).evader.filter == sc.evader.filter
 

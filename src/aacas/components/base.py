@@ -42,9 +42,9 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, Field, model_serializer
+from pydantic import BaseModel, Field, SerializeAsAny, field_validator, model_serializer
 
-from aacas.components.filters import FilterConfig
+from aacas.components.filters.base import FILTERS, FilterConfig, SafetyFilter
 from aacas.components.sensors import SensorConfig
 from aacas.core import batching
 from aacas.core.errors import ConfigError, first_line
@@ -87,12 +87,27 @@ class EvaderConfig(AgentConfig):
     heading: Angle = Field(0.0, description="start heading (rad)")
     goal_x: Position = Field(20.0, description="goal x (m)")
     goal_y: Position = Field(0.0, description="goal y (m)")
-    filter: FilterConfig | None = Field(
+    filter: SerializeAsAny[FilterConfig] | None = Field(
         None, description="a safety filter on the turn rate (docs/safety-filters.md); none = off"
     )
     sensor: SensorConfig | None = Field(
         None, description="how it senses the other agents (none = perfect sensing)"
     )
+
+    @field_validator("filter", mode="before")
+    @classmethod
+    def _filter_kind(cls, value: Any) -> Any:
+        # The table's kind picks its model (the registered filter's Config).
+        if not isinstance(value, Mapping):
+            return value
+        kind = value.get("kind")
+        if not isinstance(kind, str):
+            raise ValueError(f"filter.kind = {kind!r}: expected a filter kind name")
+        try:
+            model = component("filter", kind).Config
+        except ConfigError as exc:
+            raise ValueError(f"filter.kind = {kind!r}: {exc}") from None
+        return model.model_validate(dict(value))
 
     @model_serializer(mode="wrap")
     def _drop_absent(self, handler: Any) -> Any:
@@ -357,28 +372,83 @@ class Pursuer(Component):
 # ---- registry --------------------------------------------------------------------------
 EVADERS: dict[str, type[Evader]] = {}
 PURSUERS: dict[str, type[Pursuer]] = {}
+#: The roles a component plays, each with its registry and base class.
+ROLES = ("evader", "pursuer", "filter")
+#: The entry-point group through which installed packages offer components.
+ENTRY_POINTS = "aacas.components"
 
 
 def _registry(role: str) -> dict[str, Any]:
-    return EVADERS if role == "evader" else PURSUERS
+    registries: dict[str, dict[str, Any]] = {
+        "evader": EVADERS,
+        "pursuer": PURSUERS,
+        "filter": FILTERS,
+    }
+    return registries[role]
 
 
-def register(cls: type[Component]) -> type[Component]:
-    """Register a component class under its ``kind`` (usable as a class decorator)."""
-    if not (isinstance(cls, type) and issubclass(cls, Evader | Pursuer)):
-        raise TypeError(f"{cls!r} is not an Evader or Pursuer subclass")
+def _base(role: str) -> type:
+    return {"evader": Evader, "pursuer": Pursuer, "filter": SafetyFilter}[role]
+
+
+def role_of(cls: Any) -> str | None:
+    """The role of a component class (``evader``, ``pursuer``, ``filter``), or ``None``."""
+    if not isinstance(cls, type):
+        return None
+    return next((r for r in ROLES if issubclass(cls, _base(r))), None)
+
+
+def register(cls: Any) -> Any:
+    """Register a component class under its ``kind`` (usable as a class decorator).
+
+    The class is an :class:`Evader`, a :class:`Pursuer` or a
+    :class:`aacas.components.filters.base.SafetyFilter`.
+    """
+    role = role_of(cls)
+    if role is None:
+        raise TypeError(f"{cls!r} is not an Evader, Pursuer or SafetyFilter subclass")
     kind = getattr(cls, "kind", None)
     if not isinstance(kind, str) or not kind or ":" in kind:
         raise TypeError(f"{cls.__name__}.kind must be a name without ':', got {kind!r}")
     default = cls.Config.model_fields["kind"].default
     if isinstance(default, str) and default != kind:
         raise TypeError(f"{cls.__name__}.Config.kind defaults to another kind ({default!r})")
-    _registry(cls.role)[kind] = cls
-    _instances.pop((cls.role, kind), None)
+    _registry(role)[kind] = cls
+    _instances.pop((role, kind), None)
     return cls
 
 
-_instances: dict[tuple[str, str], Component] = {}
+_instances: dict[tuple[str, str], Any] = {}
+
+
+def _entry_point(kind: str) -> Any:
+    """The class an installed package offers under ``kind`` (:data:`ENTRY_POINTS`), or ``None``.
+
+    Raises:
+        ConfigError: the entry point's module does not import, or names no class.
+    """
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=ENTRY_POINTS):
+        if ep.name == kind:
+            try:
+                return ep.load()
+            except Exception as exc:  # noqa: BLE001 - a plug-in that fails as it imports
+                raise ConfigError(
+                    f"the component {kind!r} of the installed package entry point "
+                    f"{ep.value!r} ({ENTRY_POINTS}) cannot be loaded: {first_line(exc)}"
+                ) from None
+    return None
+
+
+def _instance(cls: Any, kind: str) -> Any:
+    try:
+        return cls()
+    except Exception as exc:  # noqa: BLE001 - a user class that cannot be built
+        raise ConfigError(
+            f"the component {kind!r} ({cls.__module__}.{cls.__name__}) cannot be created "
+            f"without arguments: {first_line(exc)}"
+        ) from None
 
 
 def component(role: str, kind: str) -> Any:
@@ -393,6 +463,7 @@ def component(role: str, kind: str) -> Any:
     if key in _instances:
         return _instances[key]
     registry = _registry(role)
+    base = _base(role)
     if kind in registry:
         cls: Any = registry[kind]
     elif ":" in kind:
@@ -401,15 +472,22 @@ def component(role: str, kind: str) -> Any:
             cls = getattr(importlib.import_module(module), name)
         except (ImportError, AttributeError) as exc:
             raise ConfigError(f"cannot import {kind!r}: {exc}") from None
-        base = Evader if role == "evader" else Pursuer
         if not (isinstance(cls, type) and issubclass(cls, base)):
             raise ConfigError(f"{kind!r} is not an aacas.{base.__name__} subclass")
     else:
-        known = ", ".join(sorted(registry)) or "none"
-        raise ConfigError(
-            f"unknown {role} kind {kind!r}; kinds are: {known} (or 'module:Class' to import one)"
-        )
-    instance = cls()
+        cls = _entry_point(kind)
+        if cls is None:
+            known = ", ".join(sorted(registry)) or "none"
+            raise ConfigError(
+                f"unknown {role} kind {kind!r}; kinds are: {known} "
+                "(or 'module:Class' to import one)"
+            )
+        if not (isinstance(cls, type) and issubclass(cls, base)):
+            raise ConfigError(
+                f"the entry point {kind!r} ({ENTRY_POINTS}) is not an aacas.{base.__name__} "
+                "subclass"
+            )
+    instance = _instance(cls, kind)
     _instances[key] = instance
     return instance
 
@@ -451,8 +529,17 @@ def kinds(role: str) -> list[str]:
     return sorted(_registry(role))
 
 
+_loaded: list[bool] = []
+
+
 def _load_builtins() -> None:
+    if _loaded:
+        return
     import aacas.components.agents  # noqa: F401  (registers the built-in kinds)
+    from aacas.components.filters import load_kinds
+
+    load_kinds()
+    _loaded.append(True)
 
 
 # ---- an agent of a batch ---------------------------------------------------------------
@@ -541,7 +628,10 @@ __all__ = [
     "Angle",
     "CompiledRule",
     "Component",
+    "ENTRY_POINTS",
     "EVADERS",
+    "FILTERS",
+    "FilterConfig",
     "Evader",
     "EvaderConfig",
     "EvaderView",
@@ -554,6 +644,7 @@ __all__ = [
     "Pursuer",
     "PursuerConfig",
     "PursuerView",
+    "ROLES",
     "Randoms",
     "Rate",
     "SensorConfig",
@@ -562,6 +653,8 @@ __all__ = [
     "episode_keys",
     "kinds",
     "register",
+    "role_of",
+    "SafetyFilter",
     "uniform",
     "uniform_scalar",
     "unimportable_component",

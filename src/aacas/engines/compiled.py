@@ -66,8 +66,6 @@ from typing import Any
 
 import numpy as np
 
-from aacas.components.filters import HJ_TABLES
-from aacas.components.filters import ROWS as FILTER_ROWS
 from aacas.components.rows import (
     agent_velocity,
     obstacle_velocity,
@@ -120,8 +118,15 @@ def supports(setup: GameSetup) -> str | None:
         elif not float(np.max(agent.u_max, initial=0.0)) * setup.dt < math.pi:
             return f"{name}: a turn-rate rule needs u_max * dt < pi"
     flt = setup.filter
-    if flt is not None and not float(np.max(flt.bound, initial=0.0)) * setup.dt < math.pi:
-        return "evader.filter: its turn-rate bound needs bound * dt < pi"
+    if flt is not None:
+        fc = flt.component
+        if fc.compiled is None:
+            return (
+                f"evader.filter (kind {fc.kind!r}, {type(fc).__module__}.{type(fc).__name__}) "
+                "has no compiled rule"
+            )
+        if not float(np.max(flt.bound, initial=0.0)) * setup.dt < math.pi:
+            return "evader.filter: its turn-rate bound needs bound * dt < pi"
     if not setup.pursuers and setup.paths is None:
         return "a game without other agents (nothing to avoid)"
     if len(setup.pursuers) > MAX_PURSUERS:
@@ -289,13 +294,28 @@ def _ref(fn: Callable[..., Any], alias: str, imports: list[str]) -> str:
     return alias
 
 
+def _rule_modules(fn: Callable[..., Any]) -> set[str]:
+    """The modules of a numba rule and of every numba function it calls, recursively."""
+    out: set[str] = set()
+    todo = [fn]
+    seen: set[int] = set()
+    while todo:
+        py = getattr(todo.pop(), "py_func", None)
+        if py is None or id(py) in seen:
+            continue
+        seen.add(id(py))
+        out.add(py.__module__)
+        todo += [py.__globals__.get(name) for name in py.__code__.co_names]
+    return out
+
+
 def _sources(setup: GameSetup) -> str:
     """Hash input: the source of every module whose rules a kernel inlines."""
     mods = {type(setup.evader.component).__module__}
     mods |= {type(p.component).__module__ for p in setup.pursuers}
     mods |= {"aacas.core.trig", "aacas.core.random", "aacas.components.rows", __name__}
     if setup.filter is not None:
-        mods.add("aacas.components.filters")
+        mods |= _rule_modules(setup.filter.component.compiled.row)
     if extras.active(setup):
         mods |= {"aacas.components.sensors", extras.__name__}
     parts = []
@@ -431,17 +451,22 @@ def _build(
     flt = setup.filter
     targs_filter: list[tuple[int, tuple[str, ...]]] = []
     if flt is not None:
-        # The filter's parameters, each obstacle's acceleration fields and bound, its count.
-        # It sees the obstacles as the evader does (XV: sensed, with gusts).
-        FP = tuple(
-            tab(f"filter.{q}", "filter")
-            for q in ("radius", "margin", "bound", "alpha1", "alpha2", "gamma")
+        # The filter's parameters, each obstacle's acceleration fields and parameters, the
+        # bound, its count. It sees the obstacles as the evader does (XV: sensed, with gusts).
+        frule = flt.component.compiled
+        FP = tuple(tab(f"filter.{q}", "filter") for q in frule.params)
+        FB = (
+            FP[frule.params.index("bound")]
+            if "bound" in frule.params
+            else tab("filter.bound", "filter")
         )
-        amax = [tab(f"filter.amax[{k}]", "filter") for k in range(K)]
+        per = [
+            tuple(tab(f"filter.{q}[{k}]", "filter") for q in frule.per_obstacle) for k in range(K)
+        ]
         FI = f.new()
         f.memory.append((FI, 0.0))
         accel = [(-1, -1)] * len(pursuers) + [(q[0][2], q[0][5]) for q in paths]
-        FX = tuple((*o, *acc, am) for o, acc, am in zip(XV, accel, amax, strict=True))
+        FX = tuple((*o, *acc, *pk) for o, acc, pk in zip(XV, accel, per, strict=True))
     dists = [o[5] for o in obs]
     nears = [f.new() for _ in dists]
     ams = [f.new() for _ in dists]
@@ -548,12 +573,11 @@ def _build(
     if flt is None:
         steer(setup.evader.component.steers == "heading", AE, GE, SE)
     else:  # the nominal turn rate, clipped to the filter's bound, then the filter
-        frow, reads_tables = FILTER_ROWS[flt.kind]
-        F_ROW = _ref(frow, "F_ROW", imports)
+        F_ROW = _ref(frule.row, "F_ROW", imports)
         imports.append("from aacas.components.rows import clip, wrap_near")
         TF = ""
-        if reads_tables:
-            targs_filter.append((-1, HJ_TABLES))
+        if frule.tables:
+            targs_filter.append((-1, tuple(frule.tables)))
             TF = ", TF"
         if setup.evader.component.steers == "heading":
             st.append(
@@ -564,7 +588,7 @@ def _build(
             nominal = f"s[{TX} + i]"
         st += [
             "for i in range(rows):",
-            f"    u = clip({nominal}, s[{FP[2]} + i])",
+            f"    u = clip({nominal}, s[{FB} + i])",
             f"    u, bad = {F_ROW}(s, i, {W}, {AE}, {FP}, {FX}, u{TF})",
             f"    s[{TX} + i] = u",
             f"    s[{FI} + i] = s[{FI} + i] + bad",
@@ -758,7 +782,10 @@ def _signature(setup: GameSetup) -> tuple[Any, ...]:
         _has_wind(setup),
         *((extras.signature(setup),) if extras.active(setup) else ()),
     ) + ((True,) if setup.well_clear is not None else ())
-    return sig if setup.filter is None else (*sig, ("filter", setup.filter.kind))
+    if setup.filter is None:
+        return sig
+    rule = setup.filter.component.compiled
+    return (*sig, ("filter", type(setup.filter.component), rule.params, rule.per_obstacle))
 
 
 def kernel(setup: GameSetup) -> Kernel:
@@ -792,10 +819,11 @@ def _table(setup: GameSetup, k: Kernel) -> np.ndarray:
         if isinstance(how, str) and how == "filter":  # a parameter of the safety filter
             assert setup.filter is not None
             name = what.split(".", 1)[1]
-            if name.startswith("amax["):
-                table[:, c] = setup.filter.amax[:, int(name[5:-1])]
+            if name.endswith("]"):  # a parameter per obstacle, name[k]
+                base, _, j = name[:-1].partition("[")
+                table[:, c] = setup.filter.params[base][:, int(j)]
             else:
-                table[:, c] = getattr(setup.filter, name)
+                table[:, c] = setup.filter.params[name]
             continue
         if callable(how):  # a sensor or turbulence column
             table[:, c] = how(setup)

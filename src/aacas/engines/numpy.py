@@ -40,7 +40,7 @@ from aacas.components.base import (
     PursuerView,
     Randoms,
 )
-from aacas.components.filters import apply as apply_filter
+from aacas.components.filters.base import FilterView
 from aacas.components.monitors import Tracker, wcv
 from aacas.components.sensors import SensorState, TurbulenceSetup, TurbulenceState
 from aacas.core.kinematics import Array, Unicycle, euler_step, heading_rate, wrap_angle
@@ -537,9 +537,14 @@ def _filtered(
             ax = np.concatenate([ax, np.zeros(c.shape[:2])], axis=1)
             ay = np.concatenate([ay, np.zeros(c.shape[:2])], axis=1)
     w = None if wind is None else (wind[0], wind[1])
-    u, bad = apply_filter(s.filter, u, b.evader, obstacles, (ax, ay), w, tables)
-    b.infeasible += bad
-    return u
+    flt = s.filter
+    u = np.clip(u, -flt.bound, flt.bound)
+    if obstacles.distance.shape[1] == 0:  # nothing to keep clear of
+        return u
+    view = FilterView(u, b.evader, obstacles, (ax, ay), w, tables)
+    u, bad = flt.component.apply(view, flt.params, tables)
+    b.infeasible += np.asarray(bad, dtype=bool)
+    return np.asarray(u, dtype=float)
 
 
 def _store(

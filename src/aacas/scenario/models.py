@@ -55,9 +55,7 @@ from aacas.components.base import (
     episode_keys,
 )
 from aacas.components.disturbances import DisturbanceConfig, disturbance_setup
-from aacas.components.filters import PER_EPISODE as FILTER_PER_EPISODE
-from aacas.components.filters import filter_setup
-from aacas.components.filters import static_fields as filter_static_fields
+from aacas.components.filters.base import FilterConfig, FilterContext, filter_setup
 from aacas.components.monitors import FIELDS as WELL_CLEAR_FIELDS
 from aacas.components.monitors import WellClear
 from aacas.components.sensors import TurbulenceConfig, sensor_setup, turbulence_setup
@@ -127,10 +125,28 @@ def _agent_config(role: str, data: Any, where: str) -> AgentConfig:
         comp = component(role, kind)
     except ConfigError as exc:
         raise _KindErrors(f"{where}.kind = {kind!r}: {exc}") from None
+    data = {**data, "kind": kind}
+    if role == "evader" and isinstance(data.get("filter"), Mapping):
+        data["filter"] = _filter_config(data["filter"], f"{where}.filter")
     try:
-        return cast(AgentConfig, comp.Config.model_validate({**data, "kind": kind}))
+        return cast(AgentConfig, comp.Config.model_validate(data))
     except ValidationError as exc:
         raise _KindErrors(format_validation_error(exc, where, comp.Config)) from None
+
+
+def _filter_config(data: Mapping[str, Any], where: str) -> FilterConfig:
+    """Validate a filter's table with its kind's model (``where`` prefixes error paths)."""
+    kind = data.get("kind")
+    if not isinstance(kind, str):
+        raise _KindErrors(f"{where}.kind = {kind!r}: expected a filter kind name")
+    try:
+        model = component("filter", kind).Config
+    except ConfigError as exc:
+        raise _KindErrors(f"{where}.kind = {kind!r}: {exc}") from None
+    try:
+        return cast(FilterConfig, model.model_validate(dict(data)))
+    except ValidationError as exc:
+        raise _KindErrors(format_validation_error(exc, where, model)) from None
 
 
 def _default_evader() -> EvaderConfig:
@@ -286,6 +302,16 @@ class Scenario(BaseModel):
                 agent = _merge_agent(_get(data, parts[:-1]), {"kind": value})
                 _set(data, parts[:-1], _with_defaults(parts[0], agent), path)
                 continue
+            if list(parts) == ["evader", "filter", "kind"] and isinstance(
+                data["evader"].get("filter"), dict
+            ):
+                # A new filter kind keeps only the fields its model has.
+                old = data["evader"]["filter"]
+                try:
+                    names = component("filter", value).Config.model_fields
+                except (ConfigError, TypeError):
+                    names = old
+                data["evader"]["filter"] = {k: v for k, v in old.items() if k in names}
             if parts[0] == "well_clear" and data.get("well_clear") is None:
                 data["well_clear"] = WellClear().model_dump()  # a threshold turns the metrics on
             _set(data, parts, value, path)
@@ -640,7 +666,8 @@ def scenario_fields(scenario: Scenario) -> list[FieldSpec]:
         if s.path != "evader.filter"  # a table (its fields follow), or none
     )
     if ev.filter is not None:
-        out += _model_fields(ev.filter, "evader.filter", filter_static_fields(ev.filter))
+        static = component("filter", ev.filter.kind).static_fields(ev.filter)
+        out += _model_fields(ev.filter, "evader.filter", static)
     if ev.sensor is not None:
         names = frozenset(type(ev.sensor).model_fields)
         out += _model_fields(ev.sensor, "evader.sensor", names)
@@ -884,16 +911,9 @@ def build_setup(
     if scenario.evader.filter is not None:
         fcfg = scenario.evader.filter
         fcols = {
-            k: (
-                np.array(np.broadcast_to(np.asarray(over[f"evader.filter.{k}"], float), (n,)))
-                if f"evader.filter.{k}" in over
-                else np.full(n, _optional(getattr(fcfg, k), math.nan))
-            )
-            for k in FILTER_PER_EPISODE
+            k: v for k, v in _columns(fcfg, "evader.filter", over, n).items() if v.dtype != object
         }
-        flt = filter_setup(
-            fcfg,
-            fcols,
+        context = FilterContext(
             n=n,
             dt=scenario.dt,
             collision_radius=col("collision_radius"),
@@ -902,6 +922,7 @@ def build_setup(
             pursuers=tuple(pursuers),
             n_paths=len(scenario.obstacles),
         )
+        flt = filter_setup(component("filter", fcfg.kind), fcfg, fcols, context)
     seeds = col("seed").astype(np.int64)
     ids = np.arange(n) if episodes is None else np.asarray(episodes, dtype=np.int64)
     if len(ids) != n:

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aacas.components.base import Agent, batch_tables
-from aacas.components.filters import EvaderFilter, filter_tables
+from aacas.components.filters.base import EvaderFilter, filter_tables
 from aacas.core import batching
 from aacas.core.kinematics import Array, Unicycle
 from aacas.core.obstacles import PolynomialPaths
@@ -68,7 +68,7 @@ class GameSetup:
 
         The evader's, then each pursuer's (:meth:`aacas.components.base.Component.tables`
         of its static values), then the safety filter's if there is one
-        (:func:`aacas.components.filters.filter_tables`). The engines take them from
+        (:func:`aacas.components.filters.base.filter_tables`). The engines take them from
         here: they never compute a table themselves. A batch made from this one by
         :meth:`take` or :meth:`concat` keeps them (its static values are the same).
         """
@@ -119,7 +119,7 @@ class GameSetup:
             None if self.sensor is None else self.sensor.static,
             None if self.turbulence is None else self.turbulence.static,
         )
-        return key if self.filter is None else (*key, self.filter.static)
+        return key if self.filter is None else (*key, self.filter.key())
 
     @staticmethod
     def concat(setups: list[GameSetup]) -> GameSetup:

@@ -30,20 +30,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any, Literal
 
 import numba as nb
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, Field, model_validator
+from pydantic import Field, model_validator
 
-from aacas.core.batching import concat, take
+from aacas.components.filters.base import FilterConfig
+from aacas.components.rows import agent_velocity, obstacle_velocity
 from aacas.core.errors import ConfigError
-from aacas.core.hj import ACCURACIES, DEFAULT_DOMAIN, TWO_PI, ReachKey, to_relative, unavoidable_set
+from aacas.core.hj import ACCURACIES, DEFAULT_DOMAIN, TWO_PI, ReachKey
 from aacas.core.kinematics import Array
-from aacas.core.tables import grid_names, grid_tables, interp3, interpolate, read_grid
-from aacas.core.units import STRICT, NonNegative, Positive, Rate
+from aacas.core.units import NonNegative, Rate
 
 FilterKind = Literal["hocbf_distance", "collision_cone", "hj"]
 #: Without an evader ``u_max``, a barrier filter's bound is this turn per step (rad) over dt.
@@ -68,16 +67,14 @@ def hj_margin(nodes: int, domain: tuple[float, float, float, float] = DEFAULT_DO
 TINY = 1e-9
 
 
-class FilterConfig(BaseModel):
-    """A safety filter on the evader's turn rate (``[scenario.evader.filter]``)."""
+class BuiltinFilterConfig(FilterConfig):
+    """The built-in filters' config: ``hocbf_distance``, ``collision_cone`` and ``hj`` share it.
 
-    model_config = STRICT
+    Fields a kind does not use keep their values and do nothing.
+    """
 
     kind: FilterKind = Field(
         description="which filter: hocbf_distance, collision_cone, or hj, the least-restrictive one"
-    )
-    radius: Positive | None = Field(
-        None, description="the radius R the filter keeps clear (m); none = collision_radius"
     )
     margin: NonNegative | None = Field(
         None,
@@ -107,7 +104,7 @@ class FilterConfig(BaseModel):
     )
 
     @model_validator(mode="after")
-    def _hj_table(self) -> FilterConfig:
+    def _hj_table(self) -> BuiltinFilterConfig:
         if self.kind == "hj":
             try:
                 ReachKey(
@@ -241,68 +238,13 @@ def qp_clip_row(u_nom, a, b, w):  # type: ignore[no-untyped-def]
     return u, 0.0
 
 
-# ---- what a batch carries ----------------------------------------------------------------
-class FilterStatic:
-    """A filter's batch-wide settings: its kind and, for ``hj``, the table key."""
+def barrier_bound(u_max: Array, dt: float) -> Array:
+    """A barrier filter's turn-rate bound ``w`` (rad/s).
 
-    __slots__ = ("kind", "table")
-
-    def __init__(self, kind: str, table: ReachKey | None = None) -> None:
-        self.kind = kind
-        self.table = table
-
-    def key(self) -> tuple[Any, ...]:
-        """What two batches must share to run together."""
-        return (self.kind, self.table)
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, FilterStatic) and self.key() == other.key()
-
-    def __hash__(self) -> int:
-        return hash(self.key())
-
-    def __repr__(self) -> str:
-        return f"FilterStatic({self.kind!r}, {self.table!r})"
-
-
-@dataclass(frozen=True)
-class EvaderFilter:
-    """The evader's filter in ``B`` episodes, ``(B,)`` arrays (``amax``: ``(B, K)``).
-
-    Attributes:
-        static: the kind (and the ``hj`` table's key), shared by the batch.
-        radius: the radius kept clear, ``R`` (plus ``margin`` for the barriers) (m).
-        margin: the ``hj`` value margin (m); 0 for the barriers.
-        bound: the turn-rate bound ``w`` (rad/s).
-        alpha1: HOCBF gain (1/s).
-        alpha2: HOCBF gain (1/s).
-        gamma: cone gain (1/s).
-        amax: per obstacle, the bound on its unknown acceleration (m/s^2): ``v_p u_p`` for
-            a pursuer with ``robust``, else 0 (a scripted obstacle's is known exactly).
+    The evader's ``u_max``, else :data:`CBF_TURN_PER_STEP` ``/ dt``.
     """
-
-    static: FilterStatic
-    radius: Array
-    margin: Array
-    bound: Array
-    alpha1: Array
-    alpha2: Array
-    gamma: Array
-    amax: Array
-
-    @property
-    def kind(self) -> str:
-        """The filter's kind."""
-        return self.static.kind
-
-    def take(self, index: NDArray[np.intp]) -> EvaderFilter:
-        """Rows ``index``."""
-        return take(self, index)
-
-    @staticmethod
-    def concat(parts: list[EvaderFilter]) -> EvaderFilter:
-        """One filter over the episodes of ``parts`` (they must share ``static``)."""
-        return concat(parts)
+    u = np.asarray(u_max, dtype=float)
+    return np.where(np.isfinite(u), u, CBF_TURN_PER_STEP / dt)
 
 
 def pursuer_bound(component: Any, gain: Array, u_max: Array) -> Array:
@@ -323,245 +265,95 @@ def pursuer_bound(component: Any, gain: Array, u_max: Array) -> Array:
     return np.asarray(u, dtype=float)
 
 
-def filter_setup(
-    config: FilterConfig,
-    columns: Mapping[str, Array],
-    *,
-    n: int,
-    dt: float,
-    collision_radius: Array,
-    evader: Any,
-    evader_config: Any,
-    pursuers: tuple[Any, ...],
-    n_paths: int,
-) -> EvaderFilter:
-    """The batch's filter from its config and per-episode columns.
+def barrier_setup(
+    config: Any, columns: Mapping[str, Array], context: Any
+) -> tuple[dict[str, Array], dict[str, Any]]:
+    """A barrier filter's parameters: ``radius`` (plus ``margin``), ``bound`` and ``amax``.
 
-    Args:
-        config: the filter's config.
-        columns: per-episode values of :data:`PER_EPISODE` (NaN: none), ``(n,)``.
-        n: episodes.
-        dt: the step (s).
-        collision_radius: the scenario's collision radius per episode (m).
-        evader: the evader's :class:`aacas.components.base.Agent`.
-        evader_config: the evader's config (its speed and ``u_max`` key an ``hj`` table).
-        pursuers: the active pursuers' agents.
-        n_paths: scripted obstacles.
-
-    Raises:
-        ConfigError: an ``hj`` filter whose table would differ between episodes.
+    ``amax`` per obstacle: ``v_p u_p`` (:func:`pursuer_bound`) for a pursuer with
+    ``robust``, else 0 (a scripted obstacle's acceleration is known exactly).
     """
+    n = context.n
     radius = np.asarray(columns["radius"], dtype=float)
-    radius = np.where(np.isnan(radius), collision_radius, radius)
+    radius = np.where(np.isnan(radius), context.collision_radius, radius)
     margin = np.asarray(columns["margin"], dtype=float)
-    u_max = np.asarray(evader.u_max, dtype=float)
-    table = None
-    if config.kind == "hj":
-        margin = np.where(np.isnan(margin), hj_margin(config.nodes, DEFAULT_DOMAIN), margin)
-        bound = np.where(np.isfinite(u_max), u_max, TWO_PI)
-        speed = np.asarray(evader.state.speed, dtype=float)
-        for name, values in (("speed", speed), ("u_max", bound), ("filter.radius", radius)):
-            if len(values) and np.any(values != values[0]):
-                raise ConfigError(
-                    f"evader.{name}: the hj filter's table needs one value per batch "
-                    "(do not vary it within a batch)"
-                )
-        table = ReachKey(
-            float(evader_config.speed),
-            config.pursuer_speed,
-            float(bound[0]) if n else TWO_PI,
-            config.pursuer_u_max,
-            radius=float(radius[0]) if n else float(config.radius or 2.0),
-            horizon=config.horizon,
-            nodes=config.nodes,
-            domain=DEFAULT_DOMAIN,
-            accuracy=config.accuracy,
-        )
-        amax = np.zeros((n, len(pursuers) + n_paths))
-    else:
-        margin = np.where(np.isnan(margin), 0.0, margin)
-        radius = radius + margin
-        margin = np.zeros(n)
-        bound = np.where(np.isfinite(u_max), u_max, CBF_TURN_PER_STEP / dt)
-        amax = np.zeros((n, len(pursuers) + n_paths))
-        if config.robust:
-            for j, p in enumerate(pursuers):
-                amax[:, j] = p.state.speed * pursuer_bound(p.component, p.gain, p.u_max)
-    ones = np.ones(n)
-    return EvaderFilter(
-        FilterStatic(config.kind, table),
-        radius,
-        margin,
-        bound,
-        ones * config.alpha1 if "alpha1" not in columns else np.asarray(columns["alpha1"], float),
-        ones * config.alpha2 if "alpha2" not in columns else np.asarray(columns["alpha2"], float),
-        ones * config.gamma if "gamma" not in columns else np.asarray(columns["gamma"], float),
-        amax,
-    )
+    radius = radius + np.where(np.isnan(margin), 0.0, margin)
+    amax = np.zeros((n, context.n_obstacles))
+    if config.robust:
+        for j, p in enumerate(context.pursuers):
+            amax[:, j] = p.state.speed * pursuer_bound(p.component, p.gain, p.u_max)
+    params = {"radius": radius, "bound": barrier_bound(context.evader.u_max, context.dt)}
+    params["amax"] = amax
+    return params, {"robust": bool(config.robust)}
 
 
-def filter_tables(flt: EvaderFilter) -> dict[str, NDArray[Any]]:
-    """The ``hj`` filter's tables: ``V`` on its grid and ``S_e`` (none for the barriers)."""
-    key = flt.static.table
-    if key is None:
-        return {}
-    table = unavoidable_set(key=key)
-    out = grid_tables("hj_value", table.grid, table.value)
-    out["hj_s_e"] = table.s_e
-    return {k: np.ascontiguousarray(v) for k, v in out.items()}
-
-
-#: The compiled ``hj`` filter's tables, in the order of its ``T`` tuple.
-HJ_TABLES = (*grid_names("hj_value"), "hj_s_e")
-
-
-# ---- numpy ------------------------------------------------------------------------------
-def apply(
-    flt: EvaderFilter,
-    u_nom: Array,
-    evader: Any,
-    obstacles: Any,
-    accel: tuple[Array, Array],
-    wind: tuple[Array, Array] | None,
-    tables: Mapping[str, NDArray[Any]],
-) -> tuple[Array, NDArray[np.bool_]]:
-    """The filtered turn rates (rad/s) of a batch, and where the constraint was infeasible.
-
-    Args:
-        flt: the filter.
-        u_nom: nominal turn rates (rad/s), ``(B,)``.
-        evader: the evader (:class:`aacas.core.kinematics.Unicycle`) at the start of the step.
-        obstacles: what it sees (:class:`aacas.components.base.Obstacles`), ``(B, K)``.
-        accel: the obstacles' known accelerations ``(ax, ay)`` (m/s^2), ``(B, K)``.
-        wind: the wind ``(x, y)`` (m/s) or ``None``.
-        tables: :func:`filter_tables`.
-    """
-    w = flt.bound
-    u_nom = np.clip(u_nom, -w, w)
-    n, k = obstacles.distance.shape
-    if k == 0:
-        return u_nom, np.zeros(n, dtype=bool)
-    rows = np.arange(n)
-    j = np.argmin(obstacles.distance, axis=1)
-    dx, dy = obstacles.ex[rows, j], obstacles.ey[rows, j]
-    ovx, ovy = obstacles.vx[rows, j], obstacles.vy[rows, j]
-    if flt.kind == "hj":
-        theta_p = np.arctan2(ovy, ovx)
-        x, y, psi = to_relative(evader.x, evader.y, evader.heading, evader.x - dx, evader.y - dy,
-                                theta_p)  # fmt: skip
-        grid, value = read_grid(tables, "hj_value")
-        v, inside = interpolate(grid, value, x, y, psi)
-        s_e, _ = interpolate(grid, tables["hj_s_e"], x, y, psi)
-        act = inside & (v <= flt.margin)
-        return np.where(act, np.where(s_e >= 0.0, w, -w), u_nom), np.zeros(n, dtype=bool)
-    v = evader.speed
-    evx, evy = v * evader.cos, v * evader.sin
-    if wind is not None:
-        evx, evy = evx + wind[0], evy + wind[1]
-    args = (dx, dy, evx - ovx, evy - ovy, accel[0][rows, j], accel[1][rows, j],
-            flt.amax[rows, j], v, -evader.sin, evader.cos, flt.radius)  # fmt: skip
-    if flt.kind == "hocbf_distance":
-        a, b = hocbf_constraint(*args, flt.alpha1, flt.alpha2)
-    else:
-        a, b = cone_constraint(*args, flt.gamma)
-    return qp_clip(u_nom, a, b, w)
+#: What :func:`barrier_inputs` gives: the eleven arrays the barriers' math takes first.
+BarrierInputs = tuple[Array, Array, Array, Array, Array, Array, Array, Array, Array, Array, Array]
 
 
 # ---- compiled rows -------------------------------------------------------------------------
 @nb.njit(inline="always", error_model="numpy")
-def _nearest(s, i, W, A, X):  # type: ignore[no-untyped-def]
-    """The nearest obstacle: ``D = p_e - p_o``, its velocity, known acceleration and ``amax``.
+def nearest_row(s, i, W, A, X):  # type: ignore[no-untyped-def]
+    """The nearest obstacle of row ``i``: ``D = p_e - p_o``, its velocity and acceleration.
 
-    ``X`` holds per obstacle ``(OX, OY, VA, VB, OSPD, D, MODE, AX, AY, AMAX)``: the engine's
-    obstacle tuple, then the fields of its acceleration (-1: none) and acceleration bound.
+    ``X`` as :class:`aacas.components.filters.base.FilterRule` describes it. Returns
+    ``(dx, dy, vx, vy, ax, ay, k)``: ``k`` the obstacle's index (the first of equal
+    distances), for its per-obstacle parameters ``X[k][9:]``.
     """
     best = math.inf
-    dx = 0.0
-    dy = 0.0
-    vx = 0.0
-    vy = 0.0
-    ax = 0.0
-    ay = 0.0
-    am = 0.0
+    kbest = 0
     for k in range(len(X)):
-        o = X[k]
-        d = s[o[5] + i]
+        d = s[X[k][5] + i]
         if d < best:
             best = d
-            dx = s[A[0] + i] - s[o[0] + i]
-            dy = s[A[1] + i] - s[o[1] + i]
-            if o[6] == 1:
-                vx = s[o[4] + i] * s[o[2] + i]
-                vy = s[o[4] + i] * s[o[3] + i]
-                if W[8]:
-                    vx = vx + s[W[4] + i]
-                    vy = vy + s[W[5] + i]
-            else:
-                vx = s[o[2] + i]
-                vy = s[o[3] + i]
-            ax = 2.0 * s[o[7] + i] if o[7] >= 0 else 0.0
-            ay = 2.0 * s[o[8] + i] if o[8] >= 0 else 0.0
-            am = s[o[9] + i]
-    return dx, dy, vx, vy, ax, ay, am
-
-
-@nb.njit(inline="always", error_model="numpy")
-def _evader_velocity(s, i, W, A):  # type: ignore[no-untyped-def]
-    vx = s[A[5] + i] * s[A[3] + i]
-    vy = s[A[5] + i] * s[A[4] + i]
-    if W[8]:
-        return vx + s[W[4] + i], vy + s[W[5] + i]
-    return vx, vy
+            kbest = k
+    o = X[kbest]
+    dx = s[A[0] + i] - s[o[0] + i]
+    dy = s[A[1] + i] - s[o[1] + i]
+    vx, vy = obstacle_velocity(s, i, W, o)
+    ax = 2.0 * s[o[7] + i] if o[7] >= 0 else 0.0
+    ay = 2.0 * s[o[8] + i] if o[8] >= 0 else 0.0
+    return dx, dy, vx, vy, ax, ay, kbest
 
 
 @nb.njit(inline="always", error_model="numpy")
 def hocbf_row(s, i, W, A, F, X, u):  # type: ignore[no-untyped-def]
     """The HOCBF filter on one row: ``(u, infeasible)``.
 
-    ``F = (RADIUS, MARGIN, BOUND, ALPHA1, ALPHA2, GAMMA)`` field offsets; ``u`` is the
+    ``F = (RADIUS, BOUND, ALPHA1, ALPHA2)``; ``X[k][9]`` the obstacle's ``amax``; ``u`` the
     nominal turn rate, already clipped to the bound.
     """
-    dx, dy, ovx, ovy, ax, ay, am = _nearest(s, i, W, A, X)
-    evx, evy = _evader_velocity(s, i, W, A)
-    a, b = _hocbf_row(dx, dy, evx - ovx, evy - ovy, ax, ay, am, s[A[5] + i], -s[A[4] + i],
-                      s[A[3] + i], s[F[0] + i], s[F[3] + i], s[F[4] + i])  # fmt: skip
-    return qp_clip_row(u, a, b, s[F[2] + i])
+    dx, dy, ovx, ovy, ax, ay, k = nearest_row(s, i, W, A, X)
+    evx, evy = agent_velocity(s, i, W, A)
+    a, b = _hocbf_row(dx, dy, evx - ovx, evy - ovy, ax, ay, s[X[k][9] + i], s[A[5] + i],
+                      -s[A[4] + i], s[A[3] + i], s[F[0] + i], s[F[2] + i], s[F[3] + i])  # fmt: skip
+    return qp_clip_row(u, a, b, s[F[1] + i])
 
 
 @nb.njit(inline="always", error_model="numpy")
 def cone_row(s, i, W, A, F, X, u):  # type: ignore[no-untyped-def]
-    """The collision-cone filter on one row: ``(u, infeasible)`` (as :func:`hocbf_row`)."""
-    dx, dy, ovx, ovy, ax, ay, am = _nearest(s, i, W, A, X)
-    evx, evy = _evader_velocity(s, i, W, A)
-    a, b = _cone_row(dx, dy, evx - ovx, evy - ovy, ax, ay, am, s[A[5] + i], -s[A[4] + i],
-                     s[A[3] + i], s[F[0] + i], s[F[5] + i])  # fmt: skip
-    return qp_clip_row(u, a, b, s[F[2] + i])
+    """The collision-cone filter on one row: ``(u, infeasible)``; ``F = (RADIUS, BOUND, GAMMA)``."""
+    dx, dy, ovx, ovy, ax, ay, k = nearest_row(s, i, W, A, X)
+    evx, evy = agent_velocity(s, i, W, A)
+    a, b = _cone_row(dx, dy, evx - ovx, evy - ovy, ax, ay, s[X[k][9] + i], s[A[5] + i],
+                     -s[A[4] + i], s[A[3] + i], s[F[0] + i], s[F[2] + i])  # fmt: skip
+    return qp_clip_row(u, a, b, s[F[1] + i])
 
 
-@nb.njit(inline="always", error_model="numpy")
-def hj_row(s, i, W, A, F, X, u, T):  # type: ignore[no-untyped-def]
-    """The HJ filter on one row: ``(u, 0.0)``; ``T`` = :data:`HJ_TABLES`."""
-    dx, dy, ovx, ovy, _ax, _ay, _am = _nearest(s, i, W, A, X)
-    c = s[A[3] + i]
-    sn = s[A[4] + i]
-    # The obstacle in the evader's frame (air3d x, y) and its heading relative to it.
-    x = -(c * dx + sn * dy)
-    y = -(-sn * dx + c * dy)
-    psi = math.atan2(c * ovy - sn * ovx, c * ovx + sn * ovy)
-    v, inside = interp3(T[0], T[1], T[2], T[3], T[4], x, y, psi)
-    if inside and v <= s[F[1] + i]:
-        s_e, _ = interp3(T[5], T[1], T[2], T[3], T[4], x, y, psi)
-        w = s[F[2] + i]
-        return (w if s_e >= 0.0 else -w), 0.0
-    return u, 0.0
+def barrier_inputs(view: Any, params: Mapping[str, Array]) -> BarrierInputs:
+    """The barrier arguments of the nearest obstacle, as :func:`hocbf_constraint` takes them.
 
-
-#: The compiled row function of each kind, and whether it reads tables.
-ROWS: dict[str, tuple[Any, bool]] = {
-    "hocbf_distance": (hocbf_row, False),
-    "collision_cone": (cone_row, False),
-    "hj": (hj_row, True),
-}
+    ``(dx, dy, dvx, dvy, aox, aoy, amax, v, nx, ny, radius)`` for a batch
+    (:class:`aacas.components.filters.base.FilterView`), with ``params["amax"]`` per obstacle.
+    """
+    obs = view.obstacles
+    rows = np.arange(len(view.u_nom))
+    j = view.nearest()
+    evx, evy = view.velocity
+    e = view.evader
+    return (obs.ex[rows, j], obs.ey[rows, j], evx - obs.vx[rows, j], evy - obs.vy[rows, j],
+            view.accel[0][rows, j], view.accel[1][rows, j], params["amax"][rows, j], e.speed,
+            -e.sin, e.cos, params["radius"])  # fmt: skip
 
 
 # ---- a plain scalar reference (tests) ------------------------------------------------------
@@ -638,24 +430,23 @@ def reference_filter(
 
 __all__ = [
     "ACCURACIES",
+    "BuiltinFilterConfig",
     "CBF_TURN_PER_STEP",
-    "EvaderFilter",
-    "FilterConfig",
-    "FilterStatic",
     "HJ_MARGIN_CELLS",
-    "HJ_TABLES",
-    "ROWS",
-    "apply",
+    "TINY",
+    "barrier_bound",
+    "barrier_inputs",
+    "barrier_setup",
     "cone_constraint",
+    "cone_row",
     "cone_value",
-    "filter_setup",
-    "filter_tables",
-    "hocbf_constraint",
     "hj_margin",
+    "hocbf_constraint",
+    "hocbf_row",
     "hocbf_value",
+    "nearest_row",
     "pursuer_bound",
     "qp_clip",
     "qp_clip_row",
     "reference_filter",
-    "static_fields",
 ]
