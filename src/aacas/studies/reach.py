@@ -1,7 +1,7 @@
 """Hamilton-Jacobi read-outs on sweeps (``aacas reach``).
 
-The paper's position geometry, start states in air3d coordinates, and the value of
-every cell of a sweep.
+The paper's position geometry, start states in air3d coordinates, the value of
+every cell of a sweep, and the map of a fixed evader's closed-loop set.
 
 The tables themselves (the air3d game, its solve, the disk cache and the world <-> air3d
 transforms) are :mod:`aacas.core.hj`; this module re-exports them.
@@ -9,14 +9,16 @@ transforms) are :mod:`aacas.core.hj`; this module re-exports them.
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from aacas.core.errors import ConfigError
+from aacas.core.errors import ConfigError, first_line
 from aacas.core.hj import (
     ACCURACIES,
     DEFAULT_DOMAIN,
@@ -210,6 +212,73 @@ def readout(
     return ds
 
 
+def closed_loop_readout(
+    config: Any, ds: Any, policy: str, *, horizon: float = 4.75, nodes: int = 51
+) -> Any:
+    """A sweep's map of the closed-loop set of the evader ``policy`` (one game for all cells).
+
+    Where the optimal pursuer catches the fixed relative-state evader ``policy``
+    within ``T``, read at every start state of ``config``, like :func:`readout`.
+
+    Args:
+        config: the sweep.
+        ds: :func:`readout`'s map of ``U(T)`` for ``config``; the game (speeds, turn
+            bounds, radius, grid) is its one table's.
+        policy: ``"hj_optimal"`` (the optimal evader of that ``U(T)`` table, cached
+            under its name) or ``"module:function"``: ``u_e = f(x, y, psi)`` (rad/s),
+            traceable by JAX, computed afresh (not cached).
+        horizon: the horizon ``T`` (s) of the read-out.
+        nodes: the read-out's grid nodes per axis.
+
+    Returns:
+        :func:`readout`'s variables for the closed-loop set; ``reach_policy`` in the
+        attributes.
+
+    Raises:
+        ConfigError: the cells play more than one game, or ``policy`` is neither
+            ``hj_optimal`` nor a function that can be imported.
+    """
+    tables = json.loads(ds.attrs["reach_tables"])
+    if len(tables) != 1:
+        raise ConfigError(
+            f"--evader-policy: the sweep's cells play {len(tables)} games; a closed-loop set "
+            "is one game's"
+        )
+    t = tables[0]
+    key = game_key(
+        t["evader_speed"],
+        t["pursuer_speed"],
+        t["evader_u_max"],
+        t["pursuer_u_max"],
+        radius=t["radius"],
+        horizon=t["horizon"],
+        nodes=tuple(t["nodes"]),
+        domain=tuple(t["domain"]),
+        accuracy=t["accuracy"],
+    )
+    if policy == "hj_optimal":
+        fn = table_policy(unavoidable_set(key=key))
+        name = "hj_optimal-evader"
+    else:
+        module, _, attr = policy.partition(":")
+        if not module or not attr:
+            raise ConfigError(f"--evader-policy {policy}: give hj_optimal or module:function")
+        try:
+            fn = getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as exc:
+            raise ConfigError(f"--evader-policy {policy}: {first_line(exc)}") from None
+        if not callable(fn):
+            raise ConfigError(f"--evader-policy {policy}: not a function")
+        name = None  # a user's function: computed afresh, not cached under its name
+    closed = closed_loop_set(fn, replace(key, policy=""), name=name)
+    out = readout(config, table=closed, horizon=horizon, nodes=nodes)
+    out.attrs["reach_policy"] = policy
+    out["unavoidable"].attrs["long_name"] = (
+        f"start state where the optimal pursuer catches {policy} within T"
+    )
+    return out
+
+
 __all__ = [
     "ACCURACIES",
     "MAX_NODES",
@@ -220,6 +289,7 @@ __all__ = [
     "ValueTable",
     "cache_dir",
     "cache_path",
+    "closed_loop_readout",
     "closed_loop_set",
     "game_key",
     "hj_version",
