@@ -261,7 +261,7 @@ def test_plot_bad_variable_and_outcome_needing_a_slice(three_axes: Path) -> None
 
 def _rate_cells(ds: xr.Dataset, by: str | None) -> list[list[str]]:
     """Every cell the rates table of ``by`` should show, as text."""
-    from aacas.cli import _cells
+    from aacas.cli.summary import _cells
     from aacas.sweeps.analysis import rate_table
 
     return [[str(r["label"]), *_cells(r)] for r in rate_table(ds, by)]
@@ -359,11 +359,17 @@ def test_summary_json_and_csv_are_data_only(small_store: Path, tmp_path: Path) -
 
 
 def _at_80_columns(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every command module's console 80 columns wide."""
     from rich.console import Console
 
     import aacas.cli
 
-    monkeypatch.setattr(aacas.cli, "console", Console(width=80))
+    console = Console(width=80)
+    modules = [m for n, m in sys.modules.items() if n == "aacas.cli" or n.startswith("aacas.cli.")]
+    assert aacas.cli.common in modules
+    for module in modules:
+        if hasattr(module, "console"):
+            monkeypatch.setattr(module, "console", console)
 
 
 def test_summary_table_fits_80_columns(small_store: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -1,0 +1,111 @@
+"""``aacas reach``: the HJ map of U(T), or of a closed-loop set, on a sweep's start states."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from aacas.cli.common import SetOption, _guarded, _load_sweep, _parse_sets, _writes, console
+from aacas.core.atomic import check_output_file, write_file
+from aacas.core.errors import ConfigError
+
+
+@_guarded
+@_writes
+def reach(
+    config: Annotated[
+        Path | None,
+        typer.Argument(help="Sweep TOML (default: the paper-v1 position test's start grid)."),
+    ] = None,
+    out: Annotated[Path, typer.Option(help="netCDF file of the map.")] = Path("reach.nc"),
+    sets: SetOption = None,
+    nodes: Annotated[int, typer.Option(help="Grid nodes per axis (x, y, psi).")] = 51,
+    horizon: Annotated[float, typer.Option(help="Horizon T (s).")] = 4.75,
+    accuracy: Annotated[
+        str, typer.Option(help="Solver accuracy: low, medium, high, very_high.")
+    ] = "medium",
+    domain: Annotated[
+        str | None,
+        typer.Option(help="X_MIN,X_MAX,Y_MIN,Y_MAX of the relative positions (m)."),
+    ] = None,
+    evader_u_max: Annotated[
+        float | None,
+        typer.Option(help="The evader's turn bound (rad/s; default: its u_max, or gain * pi)."),
+    ] = None,
+    pursuer_u_max: Annotated[
+        float | None,
+        typer.Option(help="The pursuer's turn bound (rad/s; default: its u_max, or gain * pi)."),
+    ] = None,
+    max_tables: Annotated[
+        int, typer.Option(min=1, help="Refuse sweeps that need more value tables.")
+    ] = 8,
+    evader_policy: Annotated[
+        str | None,
+        typer.Option(
+            help="Instead of U(T), the closed-loop set of this relative-state evader against "
+            "the optimal pursuer: 'hj_optimal' (the optimal evader of U(T)'s table) or "
+            "'module:function' (u_e = f(x, y, psi), rad/s, traceable by JAX)."
+        ),
+    ] = None,
+) -> None:
+    """Hamilton-Jacobi ground truth: where capture within T is unavoidable, U(T).
+
+    Computes (or loads from the cache) the air3d backward reachable tube for the
+    sweep's speeds and turn bounds, reads it at every start state and writes the map
+    (value, unavoidable) as netCDF. With --evader-policy, the tube of that fixed
+    evader instead (where the optimal pursuer catches it within T). Needs the reach
+    extra (JAX, hj-reachability).
+    """
+    from aacas.studies import reach as hj_reach
+
+    cfg = _load_sweep(config, sets) if config is not None else hj_reach.position_geometry()
+    if config is None and sets:
+        values = _parse_sets(sets)
+        cfg = cfg.with_values(values)
+    if not (math.isfinite(horizon) and horizon > 0):
+        raise ConfigError(f"--horizon {horizon}: must be a positive number of seconds")
+    check_output_file(out)
+    t0 = time.perf_counter()
+    ds = hj_reach.readout(
+        cfg,
+        horizon=horizon,
+        nodes=nodes,
+        domain=_parse_domain(domain) or hj_reach.DEFAULT_DOMAIN,
+        accuracy=accuracy,
+        evader_u_max=evader_u_max,
+        pursuer_u_max=pursuer_u_max,
+        max_tables=max_tables,
+    )
+    label = f"U({horizon:g} s)"
+    if evader_policy is not None:
+        ds = hj_reach.closed_loop_readout(cfg, ds, evader_policy, horizon=horizon, nodes=nodes)
+        label = f"the closed-loop set of {evader_policy!r} ({horizon:g} s)"
+    seconds = time.perf_counter() - t0
+    write_file(out, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"), "--out")
+    count = int(ds["unavoidable"].sum())
+    outside = int((~ds["inside"]).sum())
+    tables = json.loads(ds.attrs["reach_tables"])
+    console.print(
+        f"{cfg.name}: {count:,} of {cfg.size:,} start states in {label}"
+        + (f" ({outside:,} outside the table's domain)" if outside else "")
+        + f"; {len(tables)} table(s), {nodes}^3 nodes, {seconds:.2f} s",
+        highlight=False,
+    )
+    console.print(f"wrote {out}", highlight=False)
+
+
+def _parse_domain(text: str | None) -> tuple[float, float, float, float] | None:
+    if text is None:
+        return None
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 4:
+        raise ConfigError(f"--domain {text}: expected X_MIN,X_MAX,Y_MIN,Y_MAX (m)")
+    return values

@@ -1,0 +1,180 @@
+"""``aacas study``: worst case, ground truth and robustness, the studies beyond the paper."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from aacas.cli.common import (
+    EngineOption,
+    WorkersOption,
+    _check_engine,
+    _guarded,
+    _study_workers,
+    console,
+)
+from aacas.core.atomic import check_output_folder
+from aacas.core.errors import ConfigError
+
+study_app = typer.Typer(
+    help="Studies beyond the paper: each AACAS variant against stronger adversaries.",
+    no_args_is_help=True,
+)
+
+
+@study_app.command("worst-case")
+@_guarded
+def study_worst_case(
+    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("worst-case"),
+    n: Annotated[int, typer.Option(min=2, max=500, help="Grid points per axis.")] = 50,
+    tests: Annotated[
+        str, typer.Option(help="Comma-separated tests: position, velocity.")
+    ] = "position,velocity",
+    adversaries: Annotated[
+        str | None,
+        typer.Option(help="Comma-separated adversary names (default: all; see the docs)."),
+    ] = None,
+    nodes: Annotated[
+        int, typer.Option(min=5, max=301, help="U(T)'s and the HJ pursuer's nodes per axis.")
+    ] = 91,
+    workers: WorkersOption = None,
+    engine: EngineOption = "auto",
+) -> None:
+    """Each AACAS variant against each adversary, beside the unavoidable set U(T).
+
+    Writes OUT/worst-case.md and .csv (success rates; cells per class against U(T)),
+    OUT/worst-case-TEST.nc (per-cell failures) and a PNG per test and variant. The
+    HJ-optimal pursuer and U(T) need the [reach] extra.
+    """
+    from aacas.studies import worst_case as studies
+
+    _check_engine(engine)
+    check_output_folder(out)
+    chosen = [t.strip() for t in tests.split(",") if t.strip()]
+    for t in chosen:
+        if t not in studies.TESTS:
+            raise ConfigError(f"--tests {t}: choose from {', '.join(studies.TESTS)}")
+    if not chosen:
+        raise ConfigError("--tests: name at least one test")
+    by_name = {a.name: a for a in studies.ADVERSARIES}
+    picked = list(studies.ADVERSARIES)
+    if adversaries is not None:
+        names = [a.strip() for a in adversaries.split(",") if a.strip()]
+        unknown = [a for a in names if a not in by_name]
+        if unknown or not names:
+            raise ConfigError(
+                f"--adversaries {unknown[0] if unknown else adversaries!r}: choose from "
+                + ", ".join(by_name)
+            )
+        picked = [by_name[a] for a in names]
+    study = studies.worst_case(
+        out,
+        n=n,
+        tests=chosen,
+        adversaries=picked,
+        nodes=nodes,
+        engine=engine,
+        workers=_study_workers(workers),
+        log=lambda line: console.print(line, highlight=False),
+    )
+    console.print(
+        f"wrote {', '.join(str(p) for p in study.files[:2])} and the maps", highlight=False
+    )
+
+
+@study_app.command("ground-truth")
+@_guarded
+def study_ground_truth(
+    n: Annotated[int, typer.Option(min=2, max=500, help="Grid points per axis.")] = 50,
+    nodes: Annotated[int, typer.Option(min=5, max=301, help="Value tables' nodes per axis.")] = 91,
+    budget: Annotated[int, typer.Option(min=1, help="Simulations per cell.")] = 1500,
+    band: Annotated[
+        float,
+        typer.Option(min=0.0, help="Grid-error band (m): cells with |V| <= band are not judged."),
+    ] = 0.25,
+    workers: WorkersOption = None,
+    engine: EngineOption = "auto",
+) -> None:
+    """Falsification held against HJ ground truth on the position grid.
+
+    Against the HJ-optimal evader, every falsified cell should lie in the evader's
+    closed-loop reachable set B (soundness), and the search should find the cells
+    inside B (recall); every cell in U(T) should be caught by the HJ-optimal pursuer.
+    """
+    from aacas.studies import worst_case as studies
+
+    _check_engine(engine)
+    g = studies.ground_truth(
+        n=n, nodes=nodes, budget=budget, band=band, engine=engine, workers=_study_workers(workers)
+    )
+    console.print(
+        f"falsified outside B (beyond {g.band:g} m): {g.sound}; falsified inside B: "
+        f"{100 * g.recall:.2f} % of {g.inside} cells; U(T) cells the HJ-optimal pursuer "
+        f"catches: {100 * g.caught_in_u:.2f} %; search {g.seconds:.1f} s",
+        highlight=False,
+    )
+
+
+def _pick(option: str, given: str | None, cases: Sequence[Any]) -> list[Any]:
+    """The cases named in a comma-separated option (all of them without one)."""
+    if given is None:
+        return list(cases)
+    by_name = {c.name: c for c in cases}
+    names = [a.strip() for a in given.split(",") if a.strip()]
+    unknown = [a for a in names if a not in by_name]
+    if unknown or not names:
+        raise ConfigError(
+            f"{option} {unknown[0] if unknown else given!r}: choose from " + ", ".join(by_name)
+        )
+    return [by_name[a] for a in names]
+
+
+@study_app.command("robustness")
+@_guarded
+def study_robustness(
+    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("robustness"),
+    n: Annotated[int, typer.Option(min=2, max=500, help="Grid points per axis.")] = 50,
+    controllers: Annotated[
+        str | None,
+        typer.Option(help="Comma-separated rows (default: all; see the docs)."),
+    ] = None,
+    conditions: Annotated[
+        str | None,
+        typer.Option(help="Comma-separated columns (default: all; see the docs)."),
+    ] = None,
+    repeats: Annotated[
+        int | None,
+        typer.Option(min=1, max=1000, help="Episodes per start of the random columns."),
+    ] = None,
+    workers: WorkersOption = None,
+    engine: EngineOption = "auto",
+) -> None:
+    """AACAS and its safety filters with one assumption broken at a time (position test).
+
+    Writes OUT/robustness.md and .csv (success rates with 95 % Wilson intervals,
+    goal-reaching, time to goal, infeasible filter steps), OUT/robustness.nc (per-start
+    collision shares) and OUT/robustness.png. The HJ filter and the HJ-optimal pursuer
+    need the [reach] extra.
+    """
+    from aacas.studies import robustness
+
+    _check_engine(engine)
+    rows = _pick("--controllers", controllers, robustness.ROWS)
+    cols = _pick("--conditions", conditions, robustness.COLUMNS)
+    check_output_folder(out)
+    table = robustness.robustness(
+        out,
+        n=n,
+        rows=rows,
+        columns=cols,
+        repeats=repeats,
+        engine=engine,
+        workers=_study_workers(workers),
+        log=lambda line: console.print(line, highlight=False),
+    )
+    console.print(
+        f"wrote {', '.join(str(p) for p in table.files[:2])} and the maps", highlight=False
+    )
