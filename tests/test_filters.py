@@ -515,3 +515,22 @@ def test_the_hj_filter_needs_one_table_per_batch() -> None:
         build_setup(sc, {"evader.speed": np.array([4.0, 5.0])})
     with pytest.raises(aacas.ConfigError, match="value table"):
         aacas.Scenario.from_dict({"evader": {"filter": {"kind": "hj", "nodes": 301}}})
+
+
+@pytest.mark.parametrize("kind", ["hocbf_distance", "velocity_obstacle"])
+def test_refilled_rows_take_their_own_filter_parameters(kind: str) -> None:
+    # A small working batch refills rows with new episodes: each brings its own values.
+    rng = np.random.default_rng(11)
+    n = 300
+    over = {
+        "pursuer.x": rng.uniform(0.0, 20.0, n),
+        "pursuer.y": rng.uniform(-10.0, 10.0, n),
+        "evader.filter.margin": rng.uniform(0.0, 1.0, n),
+    }
+    sc = aacas.Scenario.from_dict({"t_max": 6.0, "evader": {"filter": {"kind": kind}}})
+    whole = aacas.simulate(build_setup(sc, over), engine="numpy")
+    rows = aacas.simulate(build_setup(sc, over), engine="numpy", chunk_size=8)
+    np.testing.assert_array_equal(whole.steps, rows.steps)
+    np.testing.assert_array_equal(whole.min_separation, rows.min_separation)
+    np.testing.assert_array_equal(whole.filter_infeasible_steps, rows.filter_infeasible_steps)
+    assert whole.filter_infeasible_steps.any() or kind == "velocity_obstacle"

@@ -33,6 +33,11 @@ _NAMES: dict[str, str] = {
     "PursuerConfig": "aacas.components.base",
     "PursuerView": "aacas.components.base",
     "register": "aacas.components.base",
+    "FilterConfig": "aacas.components.filters.base",
+    "FilterRule": "aacas.components.filters.base",
+    "FilterView": "aacas.components.filters.base",
+    "SafetyFilter": "aacas.components.filters.base",
+    "check_component": "aacas.testing",
     "GameSetup": "aacas.scenario.setup",
     "Outcome": "aacas.core.schema",
     "Outcomes": "aacas.core.schema",
@@ -63,6 +68,7 @@ _MODULES: dict[str, str] = {
             "scenario",
             "studies",
             "sweeps",
+            "testing",
         )
     },
 }

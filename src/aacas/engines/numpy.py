@@ -289,15 +289,21 @@ def _put(target: Any, rows: NDArray[np.intp], source: Any) -> None:
             v[rows] = source.params[k]
         return
     for f in fields(target):
-        a = getattr(target, f.name)
-        b = getattr(source, f.name)
-        if isinstance(a, np.ndarray):
-            a[rows] = b
-        elif isinstance(a, tuple):
-            for x, y in zip(a, b, strict=True):
-                _put(x, rows, y)
-        elif is_dataclass(a):
-            _put(a, rows, b)
+        _put_value(getattr(target, f.name), rows, getattr(source, f.name))
+
+
+def _put_value(a: Any, rows: NDArray[np.intp], b: Any) -> None:
+    """Write ``b``'s rows into the array, mapping, tuple or dataclass ``a`` (static: skip)."""
+    if isinstance(a, np.ndarray):
+        a[rows] = b
+    elif isinstance(a, Mapping):
+        for k, v in a.items():
+            _put_value(v, rows, b[k])
+    elif isinstance(a, tuple):
+        for x, y in zip(a, b, strict=True):
+            _put_value(x, rows, y)
+    elif is_dataclass(a) and not isinstance(a, type):
+        _put(a, rows, b)
 
 
 def _put_memory(target: Memory, rows: NDArray[np.intp], source: Memory) -> None:
