@@ -129,3 +129,20 @@ def test_a_component_is_found_through_its_entry_point(tmp_path: Path) -> None:
     finally:
         sys.path.remove(str(tmp_path))
         FILTERS.pop("wide_vo", None)
+
+
+def test_the_example_filter_passes_and_caps_the_turn_rate() -> None:
+    from examples.rate_limit import RateLimit
+
+    try:
+        report = check_component(RateLimit, episodes=32)
+        assert report.engines == ["numpy"] and not report.problems
+        sc = aacas.Scenario.from_dict(
+            {"t_max": 3.0, "evader": {"filter": {"kind": "rate_limit", "limit": 0.3}}}
+        )
+        _, traj = aacas.record(aacas.build_setup(sc), stride=1)
+        turn = np.diff(np.unwrap(np.asarray(traj.evader.heading).ravel()))
+        assert np.abs(turn).max() <= 0.3 * sc.dt + 1e-12
+        assert np.abs(turn).max() > 0.29 * sc.dt  # the cap is reached (the test can fail)
+    finally:
+        FILTERS.pop("rate_limit", None)
