@@ -2,6 +2,9 @@
 
 Run: ``.venv/bin/python benchmarks/compare.py OLD_SRC NEW_SRC [--rounds 4] [--workers 1]``
 
+``--filter KIND`` times a filtered game instead: AACAS ``both`` behind the safety
+filter ``KIND`` against the lead-point pursuer on a 100 x 100 position grid.
+
 ``OLD_SRC`` and ``NEW_SRC`` are ``src`` folders (a checkout of another commit, say
 ``git worktree add /tmp/old <commit>`` and ``/tmp/old/src``). Each round runs one
 fresh process per tree, in turn, so that the machine's drift falls on both alike;
@@ -30,9 +33,15 @@ except ImportError:  # a tree from before the layers
     from aacas.reproduce import sweeps
     from aacas.scenarios import build_setup
     from aacas.sweep import cell_groups
-groups = [g for c in sweeps() for g in cell_groups(c)]
-setups = [build_setup(g.scenario, g.overrides, len(g.cells)) for g in groups]
-s = GameSetup.concat(setups)
+if {filter!r}:
+    from aacas import Scenario
+    sc = Scenario.from_dict({{"evader": {{"variant": "both", "filter": {{"kind": {filter!r}}}}}}})
+    x, y = np.meshgrid(np.linspace(0.0, 20.0, 100), np.linspace(-10.0, 10.0, 100))
+    s = build_setup(sc, {{"pursuer.x": x.ravel(), "pursuer.y": y.ravel()}})
+else:
+    groups = [g for c in sweeps() for g in cell_groups(c)]
+    setups = [build_setup(g.scenario, g.overrides, len(g.cells)) for g in groups]
+    s = GameSetup.concat(setups)
 simulate(s.take(np.arange(300)), engine={engine!r})
 best = 1e9
 for _ in range(3):
@@ -50,11 +59,14 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=4)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--engine", default="numba")
+    p.add_argument("--filter", default="", help="time a game behind this safety filter")
     args = p.parse_args()
     best = {args.old: 0.0, args.new: 0.0}
     for r in range(args.rounds):
         for src in (args.old, args.new):
-            code = _CHILD.format(src=src, engine=args.engine, workers=args.workers)
+            code = _CHILD.format(
+                src=src, engine=args.engine, workers=args.workers, filter=args.filter
+            )
             out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
             rate = float(out.stdout.strip().splitlines()[-1])
             best[src] = max(best[src], rate)
@@ -63,6 +75,7 @@ def main() -> None:
     print(
         f"best: {args.old} {old / 1e6:.1f} M/s, {args.new} {new / 1e6:.1f} M/s "
         f"({new / old - 1:+.1%}); engine {args.engine}, {args.workers} CPU(s)"
+        + (f", filter {args.filter}" if args.filter else ", the paper batch")
     )
 
 

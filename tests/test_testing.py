@@ -98,7 +98,10 @@ def test_a_component_is_found_through_its_entry_point(tmp_path: Path) -> None:
             """
             from pydantic import Field
             import aacas
-            from aacas.components.filters.velocity_obstacle import VelocityObstacle, VelocityObstacleConfig
+            from aacas.components.filters.velocity_obstacle import (
+                VelocityObstacle,
+                VelocityObstacleConfig,
+            )
 
             class WideConfig(VelocityObstacleConfig):
                 kind: str = Field("wide_vo", description="which filter")

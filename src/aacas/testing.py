@@ -1,4 +1,4 @@
-"""Checks for third-party components: :func:`check_component` (in the spirit of Gymnasium's ``check_env``).
+"""Checks for third-party components: :func:`check_component`, in the spirit of ``check_env``.
 
 ``check_component(MyEvader)`` plugs the class into a small game (the paper's, with
 random pursuer starts), runs it on every engine that claims it and checks what a
@@ -108,7 +108,9 @@ def _same(a: Outcomes, b: Outcomes) -> str:
         if x is None and y is None:
             continue
         if x is None or y is None or not np.array_equal(np.asarray(x), np.asarray(y)):
-            bad = np.flatnonzero(np.asarray(x) != np.asarray(y)) if x is not None else []
+            if x is None or y is None:
+                return f"{name} is missing from one run"
+            bad = np.flatnonzero(np.asarray(x) != np.asarray(y))
             return f"{name} differs (first at episode {bad[0] if len(bad) else '?'})"
     return ""
 

@@ -50,6 +50,7 @@ from aacas.core import batching
 from aacas.core.errors import ConfigError, first_line
 from aacas.core.kinematics import Array, Unicycle
 from aacas.core.random import Randoms, episode_keys, uniform, uniform_scalar
+from aacas.core.tables import frozen_tables
 from aacas.core.units import (
     MAX_LENGTH,
     MAX_RATE,
@@ -601,20 +602,10 @@ def batch_tables(agent: Agent) -> dict[str, NDArray[Any]]:
     """
     comp = agent.component
     name = f"kind {comp.kind!r} ({type(comp).__module__}.{type(comp).__name__})"
-    raw = comp.tables(dict(agent.static))
-    out: dict[str, NDArray[Any]] = {}
-    for key, value in raw.items():
-        a = np.array(value, order="C", copy=True)
-        if a.dtype.kind not in "biuf":
-            raise TypeError(f"{name}: table {key!r} is not an array of numbers ({a.dtype})")
-        a.setflags(write=False)
-        out[str(key)] = a
     rule = comp.compiled
     rules = [] if rule is None else [rule] + ([rule.one] if rule.one is not None else [])
-    missing = sorted({t for r in rules for t in r.tables if t not in out})
-    if missing:
-        raise TypeError(f"{name}: its compiled rule reads tables it does not give: {missing}")
-    return out
+    wanted = tuple(t for r in rules for t in r.tables)
+    return frozen_tables(comp.tables(dict(agent.static)), name, wanted)
 
 
 __all__ = [

@@ -180,7 +180,34 @@ def interp3(values, lo, h, n, periodic, x, y, z):  # type: ignore[no-untyped-def
     return out, ina and inb and inc
 
 
+def frozen_tables(
+    raw: Mapping[str, Any], who: str, wanted: tuple[str, ...] = ()
+) -> dict[str, NDArray[Any]]:
+    """A component's tables as C-contiguous, read-only copies of arrays of numbers.
+
+    Args:
+        raw: the tables as the component gave them.
+        who: the component, for errors.
+        wanted: names its compiled rule reads.
+
+    Raises:
+        TypeError: a table is not an array of numbers, or a wanted table is missing.
+    """
+    out: dict[str, NDArray[Any]] = {}
+    for key, value in raw.items():
+        a = np.array(value, order="C", copy=True)
+        if a.dtype.kind not in "biuf":
+            raise TypeError(f"{who}: table {key!r} is not an array of numbers ({a.dtype})")
+        a.setflags(write=False)
+        out[str(key)] = a
+    missing = sorted({t for t in wanted if t not in out})
+    if missing:
+        raise TypeError(f"{who}: its compiled rule reads tables it does not give: {missing}")
+    return out
+
+
 __all__ = [
+    "frozen_tables",
     "GRID_PARTS",
     "Grid3",
     "grid_names",

@@ -40,6 +40,7 @@ from pydantic import BaseModel, Field
 
 from aacas.core import batching
 from aacas.core.kinematics import Array, Unicycle
+from aacas.core.tables import frozen_tables
 from aacas.core.units import STRICT, NonNegative, Positive
 
 Mask = NDArray[np.bool_]
@@ -245,18 +246,9 @@ def filter_tables(flt: EvaderFilter) -> dict[str, NDArray[Any]]:
     """
     comp = flt.component
     name = f"filter {comp.kind!r} ({type(comp).__module__}.{type(comp).__name__})"
-    out: dict[str, NDArray[Any]] = {}
-    for key, value in comp.tables(dict(flt.static)).items():
-        a = np.array(value, order="C", copy=True)
-        if a.dtype.kind not in "biuf":
-            raise TypeError(f"{name}: table {key!r} is not an array of numbers ({a.dtype})")
-        a.setflags(write=False)
-        out[str(key)] = a
     rule = comp.compiled
-    missing = sorted(t for t in (rule.tables if rule is not None else ()) if t not in out)
-    if missing:
-        raise TypeError(f"{name}: its compiled rule reads tables it does not give: {missing}")
-    return out
+    wanted = tuple(rule.tables) if rule is not None else ()
+    return frozen_tables(comp.tables(dict(flt.static)), name, wanted)
 
 
 def filter_setup(
