@@ -4,7 +4,8 @@ The commands are in this package's modules (:mod:`~aacas.cli.run`, :mod:`~aacas.
 :mod:`~aacas.cli.falsify`, :mod:`~aacas.cli.summary`, :mod:`~aacas.cli.plot`,
 :mod:`~aacas.cli.fields`, :mod:`~aacas.cli.report`, :mod:`~aacas.cli.reach`,
 :mod:`~aacas.cli.study`), what they share in :mod:`~aacas.cli.common`; ``app`` registers
-them in the order ``aacas --help`` lists them.
+them in the order ``aacas --help`` lists them, each with :class:`~aacas.cli.common.PlainCommand`
+(help printed as written, flags shown as flags).
 """
 
 from __future__ import annotations
@@ -16,9 +17,10 @@ from typing import Annotated
 import typer
 
 from aacas.cli import falsify, fields, plot, reach, report, run, study, summary, sweep
-from aacas.cli.common import console
+from aacas.cli.common import PlainCommand, PlainGroup, console
 
 app = typer.Typer(
+    cls=PlainGroup,
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
@@ -46,19 +48,21 @@ def _root(
     """Safety analysis for the AACAS detect-and-avoid planner."""
 
 
-app.command()(run.reproduce)
-app.command()(run.simulate)
-app.command()(sweep.sweep)
-app.command("falsify")(falsify.falsify_command)
-app.command()(sweep.verify)
-app.command()(summary.summary)
-app.command()(plot.plot)
-app.command("fields-plot")(plot.fields_plot)
-app.command("list-fields")(fields.list_fields)
-app.command("fields", hidden=True, help="Alias of 'list-fields'.")(fields.list_fields)
-app.command()(report.report)
-app.command()(report.replay)
-app.command()(reach.reach)
+app.command(cls=PlainCommand)(run.reproduce)
+app.command(cls=PlainCommand)(run.simulate)
+app.command(cls=PlainCommand)(sweep.sweep)
+app.command("falsify", cls=PlainCommand)(falsify.falsify_command)
+app.command(cls=PlainCommand)(sweep.verify)
+app.command(cls=PlainCommand)(summary.summary)
+app.command(cls=PlainCommand)(plot.plot)
+app.command("fields-plot", cls=PlainCommand)(plot.fields_plot)
+app.command("list-fields", cls=PlainCommand)(fields.list_fields)
+app.command("fields", cls=PlainCommand, hidden=True, help="Alias of 'list-fields'.")(
+    fields.list_fields
+)
+app.command(cls=PlainCommand)(report.report)
+app.command(cls=PlainCommand)(report.replay)
+app.command(cls=PlainCommand)(reach.reach)
 app.add_typer(study.study_app, name="study")
 
 

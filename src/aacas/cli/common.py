@@ -1,4 +1,4 @@
-"""What the commands share: consoles, errors, signals, progress, options, figures."""
+"""What the commands share: consoles, help, errors, signals, progress, options, tables."""
 
 from __future__ import annotations
 
@@ -18,6 +18,8 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+from typer.core import TyperCommand, TyperGroup, TyperOption
 
 from aacas.core.atomic import write_file
 from aacas.core.errors import AacasError, ConfigError
@@ -27,6 +29,51 @@ err_console = Console(stderr=True, soft_wrap=True)
 
 
 F = TypeVar("F", bound=Callable[..., Any])
+
+
+class _PlainHelp:
+    """Help as written: square brackets print (``[scenario]``); a flag shows no value type.
+
+    The help is Rich markup, where ``[word]`` is a style tag and vanishes: every help
+    text of the command and its parameters is escaped once, when the command is made.
+    Typer shows a flag's type (``<bool>``) as if it took a value: a flag's metavar is
+    set empty, which hides it.
+    """
+
+    help: str | None
+    short_help: str | None
+    epilog: str | None
+    params: list[Any]
+
+    def _plain_help(self) -> None:
+        for owner in (self, *self.params):
+            for attr in ("help", "short_help", "epilog"):
+                text = getattr(owner, attr, None)
+                if text:
+                    setattr(owner, attr, escape(text))
+
+    def get_params(self, ctx: Any) -> list[Any]:
+        params: list[Any] = super().get_params(ctx)  # type: ignore[misc]
+        for param in params:
+            if isinstance(param, TyperOption) and param.is_flag and param.metavar is None:
+                param.metavar = ""
+        return params
+
+
+class PlainCommand(_PlainHelp, TyperCommand):
+    """A command whose help prints as written (:class:`_PlainHelp`); give it as ``cls``."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._plain_help()
+
+
+class PlainGroup(_PlainHelp, TyperGroup):
+    """A group whose help prints as written (:class:`_PlainHelp`); give it as ``cls``."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._plain_help()
 
 
 class Terminated(KeyboardInterrupt):

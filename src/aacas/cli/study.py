@@ -10,6 +10,8 @@ import typer
 
 from aacas.cli.common import (
     EngineOption,
+    PlainCommand,
+    PlainGroup,
     WorkersOption,
     _check_engine,
     _guarded,
@@ -20,12 +22,13 @@ from aacas.core.atomic import check_output_folder
 from aacas.core.errors import ConfigError
 
 study_app = typer.Typer(
+    cls=PlainGroup,
     help="Studies beyond the paper: each AACAS variant against stronger adversaries.",
     no_args_is_help=True,
 )
 
 
-@study_app.command("worst-case")
+@study_app.command("worst-case", cls=PlainCommand)
 @_guarded
 def study_worst_case(
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("worst-case"),
@@ -85,7 +88,7 @@ def study_worst_case(
     )
 
 
-@study_app.command("ground-truth")
+@study_app.command("ground-truth", cls=PlainCommand)
 @_guarded
 def study_ground_truth(
     n: Annotated[int, typer.Option(min=2, max=500, help="Grid points per axis.")] = 50,
@@ -132,7 +135,7 @@ def _pick(option: str, given: str | None, cases: Sequence[Any]) -> list[Any]:
     return [by_name[a] for a in names]
 
 
-@study_app.command("robustness")
+@study_app.command("robustness", cls=PlainCommand)
 @_guarded
 def study_robustness(
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("robustness"),

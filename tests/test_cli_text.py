@@ -1,0 +1,157 @@
+"""The command line's text at 80 columns and in a pipe: nothing cut, lost or garbled.
+
+Every field name ``list-fields`` prints, every header and cell of a table, every
+bracketed word of a help text prints whole; flags show no value placeholder.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import typing
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import typer
+import typer.main
+from typer.testing import CliRunner
+
+from aacas.cli import app
+from aacas.cli.common import console, err_console
+from aacas.scenario.models import Scenario, preset
+from aacas.sweeps.sweep import load_toml
+
+runner = CliRunner()
+NARROW = {"COLUMNS": "80"}
+
+SEVERAL_PURSUERS = """
+preset = "paper-v1"
+[evader.filter]
+kind = "hocbf_distance"
+[[pursuers]]
+x = 8.0
+[[pursuers]]
+kind = "pure_pursuit"
+x = 12.0
+[[pursuers]]
+kind = "pn"
+y = 5.0
+"""
+
+
+def _scenario(config: Path) -> Scenario:
+    """The scenario of a config as ``simulate`` reads it (a preset, then the tables)."""
+    data = load_toml(config)
+    return Scenario.from_dict(data, base=preset(str(data.pop("preset", "paper-v1"))))
+
+
+def _whole(word: str, text: str) -> bool:
+    """``word`` in ``text`` with no name character either side (a path's ``.[]`` count)."""
+    return re.search(rf"(?<![\w.\[\]]){re.escape(word)}(?![\w.\[\]])", text) is not None
+
+
+@pytest.fixture(autouse=True)
+def _width(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The consoles read COLUMNS when they are made: let each command read it anew."""
+    for c in (console, err_console):
+        monkeypatch.setattr(c, "_width", None)
+        monkeypatch.setattr(c, "_environ", os.environ)
+
+
+def _invoke(args: list[str], **env: str) -> str:
+    r = runner.invoke(app, args, env={**NARROW, **env})
+    assert r.exit_code == 0, r.output
+    return r.stdout
+
+
+def _commands(group: Any, path: tuple[str, ...] = ()) -> Iterator[tuple[tuple[str, ...], Any]]:
+    """Every (sub)command of the click tree, by its words on the command line."""
+    yield path, group
+    for name, command in getattr(group, "commands", {}).items():
+        yield from _commands(command, (*path, name))
+
+
+COMMANDS = [path for path, _ in _commands(typer.main.get_command(app))]
+
+
+def _help(path: tuple[str, ...]) -> str:
+    return _invoke([*path, "--help"])
+
+
+@pytest.mark.parametrize("path", COMMANDS, ids=" ".join)
+def test_help_is_never_cut_and_shows_flags_as_flags(path: tuple[str, ...]) -> None:
+    out = _help(path)
+    assert "…" not in out, out
+    assert all(len(line) <= 80 for line in out.splitlines()), out
+    assert "<bool>" not in out and "BOOLEAN" not in out, out
+
+
+def _source_texts(typer_app: typer.Typer, path: tuple[str, ...] = ()) -> Iterator[Any]:
+    """(command words, help text as written in the source) of every command and option."""
+    for info in typer_app.registered_commands:
+        fn: Callable[..., Any] = info.callback  # type: ignore[assignment]
+        words = (*path, info.name or typer.main.get_command_name(fn.__name__))
+        yield words, info.help or fn.__doc__ or ""
+        for hint in typing.get_type_hints(fn, include_extras=True).values():
+            for meta in getattr(hint, "__metadata__", ()):
+                if getattr(meta, "help", None):
+                    yield words, meta.help
+    for group in typer_app.registered_groups:
+        assert group.typer_instance is not None and group.name is not None
+        yield from _source_texts(group.typer_instance, (*path, group.name))
+
+
+BRACKETED = sorted(
+    {
+        (words, word)
+        for words, text in _source_texts(app)
+        for word in re.findall(r"\S*\[\S*\]\S*", text)
+    }
+)
+
+
+def test_the_source_help_has_bracketed_words() -> None:
+    found = {(" ".join(w), word) for w, word in BRACKETED}
+    for expected in [
+        ("sweep", "[scenario],"),
+        ("sweep", "[[axes]]."),
+        ("falsify", "[falsify]"),
+        ("study worst-case", "[reach]"),
+    ]:
+        assert expected in found, found
+
+
+@pytest.mark.parametrize(
+    ("words", "word"), BRACKETED, ids=lambda v: " ".join(v) if isinstance(v, tuple) else v
+)
+def test_help_keeps_bracketed_words(words: tuple[str, ...], word: str) -> None:
+    out = _help(words)
+    assert word in out.replace("│", " ").split(), out
+
+
+def test_flags_take_no_value() -> None:
+    falsify_help = _help(("falsify",))
+    line = next(line for line in falsify_help.splitlines() if "--grid " in line)
+    assert "<" not in line.split("One search")[0], falsify_help
+    plot_help = _help(("plot",))
+    line = next(line for line in plot_help.splitlines() if "--y-down" in line)
+    assert "<" not in line.split("The paper")[0], plot_help
+
+
+def test_flag_spellings_still_parse(tmp_path: Path) -> None:
+    missing, store = str(tmp_path / "none.toml"), str(tmp_path / "none.nc")
+    for args in (
+        ["falsify", missing, "--grid"],
+        ["plot", store, "--x", "pursuer_x", "--y", "pursuer_y", "--y-down"],
+        ["verify", missing, "--repair"],
+        ["verify", missing, "--no-repair"],
+    ):
+        r = runner.invoke(app, args)
+        assert r.exit_code == 2 and args[1] in r.output, (args, r.output)
+        assert "Usage" not in r.output and "option" not in r.output.lower(), r.output
+    r = runner.invoke(app, ["reproduce", "--no-figures", "--engine", "jax"])
+    assert r.exit_code == 2 and "unknown engine 'jax'" in r.output, r.output
+    r = runner.invoke(app, ["reproduce", "--figures", "--engine", "jax"])
+    assert r.exit_code == 2 and "unknown engine 'jax'" in r.output, r.output
