@@ -155,3 +155,39 @@ def test_flag_spellings_still_parse(tmp_path: Path) -> None:
     assert r.exit_code == 2 and "unknown engine 'jax'" in r.output, r.output
     r = runner.invoke(app, ["reproduce", "--figures", "--engine", "jax"])
     assert r.exit_code == 2 and "unknown engine 'jax'" in r.output, r.output
+
+
+def _fake_reproduction(monkeypatch: pytest.MonkeyPatch) -> None:
+    from aacas.outputs import reproduce as module
+    from aacas.outputs.reproduce import Reproduction, Row
+
+    rows = [
+        Row(test, case, 12.34, 12.34, 100, 2300, 100, 0)
+        for test in ("position", "velocity")
+        for case in ("original", "radius", "convergence", "both")
+    ]
+    rows += [Row("restricted", f"u_max={u:g}", 50.0, 50.0, 0, 0, 0, None) for u in (1, 2, 4, 6)]
+
+    def fake(out: Path, **kwargs: Any) -> Reproduction:
+        return Reproduction(datasets={}, rows=rows, timings={"simulation": 1.0})
+
+    monkeypatch.setattr(module, "reproduce", fake)
+    monkeypatch.setattr(module, "sweeps", list)
+    monkeypatch.setattr(module, "episode_steps", lambda datasets: 1_000_000)
+
+
+@pytest.mark.parametrize("width", ["80", "60", "200"])
+def test_table_one_headers_and_cells_whole(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, width: str
+) -> None:
+    _fake_reproduction(monkeypatch)
+    out = _invoke(["reproduce", "--out", str(tmp_path), "--no-figures"], COLUMNS=width)
+    assert "…" not in out, out
+    if width != "60":  # a table at 80 columns and wider; at 60, a line a row
+        for word in ("test", "case", "ours", "paper", "diff", "(pp)", "time-outs", "figure"):
+            assert _whole(word, out), out
+    for word in ("position", "velocity", "restricted", "convergence", "u_max=6", "n/a"):
+        assert _whole(word, out), out
+    if width != "60":
+        table = out.split("episode-steps")[0]
+        assert all(len(line) <= int(width) for line in table.splitlines()), out

@@ -196,6 +196,16 @@ def _parse_sets(sets: list[str] | None) -> dict[str, Any]:
     return values
 
 
+def _load_scenario(config: Path | None, preset_name: str, sets: list[str] | None) -> Any:
+    """``config`` (a scenario TOML; its ``preset`` names the base) or the preset, then ``--set``."""
+    from aacas.scenario.models import Scenario, preset
+    from aacas.sweeps.sweep import load_toml
+
+    data = load_toml(config) if config is not None else {}
+    base = preset(str(data.pop("preset", preset_name)))
+    return Scenario.from_dict(data, base=base).with_values(_parse_sets(sets))
+
+
 WorkersOption = Annotated[int | None, typer.Option(min=1, help="CPUs to use (default: all).")]
 
 
@@ -227,6 +237,21 @@ ByOption = Annotated[
     list[str] | None,
     typer.Option("--by", help="Axis to break the rates down by (repeatable)."),
 ]
+
+
+def _print_fitting(table: Table, narrow: Callable[[], None], width: int | None = None) -> None:
+    """``table`` where it fits the console whole, else the ``narrow`` layout.
+
+    ``width``: the width the table needs (default: its natural width, every cell on
+    one line). A table is never printed narrower than that, so no header or cell is
+    cut short (Rich would end it with an ellipsis).
+    """
+    if width is None:
+        width = console.measure(table, options=console.options.update_width(1_000_000)).maximum
+    if width <= console.width:
+        console.print(table)
+    else:
+        narrow()
 
 
 def _check_format(fmt: str) -> None:

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
+from rich import box
 from rich.table import Table
 
 from aacas.cli.common import (
@@ -16,7 +18,8 @@ from aacas.cli.common import (
     _animate,
     _check_engine,
     _guarded,
-    _parse_sets,
+    _load_scenario,
+    _print_fitting,
     _process_age,
     _progress,
     console,
@@ -41,20 +44,7 @@ def reproduce(
         result = reproduce(out, progress=advance, figures=figures, workers=workers, engine=engine)
     wall = time.perf_counter() - t0 + startup
 
-    table = Table(title="Table I: success rate (%), ours vs the paper")
-    for col in ("test", "case", "ours", "paper", "diff (pp)", "time-outs", "cells ≠ figure"):
-        table.add_column(col, justify="right" if col not in ("test", "case") else "left")
-    for r in result.rows:
-        table.add_row(
-            r.test,
-            r.case,
-            f"{r.ours:.2f}",
-            f"{r.paper:.2f}",
-            f"{r.difference:+.2f}",
-            str(r.timeouts),
-            "n/a" if r.differing_cells is None else str(r.differing_cells),
-        )
-    console.print(table)
+    _print_table_one(result.rows)
     steps = episode_steps(result.datasets)
     sim = result.timings["simulation"]
     parts = {"imports and start-up": startup, **result.timings}
@@ -64,6 +54,44 @@ def reproduce(
         + f"; total {wall:.2f} s since the process started. "
         + f"Wrote {out}/table1.md, {out}/figures/, {out}/data/, {out}/report.html."
     )
+
+
+#: Table I's headers, the longer ones on two lines (each word whole: cells never wrap).
+_TABLE_ONE = ("test", "case", "ours", "paper", "diff\n(pp)", "time-outs", "cells ≠\nfigure")
+
+
+def _print_table_one(rows: Sequence[Any]) -> None:
+    """Table I, ours beside the paper's: a compact table, or a line a row where it is narrow."""
+    title = "Table I: success rate (%), ours vs the paper"
+    cells = [
+        [
+            r.test,
+            r.case,
+            f"{r.ours:.2f}",
+            f"{r.paper:.2f}",
+            f"{r.difference:+.2f}",
+            str(r.timeouts),
+            "n/a" if r.differing_cells is None else str(r.differing_cells),
+        ]
+        for r in rows
+    ]
+    table = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False)
+    for col in _TABLE_ONE:
+        table.add_column(col, justify="left" if col in ("test", "case") else "right", no_wrap=True)
+    for row in cells:
+        table.add_row(*row)
+
+    def lines() -> None:
+        console.print(title, highlight=False, soft_wrap=True)
+        for test, case, ours, paper, diff, timeouts, differing in cells:
+            console.print(
+                f"  {test} {case}: ours {ours}, paper {paper} ({diff} pp); "
+                f"{timeouts} time-outs; cells ≠ figure: {differing}",
+                highlight=False,
+                soft_wrap=True,
+            )
+
+    _print_fitting(table, lines)
 
 
 @_guarded
@@ -88,16 +116,12 @@ def simulate(
     (--stride 1 keeps every step).
     """
     from aacas.outputs.episode import run_episode
-    from aacas.scenario.models import Scenario, preset
-    from aacas.sweeps.sweep import load_toml
 
     if gif is not None:
         from aacas.outputs.replay import check_animation_path
 
         check_animation_path(gif)
-    data = load_toml(config) if config is not None else {}
-    base = preset(str(data.pop("preset", preset_name)))
-    scenario = Scenario.from_dict(data, base=base).with_values(_parse_sets(sets))
+    scenario = _load_scenario(config, preset_name, sets)
     episode = run_episode(scenario, stride=stride)
     written = episode.write(out)
     console.print(f"{episode.summary()}. Wrote " + ", ".join(str(p) for p in written) + ".")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import functools
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -12,7 +12,14 @@ import typer
 from rich import box
 from rich.table import Table
 
-from aacas.cli.common import ByOption, FormatOption, _check_format, _guarded, console
+from aacas.cli.common import (
+    ByOption,
+    FormatOption,
+    _check_format,
+    _guarded,
+    _print_fitting,
+    console,
+)
 from aacas.outputs.tables import (
     map_groups,
     map_record,
@@ -106,15 +113,6 @@ def _print_table(group: str | None, rows: list[dict[str, Any]], title: str) -> N
     _print_fitting(_rates_table(group, rows, title), lambda: _print_rates_lines(group, rows, title))
 
 
-def _print_fitting(table: Table, narrow: Callable[[], None]) -> None:
-    """``table`` where it fits the console's width, else the ``narrow`` layout."""
-    natural = console.measure(table, options=console.options.update_width(1_000_000))
-    if natural.maximum <= console.width:
-        console.print(table)
-    else:
-        narrow()
-
-
 def _print_rates(
     ds: Any, by: list[str] | None, title: str, fmt: str = "table", brief: bool = False
 ) -> None:
@@ -152,25 +150,37 @@ def _print_statistics(ds: Any) -> None:
     """
     from aacas.sweeps.reading import rates, statistics
 
-    table = Table(title="rates (95 % Wilson)", box=box.SIMPLE_HEAD, pad_edge=False)
-    table.add_column("event", justify="left", no_wrap=True)
-    for col in ("episodes", "rate %", "95 % Wilson"):
-        table.add_column(col, justify="right", no_wrap=True)
+    rows = []
     for r in rates(ds):
         pct = [float(r[k]) * 100 for k in ("rate", "low", "high")]
-        table.add_row(
-            str(r["event"]), f"{int(r['count']):,}", f"{pct[0]:.2f}", f"{pct[1]:.2f}-{pct[2]:.2f}"
+        rows.append(
+            [str(r["event"]), f"{int(r['count']):,}", f"{pct[0]:.2f}", f"{pct[1]:.2f}-{pct[2]:.2f}"]
         )
-    console.print(table)
-    stats = Table(title="per episode", box=box.SIMPLE_HEAD, pad_edge=False)
-    stats.add_column("variable", justify="left", no_wrap=True)
-    for col in ("n", "mean", "p5", "median", "p95"):
-        stats.add_column(col, justify="right", no_wrap=True)
+    _print_rows("rates (95 % Wilson)", ("event", "episodes", "rate %", "95 % Wilson"), rows)
+    rows = []
     for r in statistics(ds):
         unit = f" ({r['units']})" if r["units"] else ""
         cells = [f"{float(r[k]):.3g}" for k in ("mean", "p5", "p50", "p95")]
-        stats.add_row(f"{r['variable']}{unit}", f"{int(r['values']):,}", *cells)
-    console.print(stats)
+        rows.append([f"{r['variable']}{unit}", f"{int(r['values']):,}", *cells])
+    _print_rows("per episode", ("variable", "n", "mean", "p5", "median", "p95"), rows)
+
+
+def _print_rows(title: str, columns: Sequence[str], rows: list[list[str]]) -> None:
+    """A compact table of ``rows`` (label first), or where it does not fit, a line each."""
+    table = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False)
+    table.add_column(columns[0], justify="left", no_wrap=True)
+    for col in columns[1:]:
+        table.add_column(col, justify="right", no_wrap=True)
+    for row in rows:
+        table.add_row(*row)
+
+    def lines() -> None:
+        console.print(title, highlight=False, soft_wrap=True)
+        for label, *cells in rows:
+            named = ", ".join(f"{col} {cell}" for col, cell in zip(columns[1:], cells, strict=True))
+            console.print(f"  {label}: {named}", highlight=False, soft_wrap=True)
+
+    _print_fitting(table, lines)
 
 
 def _print_map(result: Any, ds: Any, by: list[str] | None, fmt: str) -> None:
