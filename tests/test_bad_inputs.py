@@ -377,7 +377,9 @@ def test_list_fields_shows_ranges() -> None:
     r = runner.invoke(app, ["list-fields"], terminal_width=200)
     assert r.exit_code == 0, r.output
     assert "range" in r.stdout
-    row = next(line for line in r.stdout.splitlines() if "evader.speed " in line)
+    names = (["evader.speed"], ["evader.speed:"])
+    # a table row where it fits, else a line a field ("evader.speed: ...")
+    row = next(line for line in r.stdout.splitlines() if line.split()[:1] in names)
     assert "(0, 1000]" in row
 
 

@@ -6,6 +6,9 @@ bracketed word of a help text prints whole; flags show no value placeholder.
 
 from __future__ import annotations
 
+import csv
+import io
+import json
 import os
 import re
 import typing
@@ -20,7 +23,7 @@ from typer.testing import CliRunner
 
 from aacas.cli import app
 from aacas.cli.common import console, err_console
-from aacas.scenario.models import Scenario, preset
+from aacas.scenario.models import Scenario, preset, scenario_fields
 from aacas.sweeps.sweep import load_toml
 
 runner = CliRunner()
@@ -64,6 +67,85 @@ def _invoke(args: list[str], **env: str) -> str:
     r = runner.invoke(app, args, env={**NARROW, **env})
     assert r.exit_code == 0, r.output
     return r.stdout
+
+
+def test_list_fields_prints_every_name_whole_at_80_columns() -> None:
+    out = _invoke(["list-fields"])
+    paths = [spec.path for spec in scenario_fields(Scenario())]
+    assert "evader.refresh_last_close" in paths and "pursuers[0].aim_lead" in paths
+    missing = [p for p in paths if not _whole(p, out)]
+    assert not missing, out
+    assert "…" not in out, out
+    for spec in scenario_fields(Scenario()):
+        assert spec.description.split("(")[0].split()[0] in out
+
+
+def test_list_fields_of_a_config_with_several_pursuers(tmp_path: Path) -> None:
+    cfg = tmp_path / "three.toml"
+    cfg.write_text(SEVERAL_PURSUERS)
+    scenario = _scenario(cfg)
+    specs = scenario_fields(scenario)
+    assert any(s.path == "pursuers[2].kind" for s in specs)
+    for args in (["list-fields", str(cfg)], ["list-fields", str(cfg), "--set", "dt=0.02"]):
+        out = _invoke(args)
+        missing = [s.path for s in specs if not _whole(s.path, out)]
+        assert not missing, out
+        assert "…" not in out
+    assert _whole("0.02", _invoke(["list-fields", str(cfg), "--set", "dt=0.02"]))
+
+
+@pytest.mark.parametrize("width", ["40", "80", "120", "250"])
+def test_list_fields_names_and_kinds_whole_at_any_width(width: str) -> None:
+    out = _invoke(["list-fields", "--filter", "hocbf_distance"], COLUMNS=width)
+    specs = scenario_fields(Scenario().with_values({"evader.filter": {"kind": "hocbf_distance"}}))
+    assert not [s.path for s in specs if not _whole(s.path, out)], out
+    for kind in ("collision_course", "turn_sequence", "hj_optimal", "lead_point"):
+        assert _whole(kind, out), out
+    assert "…" not in out
+
+
+def test_list_fields_table_has_a_description_column() -> None:
+    out = _invoke(["list-fields"], COLUMNS="250")
+    header = next(line for line in out.splitlines() if line.strip().startswith("field"))
+    assert header.split()[-1] == "description", out
+    row = next(line for line in out.splitlines() if line.strip().startswith("evader.speed "))
+    assert "constant speed (m/s)" in row and "(0, 1000]" in row
+
+
+def _records_by_path(fmt: str, args: list[str]) -> list[dict[str, Any]]:
+    out = _invoke(["list-fields", "--format", fmt, *args])
+    if fmt == "json":
+        return list(json.loads(out))
+    return list(csv.DictReader(io.StringIO(out)))
+
+
+@pytest.mark.parametrize("fmt", ["csv", "json"])
+def test_list_fields_machine_formats(fmt: str, tmp_path: Path) -> None:
+    cfg = tmp_path / "three.toml"
+    cfg.write_text(SEVERAL_PURSUERS)
+    for args, scenario in (([], Scenario()), ([str(cfg)], _scenario(cfg))):
+        specs = scenario_fields(scenario)
+        records = _records_by_path(fmt, args)
+        assert [r["path"] for r in records] == [s.path for s in specs]
+        keys = {"path", "value", "per_episode", "categorical", "bounds", "description"}
+        assert all(keys <= set(r) for r in records)
+        by_path = {r["path"]: r for r in records}
+        speed, kind = by_path["evader.speed"], by_path["pursuers[0].kind"]
+        assert speed["description"] == "constant speed (m/s)"
+        assert speed["bounds"] == "(0, 1000]"
+        if fmt == "json":
+            assert speed["value"] == 4.0 and speed["per_episode"] is True
+            assert kind["value"] == "lead_point" and kind["categorical"] is True
+            assert kind["per_episode"] is False and kind["bounds"] is None
+        else:
+            assert json.loads(speed["value"]) == 4.0 and speed["per_episode"] == "true"
+            assert json.loads(kind["value"]) == "lead_point" and kind["categorical"] == "true"
+            assert kind["per_episode"] == "false" and kind["bounds"] == ""
+
+
+def test_list_fields_rejects_an_unknown_format() -> None:
+    r = runner.invoke(app, ["list-fields", "--format", "xml"])
+    assert r.exit_code == 2 and "--format xml" in r.output
 
 
 def _commands(group: Any, path: tuple[str, ...] = ()) -> Iterator[tuple[tuple[str, ...], Any]]:
