@@ -1,4 +1,4 @@
-"""What the commands share: consoles, errors, signals, progress, options, figures."""
+"""What the commands share: consoles, help, errors, signals, progress, options, tables."""
 
 from __future__ import annotations
 
@@ -18,6 +18,8 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+from typer.core import TyperCommand, TyperGroup, TyperOption
 
 from aacas.core.atomic import write_file
 from aacas.core.errors import AacasError, ConfigError
@@ -27,6 +29,51 @@ err_console = Console(stderr=True, soft_wrap=True)
 
 
 F = TypeVar("F", bound=Callable[..., Any])
+
+
+class _PlainHelp:
+    """Help as written: square brackets print (``[scenario]``); a flag shows no value type.
+
+    The help is Rich markup, where ``[word]`` is a style tag and vanishes: every help
+    text of the command and its parameters is escaped once, when the command is made.
+    Typer shows a flag's type (``<bool>``) as if it took a value: a flag's metavar is
+    set empty, which hides it.
+    """
+
+    help: str | None
+    short_help: str | None
+    epilog: str | None
+    params: list[Any]
+
+    def _plain_help(self) -> None:
+        for owner in (self, *self.params):
+            for attr in ("help", "short_help", "epilog"):
+                text = getattr(owner, attr, None)
+                if text:
+                    setattr(owner, attr, escape(text))
+
+    def get_params(self, ctx: Any) -> list[Any]:
+        params: list[Any] = super().get_params(ctx)  # type: ignore[misc]
+        for param in params:
+            if isinstance(param, TyperOption) and param.is_flag and param.metavar is None:
+                param.metavar = ""
+        return params
+
+
+class PlainCommand(_PlainHelp, TyperCommand):
+    """A command whose help prints as written (:class:`_PlainHelp`); give it as ``cls``."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._plain_help()
+
+
+class PlainGroup(_PlainHelp, TyperGroup):
+    """A group whose help prints as written (:class:`_PlainHelp`); give it as ``cls``."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._plain_help()
 
 
 class Terminated(KeyboardInterrupt):
@@ -149,6 +196,16 @@ def _parse_sets(sets: list[str] | None) -> dict[str, Any]:
     return values
 
 
+def _load_scenario(config: Path | None, preset_name: str, sets: list[str] | None) -> Any:
+    """``config`` (a scenario TOML; its ``preset`` names the base) or the preset, then ``--set``."""
+    from aacas.scenario.models import Scenario, preset
+    from aacas.sweeps.sweep import load_toml
+
+    data = load_toml(config) if config is not None else {}
+    base = preset(str(data.pop("preset", preset_name)))
+    return Scenario.from_dict(data, base=base).with_values(_parse_sets(sets))
+
+
 WorkersOption = Annotated[int | None, typer.Option(min=1, help="CPUs to use (default: all).")]
 
 
@@ -180,6 +237,21 @@ ByOption = Annotated[
     list[str] | None,
     typer.Option("--by", help="Axis to break the rates down by (repeatable)."),
 ]
+
+
+def _print_fitting(table: Table, narrow: Callable[[], None], width: int | None = None) -> None:
+    """``table`` where it fits the console whole, else the ``narrow`` layout.
+
+    ``width``: the width the table needs (default: its natural width, every cell on
+    one line). A table is never printed narrower than that, so no header or cell is
+    cut short (Rich would end it with an ellipsis).
+    """
+    if width is None:
+        width = console.measure(table, options=console.options.update_width(1_000_000)).maximum
+    if width <= console.width:
+        console.print(table)
+    else:
+        narrow()
 
 
 def _check_format(fmt: str) -> None:
