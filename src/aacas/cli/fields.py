@@ -50,7 +50,7 @@ def list_fields(
         typer.Option(
             "--filter",
             help="Give the evader a safety filter of this kind (hocbf_distance, "
-            "collision_cone, hj) and list its fields too.",
+            "collision_cone, hj, velocity_obstacle, or your own) and list its fields too.",
         ),
     ] = None,
     sets: SetOption = None,
