@@ -1,4 +1,4 @@
-"""The evader's sensor and Dryden turbulence (aacas.components.sensors), on both engines."""
+"""The evader's noisy sensor and Dryden turbulence, on both engines."""
 
 from __future__ import annotations
 
@@ -13,15 +13,12 @@ import scipy.linalg
 
 import aacas
 from aacas.components.base import episode_keys
-from aacas.components.sensors import (
-    FAR,
-    TRACKERS,
-    SensorState,
+from aacas.components.sensors.base import FAR, EvaderSensor, Truth
+from aacas.components.sensors.noisy import TRACKERS, sense_row
+from aacas.components.turbulence import (
     TurbulenceState,
     _lateral,
     dryden_parameters,
-    sense_row,
-    sensor_setup,
     turbulence_setup,
 )
 from aacas.engines.compiled import _build
@@ -54,8 +51,10 @@ def test_flight_preset_fills_the_flight_values_and_fields_override_them() -> Non
         10.0,
     )
     assert s.sensor.latency == 0.0
-    setup = sensor_setup(s.sensor, 0.01, 3)
-    assert (setup.period == 10).all() and setup.latency == 0
+    setup = build_setup(Scenario.from_dict({"evader": {"sensor": s.sensor.model_dump()}}), n=3)
+    assert setup.sensor is not None
+    assert (setup.sensor.params["period"] == 10).all()
+    assert dict(setup.sensor.static)["latency"] == 0
 
 
 def test_absent_sensor_and_turbulence_dump_as_before_and_round_trip() -> None:
@@ -87,9 +86,9 @@ def test_bad_sensor_or_turbulence_fields_are_config_errors_naming_them(
 
 def test_kernel_text_has_no_sensor_or_turbulence_when_they_are_off() -> None:
     src = _build(build_setup(preset("paper-v1"), n=2))[0]
-    assert "sense_row" not in src and "gust" not in src and "aacas.components.sensors" not in src
+    assert "S_ROW" not in src and "gust" not in src and "aacas.components.sensors" not in src
     on = _build(build_setup(_with(preset("paper-v1"), {**FLIGHT, **TURB}), n=2))[0]
-    assert "sense_row" in on and "move_gust" in on
+    assert "noisy_row as S_ROW" in on and "move_gust" in on
 
 
 # ---- perfect sensing is the truth, bit for bit -------------------------------------------------
@@ -119,28 +118,31 @@ def test_a_perfect_sensor_reproduces_the_position_test_bit_for_bit(
 
 
 # ---- the sensor's statistics -------------------------------------------------------------------
-Truth = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+Arrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
-def _truth(n: int, k: int, t: float) -> Truth:
+def _truth(n: int, k: int, t: float) -> Arrays:
     """A constant-velocity target per episode: x = 3 + 2 t, y = -1 - 1.5 t."""
     x = np.full((n, k), 3.0 + 2.0 * t)
     y = np.full((n, k), -1.0 - 1.5 * t)
     return x, y, np.full((n, k), 2.0), np.full((n, k), -1.5), np.full((n, k), 2.5), np.hypot(x, y)
 
 
-def _sensor(n: int, **fields: Any) -> Any:
-    cfg = Scenario.from_dict({"evader": {"sensor": fields}}).evader.sensor
-    assert cfg is not None
-    return sensor_setup(cfg, 0.01, n)
+def _sensor(n: int, **fields: Any) -> EvaderSensor:
+    setup = build_setup(Scenario.from_dict({"evader": {"sensor": fields}}), n=n)
+    assert setup.sensor is not None and setup.dt == 0.01
+    return setup.sensor  # type: ignore[no-any-return]
 
 
-def _track(setup: Any, n: int, steps: int, seed: int = 1) -> tuple[SensorState, list[Any]]:
-    state = SensorState(n, 1, setup.latency)
+def _track(
+    setup: EvaderSensor, n: int, steps: int, seed: int = 1
+) -> tuple[dict[str, np.ndarray], list[Any]]:
+    state = setup.memory(n, 1)
     key = episode_keys(seed, np.arange(n))
     out = []
     for k in range(steps):
-        est = state.observe(setup, key, np.full(n, k), 0.01, _truth(n, 1, 0.01 * k))
+        truth = Truth(*_truth(n, 1, 0.01 * k), key, np.full(n, k), 0.01)
+        est = setup.observe(truth, state)
         out.append(tuple(a.copy() for a in est))
     return state, out
 
@@ -160,13 +162,13 @@ def test_measurement_noise_has_std_sigma_and_mean_zero() -> None:
 def test_detection_probability_range_frames_and_latency() -> None:
     n = 20_000
     st, out = _track(_sensor(n, p_detect=0.7), n, 1)
-    assert abs(st.track.mean() - 0.7) < 4 * math.sqrt(0.21 / n)
+    assert abs(st["track"].mean() - 0.7) < 4 * math.sqrt(0.21 / n)
     # Undetected: far away, still.
-    miss = st.track[:, 0] == 0
+    miss = st["track"][:, 0] == 0
     assert (out[0][0][miss] == FAR).all() and (out[0][2][miss] == 0.0).all()
     # Out of range: never detected.
     st, _ = _track(_sensor(50, range=1.0), 50, 30)
-    assert (st.track == 0).all()
+    assert (st["track"] == 0).all()
     # 10 Hz at dt 0.01: the estimate changes at frames only; with latency 0.05 s it is the
     # truth five steps old, coasted at the reported velocity.
     _, out = _track(_sensor(4, rate=10.0, latency=0.05), 4, 40)
@@ -227,7 +229,7 @@ def test_the_compiled_sensor_row_gives_the_numpy_estimates(tracker: str) -> None
     _, out = _track(setup, 1, 300, seed=5)
     sv = np.array(
         [
-            getattr(setup, c)[0]
+            setup.params[c][0]
             for c in ("sigma", "range", "p_detect", "period", "alpha", "beta", "q", "v0")
         ],
         dtype=float,

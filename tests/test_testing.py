@@ -16,17 +16,17 @@ import pytest
 from pydantic import Field
 
 import aacas
-from aacas.components.base import EVADERS, FILTERS, PURSUERS, component, kinds
+from aacas.components.base import EVADERS, FILTERS, PURSUERS, SENSORS, component, kinds
 from aacas.testing import ComponentCheckError, check_component
 
 
 @pytest.mark.parametrize(
     ("role", "kind"),
     [("evader", "aacas"), ("pursuer", "pure_pursuit"), ("filter", "velocity_obstacle"),
-     ("filter", "collision_cone")],
+     ("filter", "collision_cone"), ("sensor", "noisy")],
 )  # fmt: skip
 def test_built_in_components_pass(role: str, kind: str) -> None:
-    registry = {"evader": EVADERS, "pursuer": PURSUERS, "filter": FILTERS}[role]
+    registry = {"evader": EVADERS, "pursuer": PURSUERS, "filter": FILTERS, "sensor": SENSORS}[role]
     component(role, kind)
     report = check_component(registry[kind], episodes=48)
     assert not report.problems
@@ -149,3 +149,15 @@ def test_the_example_filter_passes_and_caps_the_turn_rate() -> None:
         assert np.abs(turn).max() > 0.29 * sc.dt  # the cap is reached (the test can fail)
     finally:
         FILTERS.pop("rate_limit", None)
+
+
+def test_the_sensor_of_docs_sensing_runs_and_passes_its_checks() -> None:
+    text = (Path(__file__).parents[1] / "docs" / "sensing.md").read_text()
+    block = text.split("## Writing a sensor", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    registry_before = dict(SENSORS)
+    try:
+        exec(compile(block, "docs/sensing.md", "exec"), {"__name__": "docs_sensing"})  # noqa: S102
+        assert "offset" in SENSORS
+    finally:
+        SENSORS.clear()
+        SENSORS.update(registry_before)

@@ -14,7 +14,7 @@ component must give for the rest of aacas to trust it:
   outcome for outcome (at most ``tolerance`` of the episodes may part, from last-bit
   differences of ``sin``, ``cos`` and ``atan2``), and its threads do not change a result.
 
-Evaders, pursuers and safety filters are checked the same way. The class need not be
+Evaders, pursuers, safety filters and sensors are checked the same way. The class need not be
 registered: it is registered for the check under its ``kind`` and the registry is
 restored afterwards.
 """
@@ -45,7 +45,7 @@ class CheckReport:
 
     Attributes:
         kind: the component's kind.
-        role: ``evader``, ``pursuer`` or ``filter``.
+        role: ``evader``, ``pursuer``, ``filter`` or ``sensor``.
         engines: the engines it ran on.
         passed: the checks that held.
         problems: the checks that did not, one line each.
@@ -88,7 +88,7 @@ def _scenario(role: str, kind: str, base: Scenario | None) -> Scenario:
         return sc.with_values({"evader.kind": kind})
     if role == "pursuer":
         return sc.with_values({"pursuers[0].kind": kind})
-    return sc.with_values({"evader.filter": {"kind": kind}})
+    return sc.with_values({f"evader.{role}": {"kind": kind}})
 
 
 def _starts(sc: Scenario, n: int, seed: int) -> dict[str, np.ndarray]:
@@ -124,7 +124,7 @@ def _config_checks(report: CheckReport, cls: Any, role: str, sc: Scenario) -> No
     model = cls.Config
     undocumented = [n for n, f in model.model_fields.items() if not f.description]
     report.check("every config field has a description", not undocumented, f"{undocumented}")
-    prefix = {"evader": "evader", "pursuer": "pursuers[0]", "filter": "evader.filter"}[role]
+    prefix = {"evader": "evader", "pursuer": "pursuers[0]"}.get(role, f"evader.{role}")
     own = [
         s
         for s in scenario_fields(sc)
@@ -157,13 +157,14 @@ def check_component(
     overrides: Mapping[str, Any] | None = None,
     raise_on_failure: bool = True,
 ) -> CheckReport:
-    """Check an evader, pursuer or safety-filter class on every engine that claims it.
+    """Check an evader, pursuer, safety-filter or sensor class on every engine that claims it.
 
     Args:
-        cls: the component class (an :class:`aacas.Evader`, :class:`aacas.Pursuer` or
-            :class:`aacas.SafetyFilter` subclass with a ``kind`` and a ``Config``).
+        cls: the component class (an :class:`aacas.Evader`, :class:`aacas.Pursuer`,
+            :class:`aacas.SafetyFilter` or :class:`aacas.Sensor` subclass with a ``kind``
+            and a ``Config``).
         scenario: the game to plug it into (default: the paper's, ``t_max = 6``; for a
-            filter, the evader of ``scenario`` gets it).
+            filter or a sensor, the evader of ``scenario`` gets it).
         episodes: episodes per run (random pursuer starts and evader headings).
         seed: seed of the starts.
         tolerance: the fraction of episodes whose outcome or step count may differ
@@ -176,7 +177,9 @@ def check_component(
     """
     role = role_of(cls)
     if role is None:
-        raise ComponentCheckError(f"{cls!r} is not an Evader, Pursuer or SafetyFilter subclass")
+        raise ComponentCheckError(
+            f"{cls!r} is not an Evader, Pursuer, SafetyFilter or Sensor subclass"
+        )
     kind = getattr(cls, "kind", None)
     if not isinstance(kind, str) or not kind or ":" in kind:
         raise ComponentCheckError(f"{cls!r}: kind must be a name without ':', got {kind!r}")

@@ -45,7 +45,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, Field, SerializeAsAny, field_validator, model_serializer
 
 from aacas.components.filters.base import FILTERS, FilterConfig, SafetyFilter
-from aacas.components.sensors import SensorConfig
+from aacas.components.sensors.base import SENSORS, Sensor, SensorConfig
 from aacas.core import batching
 from aacas.core.errors import ConfigError, first_line
 from aacas.core.kinematics import Array, Unicycle
@@ -91,8 +91,9 @@ class EvaderConfig(AgentConfig):
     filter: SerializeAsAny[FilterConfig] | None = Field(
         None, description="a safety filter on the turn rate (docs/safety-filters.md); none = off"
     )
-    sensor: SensorConfig | None = Field(
-        None, description="how it senses the other agents (none = perfect sensing)"
+    sensor: SerializeAsAny[SensorConfig] | None = Field(
+        None,
+        description="how it senses the other agents (docs/sensing.md); none = perfect sensing",
     )
 
     @field_validator("filter", mode="before")
@@ -109,6 +110,21 @@ class EvaderConfig(AgentConfig):
         except ConfigError as exc:
             raise ValueError(f"filter.kind = {kind!r}: {exc}") from None
         return model.model_validate(dict(value))
+
+    @field_validator("sensor", mode="before")
+    @classmethod
+    def _sensor_kind(cls, value: Any) -> Any:
+        # The table's kind (default: the built-in noisy sensor) picks its model.
+        if not isinstance(value, Mapping):
+            return value
+        kind = value.get("kind", DEFAULT_SENSOR)
+        if not isinstance(kind, str):
+            raise ValueError(f"sensor.kind = {kind!r}: expected a sensor kind name")
+        try:
+            model = component("sensor", kind).Config
+        except ConfigError as exc:
+            raise ValueError(f"sensor.kind = {kind!r}: {exc}") from None
+        return model.model_validate({**value, "kind": kind})
 
     @model_serializer(mode="wrap")
     def _drop_absent(self, handler: Any) -> Any:
@@ -374,7 +390,9 @@ class Pursuer(Component):
 EVADERS: dict[str, type[Evader]] = {}
 PURSUERS: dict[str, type[Pursuer]] = {}
 #: The roles a component plays, each with its registry and base class.
-ROLES = ("evader", "pursuer", "filter")
+ROLES = ("evader", "pursuer", "filter", "sensor")
+#: The sensor kind of an ``evader.sensor`` table that names none.
+DEFAULT_SENSOR = "noisy"
 #: The entry-point group through which installed packages offer components.
 ENTRY_POINTS = "aacas.components"
 
@@ -384,16 +402,18 @@ def _registry(role: str) -> dict[str, Any]:
         "evader": EVADERS,
         "pursuer": PURSUERS,
         "filter": FILTERS,
+        "sensor": SENSORS,
     }
     return registries[role]
 
 
 def _base(role: str) -> type:
-    return {"evader": Evader, "pursuer": Pursuer, "filter": SafetyFilter}[role]
+    bases = {"evader": Evader, "pursuer": Pursuer, "filter": SafetyFilter, "sensor": Sensor}
+    return bases[role]
 
 
 def role_of(cls: Any) -> str | None:
-    """The role of a component class (``evader``, ``pursuer``, ``filter``), or ``None``."""
+    """A component class's role: evader, pursuer, filter or sensor (``None``: none)."""
     if not isinstance(cls, type):
         return None
     return next((r for r in ROLES if issubclass(cls, _base(r))), None)
@@ -402,12 +422,13 @@ def role_of(cls: Any) -> str | None:
 def register(cls: Any) -> Any:
     """Register a component class under its ``kind`` (usable as a class decorator).
 
-    The class is an :class:`Evader`, a :class:`Pursuer` or a
-    :class:`aacas.components.filters.base.SafetyFilter`.
+    The class is an :class:`Evader`, a :class:`Pursuer`, a
+    :class:`aacas.components.filters.base.SafetyFilter` or a
+    :class:`aacas.components.sensors.base.Sensor`.
     """
     role = role_of(cls)
     if role is None:
-        raise TypeError(f"{cls!r} is not an Evader, Pursuer or SafetyFilter subclass")
+        raise TypeError(f"{cls!r} is not an Evader, Pursuer, SafetyFilter or Sensor subclass")
     kind = getattr(cls, "kind", None)
     if not isinstance(kind, str) or not kind or ":" in kind:
         raise TypeError(f"{cls.__name__}.kind must be a name without ':', got {kind!r}")
@@ -538,8 +559,10 @@ def _load_builtins() -> None:
         return
     import aacas.components.agents  # noqa: F401  (registers the built-in kinds)
     from aacas.components.filters import load_kinds
+    from aacas.components.sensors import load_kinds as load_sensors
 
     load_kinds()
+    load_sensors()
     _loaded.append(True)
 
 
@@ -635,9 +658,12 @@ __all__ = [
     "Pursuer",
     "PursuerConfig",
     "PursuerView",
+    "DEFAULT_SENSOR",
     "ROLES",
     "Randoms",
     "Rate",
+    "SENSORS",
+    "Sensor",
     "SensorConfig",
     "batch_tables",
     "component",

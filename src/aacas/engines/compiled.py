@@ -127,6 +127,13 @@ def supports(setup: GameSetup) -> str | None:
             )
         if not float(np.max(flt.bound, initial=0.0)) * setup.dt < math.pi:
             return "evader.filter: its turn-rate bound needs bound * dt < pi"
+    sensor = setup.sensor
+    if sensor is not None and sensor.component.compiled is None:
+        sc = sensor.component
+        return (
+            f"evader.sensor (kind {sc.kind!r}, {type(sc).__module__}.{type(sc).__name__}) "
+            "has no compiled rule"
+        )
     if not setup.pursuers and setup.paths is None:
         return "a game without other agents (nothing to avoid)"
     if len(setup.pursuers) > MAX_PURSUERS:
@@ -317,7 +324,9 @@ def _sources(setup: GameSetup) -> str:
     if setup.filter is not None:
         mods |= _rule_modules(setup.filter.component.compiled.row)
     if extras.active(setup):
-        mods |= {"aacas.components.sensors", extras.__name__}
+        mods |= {"aacas.components.turbulence", "aacas.components.disturbances", extras.__name__}
+    if setup.sensor is not None and setup.sensor.component.compiled is not None:
+        mods |= _rule_modules(setup.sensor.component.compiled.row)
     parts = []
     for m in sorted(mods):
         try:
@@ -825,7 +834,11 @@ def _table(setup: GameSetup, k: Kernel) -> np.ndarray:
             else:
                 table[:, c] = setup.filter.params[name]
             continue
-        if callable(how):  # a sensor or turbulence column
+        if isinstance(how, str) and how == "sensor":  # a parameter of the evader's sensor
+            assert setup.sensor is not None
+            table[:, c] = setup.sensor.params[what.split(".", 1)[1]]
+            continue
+        if callable(how):  # a turbulence column
             table[:, c] = how(setup)
             continue
         if how is None and "." not in what:

@@ -1,4 +1,4 @@
-"""Kernel text for the evader's sensor and Dryden turbulence (:mod:`aacas.components.sensors`).
+"""Kernel text for the sense stage and the disturbances (:mod:`aacas.components.sensors`).
 
 :func:`emit` adds fields to a kernel being built by :mod:`aacas.engines.compiled` and
 returns the lines it adds to the step; a game without a sensor and without turbulence
@@ -12,10 +12,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from aacas.components.disturbances import DisturbanceSetup, kernel_lines
-from aacas.components.sensors import FAR, SENSOR_STREAMS, TRACKERS, TURBULENCE_STREAMS
+from aacas.components.sensors.base import SENSOR_STREAMS, STREAMS_PER_OBSTACLE
+from aacas.components.turbulence import TURBULENCE_STREAMS
 from aacas.scenario.setup import GameSetup
 
-_SENSOR_COLUMNS = ("sigma", "range", "p_detect", "period", "alpha", "beta", "q", "v0")
 _TURBULENCE_COLUMNS = ("su", "au", "bu", "sv", "f11", "f12", "f21", "f22", "l11", "l21", "l22")
 
 
@@ -48,10 +48,17 @@ def active(setup: GameSetup) -> bool:
 
 def signature(setup: GameSetup) -> tuple[Any, ...]:
     """What of the sensor and the turbulence changes the kernel text."""
+    sensor = setup.sensor
     return (
-        None if setup.sensor is None else setup.sensor.static,
+        None if sensor is None else (sensor.key(), _rule_key(sensor.component.compiled)),
         None if setup.turbulence is None else setup.turbulence.static,
     )
+
+
+def _rule_key(rule: Any) -> Any:
+    if rule is None:
+        return None
+    return rule.row, rule.params
 
 
 def emit(
@@ -81,8 +88,7 @@ def emit(
     """
     out = Extras(xv=tuple(obs))
     out.imports.append(
-        "from aacas.components.sensors import "
-        "gust_advance, gust_init, gust_world, move_gust, sense_row"
+        "from aacas.components.turbulence import gust_advance, gust_init, gust_world, move_gust"
     )
     wind = W[8] != 0
     truth_v: list[tuple[str, str]] = []
@@ -136,46 +142,39 @@ def emit(
     sensor = setup.sensor
     if sensor is None:
         return out
-    lat = sensor.latency
-    tracker = TRACKERS.index(sensor.tracker)
-    S = tuple(
-        tab(f"sensor.{c}", lambda s, c=c: getattr(s.sensor, c).astype(float))
-        for c in _SENSOR_COLUMNS
-    )
-    lines = [
-        "for i in range(rows):",
-        "    k = ints[STEP + i]",
-        "    key = ints[KEY + i]",
-        f"    per = int(s[{S[3]} + i])",
-        f"    frame = (k % per == 0) and (k >= {lat})",
-    ]
-    if lat:
-        lines += [
-            f"    slot = (k % {lat + 1}) * {6 * rows}",
-            f"    past = ((k - {lat}) % {lat + 1}) * {6 * rows}",
-        ]
+    # The sense stage: the sensor's compiled rule per obstacle, on the truth above.
+    rule = sensor.component.compiled
+    if rule is None:
+        raise ValueError(
+            f"the sensor {sensor.kind!r} has no compiled rule; use engine='numpy' for it"
+        )
+    static = dict(sensor.static)
+    P = tuple(tab(f"sensor.{q}", "sensor") for q in rule.params)
+    C = tuple(int(c) for c in rule.constants(static))
+    inits = tuple(float(v) for v in rule.memory(static))
+    py = getattr(rule.row, "py_func", rule.row)
+    out.imports.append(f"from {py.__module__} import {py.__name__} as S_ROW")
+    lines = ["for i in range(rows):", "    k = ints[STEP + i]", "    key = ints[KEY + i]"]
     est = []
     for j, o in enumerate(obs):
-        E = (state(FAR), state(FAR), *(state(0.0) for _ in range(7)))
-        D = new()
+        M = tuple(state(v) for v in inits)  # consecutive fields, ROWS apart
+        X, Y, VX, VY, SP, D = (new() for _ in range(6))
         vx, vy = truth_v[j]
-        truth = [f"s[{o[0]} + i]", f"s[{o[1]} + i]", vx, vy, f"s[{o[4]} + i]", f"s[{o[5]} + i]"]
-        names = ["tx", "ty", "tvx", "tvy", "tsp", "td"]
-        lines += [f"    {n} = {v}" for n, v in zip(names, truth, strict=True)]
-        if lat:
-            ring = [state(0.0) for _ in range(6 * (lat + 1))]
-            b0 = ring[0]
-            lines += [f"    s[{b0 + c * rows} + slot + i] = {n}" for c, n in enumerate(names)]
-            lines += [f"    {n} = s[{b0 + c * rows} + past + i]" for c, n in enumerate(names)]
-        base = SENSOR_STREAMS + 8 * j
+        base = SENSOR_STREAMS + STREAMS_PER_OBSTACLE * j
+        truth = f"s[{o[0]} + i], s[{o[1]} + i], {vx}, {vy}, s[{o[4]} + i], s[{o[5]} + i]"
         lines += [
-            f"    sense_row(s, i, key, k, frame, dt, {base}, {tracker}, {S}, {E}, "
-            "tx, ty, tvx, tvy, tsp, td)",
-            f"    ex = s[{AE[0]} + i] - s[{E[0]} + i]",
-            f"    ey = s[{AE[1]} + i] - s[{E[1]} + i]",
+            f"    ex, ey, evx, evy, esp = S_ROW(s, i, key, k, dt, {rows}, {base}, {C}, {P}, "
+            f"{M}, {truth})",
+            f"    s[{X} + i] = ex",
+            f"    s[{Y} + i] = ey",
+            f"    s[{VX} + i] = evx",
+            f"    s[{VY} + i] = evy",
+            f"    s[{SP} + i] = esp",
+            f"    ex = s[{AE[0]} + i] - ex",
+            f"    ey = s[{AE[1]} + i] - ey",
             f"    s[{D} + i] = math.sqrt(ex * ex + ey * ey)",
         ]
-        est.append((E[0], E[1], E[2], E[3], E[4], D, 0))
+        est.append((X, Y, VX, VY, SP, D, 0))
     out.pre += lines
     out.xv = tuple(est)
     return out

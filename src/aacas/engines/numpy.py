@@ -42,7 +42,8 @@ from aacas.components.base import (
 )
 from aacas.components.filters.base import FilterView
 from aacas.components.monitors import Tracker, wcv
-from aacas.components.sensors import SensorState, TurbulenceSetup, TurbulenceState
+from aacas.components.sensors.base import Truth
+from aacas.components.turbulence import TurbulenceSetup, TurbulenceState
 from aacas.core.kinematics import Array, Unicycle, euler_step, heading_rate, wrap_angle
 from aacas.core.obstacles import PolynomialPaths
 from aacas.core.processes import die_with_parent, process_context
@@ -206,7 +207,7 @@ class WorkingBatch:
         self.applied: tuple[Array, tuple[Array, ...]] | None = None
         self.daa = _tracker(self.evader, self.pursuers, self.s, float(clock[0]), self.geo)
         sensor, turb = self.s.sensor, self.s.turbulence
-        self.sense = None if sensor is None else SensorState(len(rows), k, sensor.latency)
+        self.sense = None if sensor is None else sensor.memory(len(rows), k)
         dryden = isinstance(turb, TurbulenceSetup)
         self.turb = TurbulenceState(turb, self.s.key) if dryden else None
 
@@ -251,7 +252,7 @@ class WorkingBatch:
             assert new_daa is not None
             self.daa.put(rows, new_daa)
         if self.sense is not None:
-            self.sense.put(rows, SensorState(len(rows), k, new.sensor.latency))
+            _put_memory(self.sense, rows, new.sensor.memory(len(rows), k))
         if self.turb is not None:
             self.turb.put(rows, TurbulenceState(new.turbulence, new.key))
 
@@ -272,7 +273,7 @@ class WorkingBatch:
         if self.daa is not None:
             self.daa = self.daa.take(rows)
         if self.sense is not None:
-            self.sense = self.sense.take(rows)
+            self.sense = {k: v[rows] for k, v in self.sense.items()}
         if self.turb is not None:
             self.turb = self.turb.take(rows)
 
@@ -371,9 +372,8 @@ def _sensed(b: WorkingBatch, t: Array, dt: float, truth: Obstacles) -> Obstacles
     assert b.sense is not None
     s = b.s
     ox, oy = _positions(b.pursuers, s.paths, t)
-    x, y, vx, vy, speed = b.sense.observe(
-        s.sensor, s.key, b.steps, dt, (ox, oy, truth.vx, truth.vy, truth.speed, truth.distance)
-    )
+    seen = Truth(ox, oy, truth.vx, truth.vy, truth.speed, truth.distance, s.key, b.steps, dt)
+    x, y, vx, vy, speed = s.sensor.observe(seen, b.sense)
     ex = b.evader.x[:, None] - x
     ey = b.evader.y[:, None] - y
     d2 = ex * ex + ey * ey

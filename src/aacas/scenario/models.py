@@ -43,6 +43,7 @@ from pydantic.fields import FieldInfo
 
 from aacas.components.agents.lead_point import lead_point_heading
 from aacas.components.base import (
+    DEFAULT_SENSOR,
     MAX_RATE,
     STRICT,
     Agent,
@@ -58,7 +59,8 @@ from aacas.components.disturbances import DisturbanceConfig, disturbance_setup
 from aacas.components.filters.base import FilterConfig, FilterContext, filter_setup
 from aacas.components.monitors import FIELDS as WELL_CLEAR_FIELDS
 from aacas.components.monitors import WellClear
-from aacas.components.sensors import TurbulenceConfig, sensor_setup, turbulence_setup
+from aacas.components.sensors.base import SensorConfig, SensorContext, sensor_setup
+from aacas.components.turbulence import TurbulenceConfig, turbulence_setup
 from aacas.core.errors import ConfigError
 from aacas.core.kinematics import Unicycle, wrap_angle
 from aacas.core.obstacles import PolynomialPaths
@@ -126,25 +128,30 @@ def _agent_config(role: str, data: Any, where: str) -> AgentConfig:
     except ConfigError as exc:
         raise _KindErrors(f"{where}.kind = {kind!r}: {exc}") from None
     data = {**data, "kind": kind}
-    if role == "evader" and isinstance(data.get("filter"), Mapping):
-        data["filter"] = _filter_config(data["filter"], f"{where}.filter")
+    if role == "evader":
+        for part in ("filter", "sensor"):
+            if isinstance(data.get(part), Mapping):
+                data[part] = _part_config(part, data[part], f"{where}.{part}")
     try:
         return cast(AgentConfig, comp.Config.model_validate(data))
     except ValidationError as exc:
         raise _KindErrors(format_validation_error(exc, where, comp.Config)) from None
 
 
-def _filter_config(data: Mapping[str, Any], where: str) -> FilterConfig:
-    """Validate a filter's table with its kind's model (``where`` prefixes error paths)."""
-    kind = data.get("kind")
+def _part_config(role: str, data: Mapping[str, Any], where: str) -> FilterConfig | SensorConfig:
+    """Validate a filter's or a sensor's table with its kind's model (errors name ``where``).
+
+    A sensor's table without a kind is the built-in noisy sensor's.
+    """
+    kind = data.get("kind", DEFAULT_SENSOR if role == "sensor" else None)
     if not isinstance(kind, str):
-        raise _KindErrors(f"{where}.kind = {kind!r}: expected a filter kind name")
+        raise _KindErrors(f"{where}.kind = {kind!r}: expected a {role} kind name")
     try:
-        model = component("filter", kind).Config
+        model = component(role, kind).Config
     except ConfigError as exc:
         raise _KindErrors(f"{where}.kind = {kind!r}: {exc}") from None
     try:
-        return cast(FilterConfig, model.model_validate(dict(data)))
+        return cast(FilterConfig | SensorConfig, model.model_validate({**data, "kind": kind}))
     except ValidationError as exc:
         raise _KindErrors(format_validation_error(exc, where, model)) from None
 
@@ -302,16 +309,16 @@ class Scenario(BaseModel):
                 agent = _merge_agent(_get(data, parts[:-1]), {"kind": value})
                 _set(data, parts[:-1], _with_defaults(parts[0], agent), path)
                 continue
-            if list(parts) == ["evader", "filter", "kind"] and isinstance(
-                data["evader"].get("filter"), dict
-            ):
-                # A new filter kind keeps only the fields its model has.
-                old = data["evader"]["filter"]
-                try:
-                    names = component("filter", value).Config.model_fields
-                except (ConfigError, TypeError):
-                    names = old
-                data["evader"]["filter"] = {k: v for k, v in old.items() if k in names}
+            part = parts[1] if len(parts) == 3 and parts[0] == "evader" else None
+            if part in ("filter", "sensor") and parts[2] == "kind":
+                old = data["evader"].get(part)
+                if isinstance(old, dict):
+                    # A new filter or sensor kind keeps only the fields its model has.
+                    try:
+                        names = component(part, value).Config.model_fields
+                    except (ConfigError, TypeError):
+                        names = old
+                    data["evader"][part] = {k: v for k, v in old.items() if k in names}
             if parts[0] == "well_clear" and data.get("well_clear") is None:
                 data["well_clear"] = WellClear().model_dump()  # a threshold turns the metrics on
             _set(data, parts, value, path)
@@ -669,8 +676,8 @@ def scenario_fields(scenario: Scenario) -> list[FieldSpec]:
         static = component("filter", ev.filter.kind).static_fields(ev.filter)
         out += _model_fields(ev.filter, "evader.filter", static)
     if ev.sensor is not None:
-        names = frozenset(type(ev.sensor).model_fields)
-        out += _model_fields(ev.sensor, "evader.sensor", names)
+        static = component("sensor", ev.sensor.kind).static_fields(ev.sensor)
+        out += _model_fields(ev.sensor, "evader.sensor", static)
     for i, p in enumerate(scenario.pursuers):
         static = frozenset({"kind", "enabled"}) | component("pursuer", p.kind).static_fields
         out += _model_fields(p, f"pursuers[{i}]", static)
@@ -945,9 +952,7 @@ def build_setup(
         if scenario.well_clear is None
         else np.stack([col(f) for f in WELL_CLEAR_FIELDS], axis=1),
         filter=flt,
-        sensor=None
-        if scenario.evader.sensor is None
-        else sensor_setup(scenario.evader.sensor, scenario.dt, n),
+        sensor=_sensor(scenario, over, n),
         turbulence=None
         if scenario.turbulence is None
         else disturbance_setup(scenario.turbulence, [p.enabled for p in scenario.pursuers], over, n)
@@ -958,6 +963,17 @@ def build_setup(
             scenario.dt,
         ),
     )
+
+
+def _sensor(scenario: Scenario, over: Mapping[str, np.ndarray], n: int) -> Any:
+    """The evader's sensor for ``n`` episodes (``None``: perfect sensing)."""
+    cfg = scenario.evader.sensor
+    if cfg is None:
+        return None
+    cols = {k: v for k, v in _columns(cfg, "evader.sensor", over, n).items() if v.dtype != object}
+    k = sum(p.enabled for p in scenario.pursuers) + len(scenario.obstacles)
+    context = SensorContext(n=n, dt=scenario.dt, n_obstacles=k)
+    return sensor_setup(component("sensor", cfg.kind), cfg, cols, context)
 
 
 # ---- presets -----------------------------------------------------------------------------

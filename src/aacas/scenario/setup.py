@@ -40,7 +40,8 @@ class GameSetup:
         well_clear: ``(B, 3)`` DAA thresholds per episode (DTHR m, TTHR s, NMAC radius m;
             :mod:`aacas.components.monitors`), or ``None``: no DAA metrics (static per batch).
         filter: the evader's safety filter (:mod:`aacas.components.filters`), or ``None``.
-        sensor: the evader's sensor (:mod:`aacas.components.sensors`), or ``None`` (perfect).
+        sensor: the evader's sensor (:class:`aacas.components.sensors.base.EvaderSensor`),
+            or ``None`` (perfect sensing).
         turbulence: Dryden filter coefficients per agent, or ``None`` for none.
     """
 
@@ -116,7 +117,7 @@ class GameSetup:
             tuple((type(p.component), tuple(sorted(p.params)), p.static) for p in self.pursuers),
             None if self.paths is None else self.paths.coeffs.shape[1:],
             self.well_clear is not None,
-            None if self.sensor is None else self.sensor.static,
+            None if self.sensor is None else self.sensor.key(),
             None if self.turbulence is None else self.turbulence.static,
         )
         return key if self.filter is None else (*key, self.filter.key())
