@@ -158,8 +158,8 @@ def test_per_episode_values_agree_on_both_engines_to_rounding() -> None:
 def test_the_kernel_moves_only_the_disturbed_aircraft_with_it() -> None:
     sc = Scenario.from_dict(straight_pair(**seq([1.0, 0.0], [0.0, 1.0], agent="pursuers[0]")))
     src = _build(build_setup(sc, n=2))[0]
-    assert src.count("move_gust(") == 1 and "gust_advance" not in src.split("import")[-1]
-    assert "dk = math.floor" in src
+    assert src.count("move_gust(") == 1 and "D_ADV" not in src
+    assert "sequence_gust as D_GUST" in src and src.count("D_GUST(") == 1
 
 
 # ---- errors -----------------------------------------------------------------------------------

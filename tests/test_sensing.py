@@ -13,14 +13,10 @@ import scipy.linalg
 
 import aacas
 from aacas.components.base import episode_keys
+from aacas.components.disturbances.base import GustView
+from aacas.components.disturbances.dryden import _lateral, dryden_parameters, lateral
 from aacas.components.sensors.base import FAR, EvaderSensor, Truth
 from aacas.components.sensors.noisy import TRACKERS, sense_row
-from aacas.components.turbulence import (
-    TurbulenceState,
-    _lateral,
-    dryden_parameters,
-    turbulence_setup,
-)
 from aacas.engines.compiled import _build
 from aacas.scenario.models import Scenario, build_setup, preset, scenario_fields
 from aacas.studies.experiments import position_test
@@ -313,17 +309,19 @@ def test_lateral_discretisation_is_exact(h: float) -> None:
 
 
 def _gust_run(n: int, steps: int, speed: float = 4.0) -> tuple[np.ndarray, np.ndarray, Any]:
-    cfg = Scenario.from_dict(TURB).turbulence
-    assert cfg is not None
-    turb = turbulence_setup(cfg, [np.full(n, speed)], 0.01)
+    # The evader's gusts (aircraft 0) in episodes of the given airspeed.
+    sc = _with(preset("paper-v1"), {**TURB, "evader": {"speed": speed}})
+    turb = build_setup(sc, n=n, episodes=np.arange(n)).turbulence
+    assert turb is not None
     key = episode_keys(7, np.arange(n))
-    st = TurbulenceState(turb, key)
+    st = turb.memory(key)
     u = np.empty((steps, n))
     v = np.empty((steps, n))
     for k in range(steps):
-        u[k] = st.u[:, 0]
-        v[k] = st.lateral(turb, 0)
-        st.advance(turb, key, np.full(n, k))
+        u[k] = st["u"][:, 0]
+        v[k] = lateral(turb.params, st, 0)
+        view = GustView(np.zeros(n), key, np.full(n, k), 0.01, ())
+        turb.advance(view, st)
     return u, v, turb
 
 

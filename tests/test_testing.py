@@ -16,17 +16,26 @@ import pytest
 from pydantic import Field
 
 import aacas
-from aacas.components.base import EVADERS, FILTERS, PURSUERS, SENSORS, component, kinds
+from aacas.components.base import (
+    DISTURBANCES,
+    EVADERS,
+    FILTERS,
+    PURSUERS,
+    SENSORS,
+    component,
+    kinds,
+)
 from aacas.testing import ComponentCheckError, check_component
 
 
 @pytest.mark.parametrize(
     ("role", "kind"),
     [("evader", "aacas"), ("pursuer", "pure_pursuit"), ("filter", "velocity_obstacle"),
-     ("filter", "collision_cone"), ("sensor", "noisy")],
+     ("filter", "collision_cone"), ("sensor", "noisy"), ("disturbance", "dryden")],
 )  # fmt: skip
 def test_built_in_components_pass(role: str, kind: str) -> None:
-    registry = {"evader": EVADERS, "pursuer": PURSUERS, "filter": FILTERS, "sensor": SENSORS}[role]
+    registry = {"evader": EVADERS, "pursuer": PURSUERS, "filter": FILTERS, "sensor": SENSORS,
+                "disturbance": DISTURBANCES}[role]  # fmt: skip
     component(role, kind)
     report = check_component(registry[kind], episodes=48)
     assert not report.problems
@@ -161,3 +170,16 @@ def test_the_sensor_of_docs_sensing_runs_and_passes_its_checks() -> None:
     finally:
         SENSORS.clear()
         SENSORS.update(registry_before)
+
+
+def test_the_disturbance_of_docs_sensing_runs_and_passes_its_checks() -> None:
+    text = (Path(__file__).parents[1] / "docs" / "sensing.md").read_text()
+    block = text.split("## Writing a disturbance", 1)[1].split("```python", 1)[1]
+    block = block.split("```", 1)[0]
+    registry_before = dict(DISTURBANCES)
+    try:
+        exec(compile(block, "docs/sensing.md", "exec"), {"__name__": "docs_sensing"})  # noqa: S102
+        assert "push" in DISTURBANCES
+    finally:
+        DISTURBANCES.clear()
+        DISTURBANCES.update(registry_before)

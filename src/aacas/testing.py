@@ -14,9 +14,9 @@ component must give for the rest of aacas to trust it:
   outcome for outcome (at most ``tolerance`` of the episodes may part, from last-bit
   differences of ``sin``, ``cos`` and ``atan2``), and its threads do not change a result.
 
-Evaders, pursuers, safety filters and sensors are checked the same way. The class need not be
-registered: it is registered for the check under its ``kind`` and the registry is
-restored afterwards.
+Evaders, pursuers, safety filters, sensors and disturbances are checked the same way.
+The class need not be registered: it is registered for the check under its ``kind`` and
+the registry is restored afterwards.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ class CheckReport:
 
     Attributes:
         kind: the component's kind.
-        role: ``evader``, ``pursuer``, ``filter`` or ``sensor``.
+        role: ``evader``, ``pursuer``, ``filter``, ``sensor`` or ``disturbance``.
         engines: the engines it ran on.
         passed: the checks that held.
         problems: the checks that did not, one line each.
@@ -88,6 +88,8 @@ def _scenario(role: str, kind: str, base: Scenario | None) -> Scenario:
         return sc.with_values({"evader.kind": kind})
     if role == "pursuer":
         return sc.with_values({"pursuers[0].kind": kind})
+    if role == "disturbance":
+        return sc.with_values({"turbulence": {"kind": kind}})
     return sc.with_values({f"evader.{role}": {"kind": kind}})
 
 
@@ -124,7 +126,8 @@ def _config_checks(report: CheckReport, cls: Any, role: str, sc: Scenario) -> No
     model = cls.Config
     undocumented = [n for n, f in model.model_fields.items() if not f.description]
     report.check("every config field has a description", not undocumented, f"{undocumented}")
-    prefix = {"evader": "evader", "pursuer": "pursuers[0]"}.get(role, f"evader.{role}")
+    prefixes = {"evader": "evader", "pursuer": "pursuers[0]", "disturbance": "turbulence"}
+    prefix = prefixes.get(role, f"evader.{role}")
     own = [
         s
         for s in scenario_fields(sc)
@@ -157,14 +160,15 @@ def check_component(
     overrides: Mapping[str, Any] | None = None,
     raise_on_failure: bool = True,
 ) -> CheckReport:
-    """Check an evader, pursuer, safety-filter or sensor class on every engine that claims it.
+    """Check a component class (any stage) on every engine that claims it.
 
     Args:
         cls: the component class (an :class:`aacas.Evader`, :class:`aacas.Pursuer`,
-            :class:`aacas.SafetyFilter` or :class:`aacas.Sensor` subclass with a ``kind``
-            and a ``Config``).
+            :class:`aacas.SafetyFilter`, :class:`aacas.Sensor` or
+            :class:`aacas.Disturbance` subclass with a ``kind`` and a ``Config``).
         scenario: the game to plug it into (default: the paper's, ``t_max = 6``; for a
-            filter or a sensor, the evader of ``scenario`` gets it).
+            filter or a sensor, the evader of ``scenario`` gets it; a disturbance
+            replaces its ``turbulence`` table).
         episodes: episodes per run (random pursuer starts and evader headings).
         seed: seed of the starts.
         tolerance: the fraction of episodes whose outcome or step count may differ
@@ -178,7 +182,7 @@ def check_component(
     role = role_of(cls)
     if role is None:
         raise ComponentCheckError(
-            f"{cls!r} is not an Evader, Pursuer, SafetyFilter or Sensor subclass"
+            f"{cls!r} is not an Evader, Pursuer, SafetyFilter, Sensor or Disturbance subclass"
         )
     kind = getattr(cls, "kind", None)
     if not isinstance(kind, str) or not kind or ":" in kind:
@@ -220,7 +224,10 @@ def check_component(
         why = _same(a, simulate(build_setup(sc, over), engine="numpy", chunk_size=7))
         report.check("the chunk size changes no result", not why, why)
         half = episodes // 2
-        part = simulate(build_setup(sc, {k: v[half:] for k, v in over.items()}), engine="numpy")
+        # The second half alone, as the same episodes (their indices key their randomness).
+        rest_over = {k: v[half:] for k, v in over.items()}
+        ids = np.arange(half, episodes)
+        part = simulate(build_setup(sc, rest_over, episodes=ids), engine="numpy")
         whole = _take(a, slice(half, None))
         rest = _take(part, slice(None))
         differ = [n for n in whole if not np.array_equal(whole[n], rest[n])]

@@ -44,6 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, Field, SerializeAsAny, field_validator, model_serializer
 
+from aacas.components.disturbances.base import DISTURBANCES, Disturbance
 from aacas.components.filters.base import FILTERS, FilterConfig, SafetyFilter
 from aacas.components.sensors.base import SENSORS, Sensor, SensorConfig
 from aacas.core import batching
@@ -390,9 +391,11 @@ class Pursuer(Component):
 EVADERS: dict[str, type[Evader]] = {}
 PURSUERS: dict[str, type[Pursuer]] = {}
 #: The roles a component plays, each with its registry and base class.
-ROLES = ("evader", "pursuer", "filter", "sensor")
+ROLES = ("evader", "pursuer", "filter", "sensor", "disturbance")
 #: The sensor kind of an ``evader.sensor`` table that names none.
 DEFAULT_SENSOR = "noisy"
+#: The disturbance kind of a ``turbulence`` table that names none.
+DEFAULT_DISTURBANCE = "dryden"
 #: The entry-point group through which installed packages offer components.
 ENTRY_POINTS = "aacas.components"
 
@@ -403,17 +406,24 @@ def _registry(role: str) -> dict[str, Any]:
         "pursuer": PURSUERS,
         "filter": FILTERS,
         "sensor": SENSORS,
+        "disturbance": DISTURBANCES,
     }
     return registries[role]
 
 
 def _base(role: str) -> type:
-    bases = {"evader": Evader, "pursuer": Pursuer, "filter": SafetyFilter, "sensor": Sensor}
+    bases = {
+        "evader": Evader,
+        "pursuer": Pursuer,
+        "filter": SafetyFilter,
+        "sensor": Sensor,
+        "disturbance": Disturbance,
+    }
     return bases[role]
 
 
 def role_of(cls: Any) -> str | None:
-    """A component class's role: evader, pursuer, filter or sensor (``None``: none)."""
+    """A component class's role: evader, pursuer, filter, sensor or disturbance, or ``None``."""
     if not isinstance(cls, type):
         return None
     return next((r for r in ROLES if issubclass(cls, _base(r))), None)
@@ -423,12 +433,15 @@ def register(cls: Any) -> Any:
     """Register a component class under its ``kind`` (usable as a class decorator).
 
     The class is an :class:`Evader`, a :class:`Pursuer`, a
-    :class:`aacas.components.filters.base.SafetyFilter` or a
-    :class:`aacas.components.sensors.base.Sensor`.
+    :class:`aacas.components.filters.base.SafetyFilter`, a
+    :class:`aacas.components.sensors.base.Sensor` or a
+    :class:`aacas.components.disturbances.base.Disturbance`.
     """
     role = role_of(cls)
     if role is None:
-        raise TypeError(f"{cls!r} is not an Evader, Pursuer, SafetyFilter or Sensor subclass")
+        raise TypeError(
+            f"{cls!r} is not an Evader, Pursuer, SafetyFilter, Sensor or Disturbance subclass"
+        )
     kind = getattr(cls, "kind", None)
     if not isinstance(kind, str) or not kind or ":" in kind:
         raise TypeError(f"{cls.__name__}.kind must be a name without ':', got {kind!r}")
@@ -558,11 +571,13 @@ def _load_builtins() -> None:
     if _loaded:
         return
     import aacas.components.agents  # noqa: F401  (registers the built-in kinds)
+    from aacas.components.disturbances import load_kinds as load_disturbances
     from aacas.components.filters import load_kinds
     from aacas.components.sensors import load_kinds as load_sensors
 
     load_kinds()
     load_sensors()
+    load_disturbances()
     _loaded.append(True)
 
 
@@ -658,7 +673,10 @@ __all__ = [
     "Pursuer",
     "PursuerConfig",
     "PursuerView",
+    "DEFAULT_DISTURBANCE",
     "DEFAULT_SENSOR",
+    "DISTURBANCES",
+    "Disturbance",
     "ROLES",
     "Randoms",
     "Rate",

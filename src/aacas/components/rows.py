@@ -64,6 +64,30 @@ def move(s, rows, dt, swept, heading, A, G, W, ang, start):  # type: ignore[no-u
 
 
 @nb.njit(inline="always", error_model="numpy")
+def move_gust(s, rows, dt, swept, heading, A, G, W, ang, start, GU):  # type: ignore[no-untyped-def]
+    """``aacas.components.rows.move`` with the agent's gust ``GU = (GX, GY)`` added."""
+    x, y, h, c, sn, v = A[:6]
+    if swept:
+        for i in range(rows):
+            s[start[0] + i] = s[x + i]
+            s[start[1] + i] = s[y + i]
+    for i in range(rows):
+        head = s[h + i]
+        if heading:
+            u = clip(wrap_near(s[ang + i] - head) * s[G[0] + i], s[G[1] + i])
+        else:
+            u = clip(s[ang + i], s[G[1] + i])
+        speed = s[v + i]
+        if W[8]:
+            s[x + i] = s[x + i] + (speed * s[c + i] + (s[W[4] + i] + s[GU[0] + i])) * dt
+            s[y + i] = s[y + i] + (speed * s[sn + i] + (s[W[5] + i] + s[GU[1] + i])) * dt
+        else:
+            s[x + i] = s[x + i] + (speed * s[c + i] + s[GU[0] + i]) * dt
+            s[y + i] = s[y + i] + (speed * s[sn + i] + s[GU[1] + i]) * dt
+        s[h + i] = wrap_near(head + u * dt)
+
+
+@nb.njit(inline="always", error_model="numpy")
 def obstacle_velocity(s, i, W, o):  # type: ignore[no-untyped-def]
     """Ground velocity (m/s) of obstacle ``o`` as the evader sees it, wind included.
 
@@ -89,4 +113,12 @@ def agent_velocity(s, i, W, A):  # type: ignore[no-untyped-def]
     return vx, vy
 
 
-__all__ = ["agent_velocity", "clip", "move", "obstacle_velocity", "uniform_row", "wrap_near"]
+__all__ = [
+    "agent_velocity",
+    "clip",
+    "move",
+    "move_gust",
+    "obstacle_velocity",
+    "uniform_row",
+    "wrap_near",
+]

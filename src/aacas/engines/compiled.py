@@ -127,13 +127,13 @@ def supports(setup: GameSetup) -> str | None:
             )
         if not float(np.max(flt.bound, initial=0.0)) * setup.dt < math.pi:
             return "evader.filter: its turn-rate bound needs bound * dt < pi"
-    sensor = setup.sensor
-    if sensor is not None and sensor.component.compiled is None:
-        sc = sensor.component
-        return (
-            f"evader.sensor (kind {sc.kind!r}, {type(sc).__module__}.{type(sc).__name__}) "
-            "has no compiled rule"
-        )
+    for name, part in (("evader.sensor", setup.sensor), ("turbulence", setup.turbulence)):
+        if part is not None and part.component.compiled is None:
+            pc = part.component
+            return (
+                f"{name} (kind {pc.kind!r}, {type(pc).__module__}.{type(pc).__name__}) "
+                "has no compiled rule"
+            )
     if not setup.pursuers and setup.paths is None:
         return "a game without other agents (nothing to avoid)"
     if len(setup.pursuers) > MAX_PURSUERS:
@@ -324,9 +324,13 @@ def _sources(setup: GameSetup) -> str:
     if setup.filter is not None:
         mods |= _rule_modules(setup.filter.component.compiled.row)
     if extras.active(setup):
-        mods |= {"aacas.components.turbulence", "aacas.components.disturbances", extras.__name__}
+        mods.add(extras.__name__)
     if setup.sensor is not None and setup.sensor.component.compiled is not None:
         mods |= _rule_modules(setup.sensor.component.compiled.row)
+    if setup.turbulence is not None and setup.turbulence.component.compiled is not None:
+        rule = setup.turbulence.component.compiled
+        for fn in (rule.gust, rule.init, rule.advance):
+            mods |= _rule_modules(fn) if fn is not None else set()
     parts = []
     for m in sorted(mods):
         try:
@@ -838,8 +842,10 @@ def _table(setup: GameSetup, k: Kernel) -> np.ndarray:
             assert setup.sensor is not None
             table[:, c] = setup.sensor.params[what.split(".", 1)[1]]
             continue
-        if callable(how):  # a turbulence column
-            table[:, c] = how(setup)
+        if isinstance(how, tuple) and how[0] == "disturbance":  # a disturbance's parameter
+            assert setup.turbulence is not None
+            value = setup.turbulence.params[how[1]]
+            table[:, c] = value if how[2] is None else value[:, how[2]]
             continue
         if how is None and "." not in what:
             table[:, c] = getattr(setup, what)

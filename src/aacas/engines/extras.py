@@ -11,12 +11,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from aacas.components.disturbances import DisturbanceSetup, kernel_lines
-from aacas.components.sensors.base import SENSOR_STREAMS, STREAMS_PER_OBSTACLE
-from aacas.components.turbulence import TURBULENCE_STREAMS
-from aacas.scenario.setup import GameSetup
+import numpy as np
 
-_TURBULENCE_COLUMNS = ("su", "au", "bu", "sv", "f11", "f12", "f21", "f22", "l11", "l21", "l22")
+from aacas.components.disturbances.base import DISTURBANCE_STREAMS, STREAMS_PER_AIRCRAFT
+from aacas.components.sensors.base import SENSOR_STREAMS, STREAMS_PER_OBSTACLE
+from aacas.scenario.setup import GameSetup
 
 
 @dataclass
@@ -47,18 +46,85 @@ def active(setup: GameSetup) -> bool:
 
 
 def signature(setup: GameSetup) -> tuple[Any, ...]:
-    """What of the sensor and the turbulence changes the kernel text."""
-    sensor = setup.sensor
+    """What of the sensor and the disturbance changes the kernel text."""
+    sensor, turb = setup.sensor, setup.turbulence
     return (
         None if sensor is None else (sensor.key(), _rule_key(sensor.component.compiled)),
-        None if setup.turbulence is None else setup.turbulence.static,
+        None if turb is None else (turb.key(), _rule_key(turb.component.compiled)),
     )
 
 
 def _rule_key(rule: Any) -> Any:
     if rule is None:
         return None
-    return rule.row, rule.params
+    return tuple(getattr(rule, f) for f in ("row", "gust", "init", "advance") if hasattr(rule, f))
+
+
+def _ref(fn: Callable[..., Any], alias: str, imports: list[str]) -> str:
+    py = getattr(fn, "py_func", fn)
+    imports.append(f"from {py.__module__} import {py.__name__} as {alias}")
+    return alias
+
+
+def _disturb(
+    out: Extras,
+    turb: Any,
+    new: Callable[[], int],
+    state: Callable[[float], int],
+    tab: Callable[[str, Any], int],
+    W: tuple[int, ...],
+    agents: list[tuple[int, ...]],
+    rows: int,
+) -> None:
+    """The disturb stage: each moved aircraft's gust fields, from the component's rules.
+
+    Leaves the step's first loop over rows open, for the lines that read the gusts.
+    """
+    rule = turb.component.compiled
+    static = dict(turb.static)
+    names = tuple(rule.params(static))
+    C = tuple(int(c) for c in rule.constants(static))
+    inits = tuple(float(v) for v in rule.memory(static))
+    gust = _ref(rule.gust, "D_GUST", out.imports)
+    shared: dict[str, int] = {}
+
+    def column(q: str, a: int) -> int:
+        if np.ndim(turb.params[q]) == 2:  # one column per aircraft
+            return tab(f"turbulence.{q}[{a}]", ("disturbance", q, a))
+        if q not in shared:
+            shared[q] = tab(f"turbulence.{q}", ("disturbance", q, None))
+        return shared[q]
+
+    out.gusts = [None] * len(agents)
+    pre = [
+        "for i in range(rows):",
+        "    dk = ints[STEP + i]",
+        "    dkey = ints[KEY + i]",
+        f"    dt0 = s[{W[0]} + i]",
+    ]
+    post: list[str] = []
+    for a in turb.agents:
+        P = tuple(column(q, a) for q in names)
+        M = tuple(state(v) for v in inits)
+        GX, GY = new(), new()
+        base = DISTURBANCE_STREAMS + STREAMS_PER_AIRCRAFT * a
+        A = agents[a]
+        pre += [
+            f"    gx, gy = {gust}(s, i, dkey, dk, dt0, dt, {base}, {C}, {P}, {M}, "
+            f"s[{A[3]} + i], s[{A[4]} + i])",
+            f"    s[{GX} + i] = gx",
+            f"    s[{GY} + i] = gy",
+        ]
+        if rule.init is not None:
+            init = _ref(rule.init, "D_INIT", out.imports)
+            out.load.append(f"{init}(s, i, keys[e], {base}, {C}, {P}, {M})")
+        if rule.advance is not None:
+            adv = _ref(rule.advance, "D_ADV", out.imports)
+            post.append(f"    {adv}(s, i, ints[KEY + i], ints[STEP + i], {base}, {C}, {P}, {M})")
+        out.gusts[a] = (GX, GY)
+    out.pre += pre
+    if post:
+        out.post += ["for i in range(rows):", *post]
 
 
 def emit(
@@ -87,39 +153,12 @@ def emit(
         rows: the kernel's ``ROWS``.
     """
     out = Extras(xv=tuple(obs))
-    out.imports.append(
-        "from aacas.components.turbulence import gust_advance, gust_init, gust_world, move_gust"
-    )
+    out.imports.append("from aacas.components.rows import move_gust")
     wind = W[8] != 0
     truth_v: list[tuple[str, str]] = []
     turb = setup.turbulence
-    if isinstance(turb, DisturbanceSetup):  # a scripted disturbance on one aircraft
-        lines, fields = kernel_lines(turb, new, tab, W[0])
-        out.pre += lines
-        out.gusts = [None] * len(agents)
-        out.gusts[turb.agent] = fields
-        turb = None
-    gust_cols: list[tuple[int, ...]] = []
-    gust_fields: list[tuple[int, ...]] = []
     if turb is not None:
-        for a, _A in enumerate(agents):
-            C = tuple(
-                tab(f"turbulence.{c}[{a}]", lambda s, c=c, a=a: getattr(s.turbulence, c)[:, a])
-                for c in _TURBULENCE_COLUMNS
-            )
-            G = tuple(new() for _ in range(5))
-            gust_cols.append(C)
-            gust_fields.append(G)
-            base = TURBULENCE_STREAMS + 16 * a
-            out.load.append(f"gust_init(s, i, keys[e], {base}, {G}, {C})")
-            out.post.append(
-                f"    gust_advance(s, i, ints[KEY + i], ints[STEP + i], {base}, {G}, {C})"
-            )
-        out.gusts = [(G[3], G[4]) for G in gust_fields]
-        out.pre.append("for i in range(rows):")
-        for A, G, C in zip(agents, gust_fields, gust_cols, strict=True):
-            out.pre.append(f"    gust_world(s, i, {G}, {C}, s[{A[3]} + i], s[{A[4]} + i])")
-        out.post.insert(0, "for i in range(rows):")
+        _disturb(out, turb, new, state, tab, W, agents, rows)
     # The true ground velocity of each obstacle, as the evader's numpy view has it.
     xv = list(obs)
     for j, o in enumerate(obs):
@@ -152,8 +191,7 @@ def emit(
     P = tuple(tab(f"sensor.{q}", "sensor") for q in rule.params)
     C = tuple(int(c) for c in rule.constants(static))
     inits = tuple(float(v) for v in rule.memory(static))
-    py = getattr(rule.row, "py_func", rule.row)
-    out.imports.append(f"from {py.__module__} import {py.__name__} as S_ROW")
+    row = _ref(rule.row, "S_ROW", out.imports)
     lines = ["for i in range(rows):", "    k = ints[STEP + i]", "    key = ints[KEY + i]"]
     est = []
     for j, o in enumerate(obs):
@@ -163,7 +201,7 @@ def emit(
         base = SENSOR_STREAMS + STREAMS_PER_OBSTACLE * j
         truth = f"s[{o[0]} + i], s[{o[1]} + i], {vx}, {vy}, s[{o[4]} + i], s[{o[5]} + i]"
         lines += [
-            f"    ex, ey, evx, evy, esp = S_ROW(s, i, key, k, dt, {rows}, {base}, {C}, {P}, "
+            f"    ex, ey, evx, evy, esp = {row}(s, i, key, k, dt, {rows}, {base}, {C}, {P}, "
             f"{M}, {truth})",
             f"    s[{X} + i] = ex",
             f"    s[{Y} + i] = ey",

@@ -40,10 +40,10 @@ from aacas.components.base import (
     PursuerView,
     Randoms,
 )
+from aacas.components.disturbances.base import GustView
 from aacas.components.filters.base import FilterView
 from aacas.components.monitors import Tracker, wcv
 from aacas.components.sensors.base import Truth
-from aacas.components.turbulence import TurbulenceSetup, TurbulenceState
 from aacas.core.kinematics import Array, Unicycle, euler_step, heading_rate, wrap_angle
 from aacas.core.obstacles import PolynomialPaths
 from aacas.core.processes import die_with_parent, process_context
@@ -208,8 +208,7 @@ class WorkingBatch:
         self.daa = _tracker(self.evader, self.pursuers, self.s, float(clock[0]), self.geo)
         sensor, turb = self.s.sensor, self.s.turbulence
         self.sense = None if sensor is None else sensor.memory(len(rows), k)
-        dryden = isinstance(turb, TurbulenceSetup)
-        self.turb = TurbulenceState(turb, self.s.key) if dryden else None
+        self.turb = None if turb is None else turb.memory(self.s.key)
 
     @staticmethod
     def _start(evader: Unicycle, pursuers: list[Unicycle], s: GameSetup, t: float) -> _Geometry:
@@ -254,7 +253,7 @@ class WorkingBatch:
         if self.sense is not None:
             _put_memory(self.sense, rows, new.sensor.memory(len(rows), k))
         if self.turb is not None:
-            self.turb.put(rows, TurbulenceState(new.turbulence, new.key))
+            _put_memory(self.turb, rows, new.turbulence.memory(new.key))
 
     def keep(self, rows: NDArray[np.intp]) -> None:
         """Drop every working row not in ``rows``."""
@@ -275,7 +274,7 @@ class WorkingBatch:
         if self.sense is not None:
             self.sense = {k: v[rows] for k, v in self.sense.items()}
         if self.turb is not None:
-            self.turb = self.turb.take(rows)
+            self.turb = {k: v[rows] for k, v in self.turb.items()}
 
 
 def _put(target: Any, rows: NDArray[np.intp], source: Any) -> None:
@@ -459,12 +458,9 @@ def step(
     given = None if commands is None else commands[0]
     gusts: list[tuple[Array, Array] | None] | None = None
     if b.turb is not None:  # each aircraft's gust this step, from its state at the start
-        turb = s.turbulence
-        gusts = [b.turb.gust(turb, j, a.cos, a.sin) for j, a in enumerate([evader, *b.pursuers])]
-    elif (
-        s.turbulence is not None
-    ):  # a scripted disturbance on one aircraft (aacas.components.disturbances)
-        gusts = s.turbulence.gusts(t, 1 + len(b.pursuers))
+        headings = tuple((a.cos, a.sin) for a in [evader, *b.pursuers])
+        gust_view = GustView(t, s.key, b.steps, dt, headings)
+        gusts = s.turbulence.gusts(gust_view, b.turb)
     if given is None:
         obstacles = observe(b, t, wind)
         if gusts is not None:
@@ -499,7 +495,7 @@ def step(
     if commands is not None:
         b.applied = (u, tuple(applied))
     if b.turb is not None:
-        b.turb.advance(s.turbulence, s.key, b.steps)
+        s.turbulence.advance(gust_view, b.turb)
     b.steps += 1
     t_new = clock.take(b.steps, mode="clip")
 

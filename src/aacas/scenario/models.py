@@ -43,6 +43,7 @@ from pydantic.fields import FieldInfo
 
 from aacas.components.agents.lead_point import lead_point_heading
 from aacas.components.base import (
+    DEFAULT_DISTURBANCE,
     DEFAULT_SENSOR,
     MAX_RATE,
     STRICT,
@@ -55,12 +56,15 @@ from aacas.components.base import (
     component,
     episode_keys,
 )
-from aacas.components.disturbances import DisturbanceConfig, disturbance_setup
+from aacas.components.disturbances.base import (
+    DisturbanceConfig,
+    DisturbanceContext,
+    disturbance_setup,
+)
 from aacas.components.filters.base import FilterConfig, FilterContext, filter_setup
 from aacas.components.monitors import FIELDS as WELL_CLEAR_FIELDS
 from aacas.components.monitors import WellClear
 from aacas.components.sensors.base import SensorConfig, SensorContext, sensor_setup
-from aacas.components.turbulence import TurbulenceConfig, turbulence_setup
 from aacas.core.errors import ConfigError
 from aacas.core.kinematics import Unicycle, wrap_angle
 from aacas.core.obstacles import PolynomialPaths
@@ -196,7 +200,7 @@ class Scenario(BaseModel):
     well_clear: WellClear | None = Field(
         None, description="thresholds of the DAA metrics; none: the metrics are not computed"
     )
-    turbulence: TurbulenceConfig | DisturbanceConfig | None = Field(
+    turbulence: SerializeAsAny[DisturbanceConfig] | None = Field(
         None, description="gusts on every aircraft (none = no turbulence; docs/sensing.md)"
     )
 
@@ -245,19 +249,19 @@ class Scenario(BaseModel):
     @field_validator("turbulence", mode="before")
     @classmethod
     def _turbulence_kind(cls, value: Any) -> Any:
-        # The table's kind picks its model: "dryden" (the default) or "sequence".
+        # The table's kind picks its model: "dryden" (the default), "sequence", or another
+        # registered disturbance.
         if not isinstance(value, Mapping):
             return value
-        kind = value.get("kind", "dryden")
-        models: dict[str, type[BaseModel]] = {
-            "dryden": TurbulenceConfig,
-            "sequence": DisturbanceConfig,
-        }
-        if not isinstance(kind, str) or kind not in models:
-            raise ValueError(f"turbulence.kind = {kind!r}: expected 'dryden' or 'sequence'")
-        model = models[kind]
+        kind = value.get("kind", DEFAULT_DISTURBANCE)
+        if not isinstance(kind, str):
+            raise ValueError(f"turbulence.kind = {kind!r}: expected a disturbance kind name")
         try:
-            return model.model_validate(dict(value))
+            model = component("disturbance", kind).Config
+        except ConfigError as exc:
+            raise ValueError(f"turbulence.kind = {kind!r}: {exc}") from None
+        try:
+            return model.model_validate({**value, "kind": kind})
         except ValidationError as exc:
             raise ValueError(format_validation_error(exc, "turbulence", model)) from None
 
@@ -687,8 +691,8 @@ def scenario_fields(scenario: Scenario) -> list[FieldSpec]:
         out += _model_fields(scenario.well_clear, "well_clear", frozenset())
     if scenario.turbulence is not None:
         turb = scenario.turbulence
-        names = getattr(turb, "static_fields", None) or frozenset(type(turb).model_fields)
-        out += _model_fields(turb, "turbulence", names)
+        static = component("disturbance", turb.kind).static_fields(turb)
+        out += _model_fields(turb, "turbulence", static)
     return out
 
 
@@ -953,16 +957,25 @@ def build_setup(
         else np.stack([col(f) for f in WELL_CLEAR_FIELDS], axis=1),
         filter=flt,
         sensor=_sensor(scenario, over, n),
-        turbulence=None
-        if scenario.turbulence is None
-        else disturbance_setup(scenario.turbulence, [p.enabled for p in scenario.pursuers], over, n)
-        if isinstance(scenario.turbulence, DisturbanceConfig)
-        else turbulence_setup(
-            scenario.turbulence,
-            [evader.state.speed] + [p.state.speed for p in pursuers],
-            scenario.dt,
-        ),
+        turbulence=_disturbance(scenario, over, n, [evader, *pursuers]),
     )
+
+
+def _disturbance(
+    scenario: Scenario, over: Mapping[str, np.ndarray], n: int, aircraft: list[Agent]
+) -> Any:
+    """The batch's disturbance (``None``: none, or one that moves no aircraft)."""
+    cfg = scenario.turbulence
+    if cfg is None:
+        return None
+    cols = {k: v for k, v in _columns(cfg, "turbulence", over, n).items() if v.dtype != object}
+    context = DisturbanceContext(
+        n=n,
+        dt=scenario.dt,
+        speeds=tuple(a.state.speed for a in aircraft),
+        enabled=tuple(p.enabled for p in scenario.pursuers),
+    )
+    return disturbance_setup(component("disturbance", cfg.kind), cfg, cols, context)
 
 
 def _sensor(scenario: Scenario, over: Mapping[str, np.ndarray], n: int) -> Any:

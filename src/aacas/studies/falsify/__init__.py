@@ -21,10 +21,11 @@ Decision variables (one of them per search):
 - ``initial = {"pursuer.x" = [lo, hi], ...}``: any per-episode numeric fields within
   ranges, the laws unchanged;
 - ``disturbance = {segments = K, bound = d}``: a scripted disturbance velocity
-  (:mod:`aacas.components.disturbances`) on one aircraft, ``K`` values ``(dx, dy)`` in the disc
-  ``|(dx, dy)| <= d``, each held for ``t_max / K`` s; alone or together with one of the
-  others. The search samples each pair in the box ``[-d, d]^2`` and scales a point
-  outside the disc radially onto its circle (a radial clip).
+  (:mod:`aacas.components.disturbances.sequence`) on one aircraft, ``K`` values
+  ``(dx, dy)`` in the disc ``|(dx, dy)| <= d``, each held for ``t_max / K`` s; alone or
+  together with one of the others. The search samples each pair in the box
+  ``[-d, d]^2`` and scales a point outside the disc radially onto its circle (a radial
+  clip).
 
 Methods: cross-entropy (``ce``: a diagonal Gaussian clipped to the box, refitted to
 the elite fraction with smoothing, its spread floored; the first iteration is

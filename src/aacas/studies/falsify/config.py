@@ -7,7 +7,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field, ValidationError, model_validator
 
-from aacas.components.disturbances import agent_index
+from aacas.components.disturbances.sequence import agent_index
 from aacas.core.errors import ConfigError
 from aacas.core.units import MAX_ENTRIES, STRICT, Positive, Rate
 from aacas.scenario.models import canonical, format_validation_error, parse_path

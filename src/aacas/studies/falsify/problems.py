@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from aacas.components.disturbances import DisturbanceConfig, agent_index
+from aacas.components.disturbances.sequence import SequenceConfig, agent_index
 from aacas.core.errors import ConfigError
 from aacas.engines import simulate
 from aacas.scenario.models import Scenario, build_setup, canonical, field_spec
@@ -296,7 +296,7 @@ def _disturbance_problem(
         raise ConfigError(
             f"{where}.duration = {span!r}: longer than the episode (t_max = {scenario.t_max!r} s)"
         )
-    table = DisturbanceConfig(
+    table = SequenceConfig(
         agent=dist.agent,
         segment=(scenario.t_max if span is None else span) / k,
         dx=[0.0] * k,
