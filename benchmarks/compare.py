@@ -25,7 +25,10 @@ import numpy as np
 try:  # the layered package
     from aacas.engines import simulate
     from aacas.outputs.reproduce import sweeps
-    from aacas.scenario.models import build_setup
+    try:
+        from aacas.scenario.build import build_setup
+    except ImportError:  # a tree from before the scenario modules were split
+        from aacas.scenario.models import build_setup
     from aacas.scenario.setup import GameSetup
     from aacas.sweeps.sweep import cell_groups
 except ImportError:  # a tree from before the layers

@@ -18,7 +18,8 @@ import numpy as np
 
 from aacas.engines.game import GameSetup, simulate
 from aacas.outputs.reproduce import sweeps
-from aacas.scenario.models import Scenario, build_setup
+from aacas.scenario.build import build_setup
+from aacas.scenario.models import Scenario
 from aacas.sweeps.sweep import cell_groups
 
 

@@ -52,7 +52,7 @@ from aacas.core.processes import default_workers
 from aacas.engines.compiled import DEFAULT_ROWS
 from aacas.engines.game import DEFAULT_CHUNK, GameSetup, simulate
 from aacas.outputs.reproduce import sweeps
-from aacas.scenario.models import build_setup
+from aacas.scenario.build import build_setup
 from aacas.sweeps.sweep import cell_groups
 from reference import RefScenario, run_episode  # noqa: E402
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import aacas
-from aacas.scenario.models import preset
+from aacas.scenario.presets import preset
 from aacas.studies import experiments
 from aacas.sweeps.sweep import field_units
 

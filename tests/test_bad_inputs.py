@@ -24,7 +24,9 @@ from typer.testing import CliRunner
 
 import aacas
 from aacas.cli import app
-from aacas.scenario.models import canonical, preset, scenario_fields
+from aacas.scenario.fields import scenario_fields
+from aacas.scenario.paths import canonical
+from aacas.scenario.presets import preset
 
 runner = CliRunner()
 SEED = 20_260_521

@@ -23,7 +23,9 @@ from typer.testing import CliRunner
 
 from aacas.cli import app
 from aacas.cli.common import console, err_console
-from aacas.scenario.models import Scenario, preset, scenario_fields
+from aacas.scenario.fields import scenario_fields
+from aacas.scenario.models import Scenario
+from aacas.scenario.presets import preset
 from aacas.sweeps.sweep import load_toml
 
 runner = CliRunner()

@@ -23,7 +23,7 @@ import aacas.engines
 import aacas.engines.numpy
 from aacas import ConfigError
 from aacas.components.base import EVADERS, PURSUERS, _instances, kinds
-from aacas.scenario.models import scenario_fields
+from aacas.scenario.fields import scenario_fields
 from aacas.sweeps.tiles import Tiling, compute_tile
 
 ROOT = str(Path(__file__).resolve().parent.parent)

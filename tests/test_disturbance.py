@@ -17,7 +17,10 @@ from aacas.cli import app
 from aacas.engines import simulate
 from aacas.engines.compiled import _build
 from aacas.outputs.episode import run_episode
-from aacas.scenario.models import Scenario, build_setup, field_spec, preset
+from aacas.scenario.build import build_setup
+from aacas.scenario.fields import field_spec
+from aacas.scenario.models import Scenario
+from aacas.scenario.presets import preset
 from aacas.studies.falsify import DisturbanceProblem, FalsifyConfig, falsify, problem
 
 ENGINES = ["numpy", "numba"]

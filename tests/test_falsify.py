@@ -19,7 +19,9 @@ from aacas import AacasError, ConfigError
 from aacas.cli import app
 from aacas.engines import record, simulate
 from aacas.outputs.episode import run_episode
-from aacas.scenario.models import Scenario, build_setup, preset
+from aacas.scenario.build import build_setup
+from aacas.scenario.models import Scenario
+from aacas.scenario.presets import preset
 from aacas.studies.falsify import (
     OPTIMISERS,
     FalsifyConfig,
@@ -306,7 +308,7 @@ def test_list_entries_sweep_per_episode_by_index() -> None:
     np.testing.assert_allclose(outs[0], rates * 0.5, atol=1e-9)
     np.testing.assert_allclose(outs[0], outs[1], atol=1e-12)
     assert sc.get("pursuers[0].rates[3]") == 0.0
-    spec = aacas.scenario.models.field_spec("pursuers[0].rates[3]", sc)
+    spec = aacas.scenario.fields.field_spec("pursuers[0].rates[3]", sc)
     assert spec.per_episode and spec.units == "rad/s"
 
 

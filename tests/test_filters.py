@@ -28,7 +28,8 @@ from aacas.components.filters import (
     reference_filter,
 )
 from aacas.core.schema import Outcome
-from aacas.scenario.models import build_setup, scenario_fields
+from aacas.scenario.build import build_setup
+from aacas.scenario.fields import scenario_fields
 
 R = 2.0
 

@@ -18,7 +18,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import aacas
-from aacas.scenario.models import canonical, preset, scenario_fields
+from aacas.scenario.fields import scenario_fields
+from aacas.scenario.paths import canonical
+from aacas.scenario.presets import preset
 
 BASE = preset("paper-v1")
 SPECS = scenario_fields(BASE)

@@ -27,7 +27,9 @@ from aacas.core.errors import ConfigError
 from aacas.engines import Trajectories
 from aacas.engines.batch import clock_table
 from aacas.engines.compiled import _build
-from aacas.scenario.models import Scenario, build_setup, preset
+from aacas.scenario.build import build_setup
+from aacas.scenario.models import Scenario
+from aacas.scenario.presets import preset
 from aacas.sweeps.executors import InProcess, LocalProcesses
 from aacas.sweeps.store import SweepStore
 from aacas.sweeps.sweep import SweepConfig, run_sweep

@@ -19,7 +19,10 @@ import aacas
 from aacas.components.base import episode_keys
 from aacas.components.sensors.base import FAR, EvaderSensor, Truth
 from aacas.components.sensors.quantised import Quantised, quantised_row
-from aacas.scenario.models import Scenario, build_setup, preset, scenario_fields
+from aacas.scenario.build import build_setup
+from aacas.scenario.fields import scenario_fields
+from aacas.scenario.models import Scenario
+from aacas.scenario.presets import preset
 from aacas.testing import check_component
 
 

@@ -269,7 +269,7 @@ def test_table_fields_are_static_and_keep_batches_apart() -> None:
     sc = aacas.Scenario.from_dict(
         {"t_max": 2.0, "pursuers": [small]}, base=aacas.preset("paper-v1")
     )
-    spec = {s.path: s for s in aacas.scenario.models.scenario_fields(sc)}
+    spec = {s.path: s for s in aacas.scenario.fields.scenario_fields(sc)}
     for f in ("speed", "u_max", "nodes", "horizon", "evader_speed", "accuracy"):
         assert not spec[f"pursuers[0].{f}"].per_episode, f
     assert spec["pursuers[0].gain"].per_episode

@@ -13,7 +13,7 @@ import aacas
 from aacas import engines
 from aacas.cli import app
 from aacas.core.schema import Outcomes
-from aacas.scenario.models import preset
+from aacas.scenario.presets import preset
 from aacas.scenario.setup import GameSetup
 
 runner = CliRunner()

@@ -18,7 +18,10 @@ from aacas.components.disturbances.dryden import _lateral, dryden_parameters, la
 from aacas.components.sensors.base import FAR, EvaderSensor, Truth
 from aacas.components.sensors.noisy import TRACKERS, sense_row
 from aacas.engines.compiled import _build
-from aacas.scenario.models import Scenario, build_setup, preset, scenario_fields
+from aacas.scenario.build import build_setup
+from aacas.scenario.fields import scenario_fields
+from aacas.scenario.models import Scenario
+from aacas.scenario.presets import preset
 from aacas.studies.experiments import position_test
 from aacas.sweeps.sweep import SweepConfig, run_sweep
 

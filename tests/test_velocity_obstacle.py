@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 import aacas
 from aacas.components.filters.velocity_obstacle import time_to_collision
 from aacas.core.schema import Outcome
-from aacas.scenario.models import build_setup
+from aacas.scenario.build import build_setup
 
 R = 2.0
 

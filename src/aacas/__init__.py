@@ -52,8 +52,8 @@ _NAMES: dict[str, str] = {
     "record": "aacas.engines",
     "simulate": "aacas.engines",
     "Scenario": "aacas.scenario.models",
-    "build_setup": "aacas.scenario.models",
-    "preset": "aacas.scenario.models",
+    "build_setup": "aacas.scenario.build",
+    "preset": "aacas.scenario.presets",
     "Axis": "aacas.sweeps.sweep",
     "SweepConfig": "aacas.sweeps.sweep",
     "run_sweep": "aacas.sweeps.sweep",
@@ -94,7 +94,9 @@ if TYPE_CHECKING:
     from aacas.core.errors import AacasError, ConfigError
     from aacas.core.schema import Outcome, Outcomes
     from aacas.engines import record, simulate
-    from aacas.scenario.models import Scenario, build_setup, preset
+    from aacas.scenario.build import build_setup
+    from aacas.scenario.models import Scenario
+    from aacas.scenario.presets import preset
     from aacas.scenario.setup import GameSetup
     from aacas.studies import experiments
     from aacas.sweeps.sweep import Axis, SweepConfig, run_sweep, run_sweeps

@@ -32,7 +32,9 @@ from aacas.components.base import _instances, _registry, component, role_of
 from aacas.core.errors import ConfigError
 from aacas.core.schema import Outcomes
 from aacas.engines import simulate
-from aacas.scenario.models import Scenario, build_setup, field_spec, scenario_fields
+from aacas.scenario.build import build_setup
+from aacas.scenario.fields import field_spec, scenario_fields
+from aacas.scenario.models import Scenario
 
 
 class ComponentCheckError(AssertionError):

@@ -198,7 +198,8 @@ def _parse_sets(sets: list[str] | None) -> dict[str, Any]:
 
 def _load_scenario(config: Path | None, preset_name: str, sets: list[str] | None) -> Any:
     """``config`` (a scenario TOML; its ``preset`` names the base) or the preset, then ``--set``."""
-    from aacas.scenario.models import Scenario, preset
+    from aacas.scenario.models import Scenario
+    from aacas.scenario.presets import preset
     from aacas.sweeps.sweep import load_toml
 
     data = load_toml(config) if config is not None else {}
@@ -273,7 +274,7 @@ def _check_engine(engine: str, scenario: Any = None) -> None:
     Says when ``auto`` falls back to numpy, and why.
     """
     from aacas.engines import check_engine_name, choose
-    from aacas.scenario.models import build_setup
+    from aacas.scenario.build import build_setup
 
     check_engine_name(engine)
     if scenario is not None:

@@ -69,7 +69,7 @@ def list_fields(
     field is a line of its own.
     """
     from aacas.components.base import component, kinds
-    from aacas.scenario.models import scenario_fields
+    from aacas.scenario.fields import scenario_fields
 
     _check_format(fmt)
     base = _load_scenario(config, preset_name, None)

@@ -874,7 +874,8 @@ def _table(setup: GameSetup, k: Kernel) -> np.ndarray:
 def warm_up(setup: GameSetup | None = None) -> None:
     """Load (or compile) a kernel now (the paper's game by default), e.g. before forking."""
     if setup is None:
-        from aacas.scenario.models import build_setup, preset
+        from aacas.scenario.build import build_setup
+        from aacas.scenario.presets import preset
 
         setup = build_setup(preset("paper-v1"))
     built = kernel(setup)

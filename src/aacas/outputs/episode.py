@@ -10,7 +10,8 @@ import numpy as np
 from aacas.core.atomic import write_file, write_text
 from aacas.core.schema import Outcome, Outcomes
 from aacas.engines import Trajectories, record
-from aacas.scenario.models import Scenario, build_setup
+from aacas.scenario.build import build_setup
+from aacas.scenario.models import Scenario
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,8 @@ import numpy as np
 from aacas.core.atomic import write_file
 from aacas.core.errors import ConfigError
 from aacas.engines.game import Outcome, Outcomes, Trajectories, record
-from aacas.scenario.models import Scenario, build_setup
+from aacas.scenario.build import build_setup
+from aacas.scenario.models import Scenario
 from aacas.sweeps.sweep import SAMPLE_DIM, SweepConfig
 
 #: Animations are subsampled to at most this many frames.

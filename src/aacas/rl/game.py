@@ -38,7 +38,10 @@ from aacas.core.errors import ConfigError
 from aacas.core.kinematics import Array
 from aacas.core.schema import Outcome
 from aacas.engines.stepper import Stepper, StepResult
-from aacas.scenario.models import PRESETS, Scenario, build_setup, field_spec, preset
+from aacas.scenario.build import build_setup
+from aacas.scenario.fields import field_spec
+from aacas.scenario.models import Scenario
+from aacas.scenario.presets import PRESETS, preset
 from aacas.scenario.setup import GameSetup
 
 #: The random stream of the start values drawn for ``randomize`` (far from the streams

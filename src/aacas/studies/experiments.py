@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import math
 
-from aacas.scenario.models import VARIANTS, preset
+from aacas.scenario.models import VARIANTS
+from aacas.scenario.presets import preset
 from aacas.sweeps.sweep import Axis, SweepConfig
 
 #: Table I of the paper (success rate, %), keyed by (test, variant).

@@ -47,7 +47,7 @@ def position_geometry(n: int = 50, preset_name: str = "paper-v1") -> Any:
     ``(x_p, y_p)``, x in [0, 20], y in [-10, 10], with the preset's lead-point 'aim'
     heading. Returns a :class:`aacas.sweeps.sweep.SweepConfig`.
     """
-    from aacas.scenario.models import preset
+    from aacas.scenario.presets import preset
     from aacas.sweeps.sweep import Axis, SweepConfig
 
     return SweepConfig(
@@ -90,7 +90,7 @@ def start_states(config: Any) -> dict[str, Array]:
     ``u_bound`` (:func:`turn_bound`), prefixed ``evader_`` / ``pursuer_``, and
     ``collision_radius``.
     """
-    from aacas.scenario.models import build_setup
+    from aacas.scenario.build import build_setup
     from aacas.sweeps.sweep import cell_groups
 
     names = ("x", "y", "heading", "speed", "u_bound")

@@ -33,7 +33,7 @@ import xarray as xr
 
 from aacas.core.atomic import atomic_open, write_file, write_text
 from aacas.core.errors import ConfigError
-from aacas.scenario.models import preset
+from aacas.scenario.presets import preset
 from aacas.sweeps.analysis import wilson_interval
 from aacas.sweeps.sweep import Axis, SweepConfig, run_sweeps
 

@@ -39,7 +39,8 @@ import xarray as xr
 
 from aacas.core.atomic import atomic_open, write_file, write_text
 from aacas.core.errors import ConfigError
-from aacas.scenario.models import VARIANTS, Scenario, preset
+from aacas.scenario.models import VARIANTS, Scenario
+from aacas.scenario.presets import preset
 from aacas.studies import experiments
 from aacas.sweeps.sweep import Axis, SweepConfig, run_sweep
 

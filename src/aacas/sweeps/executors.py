@@ -59,7 +59,7 @@ def prepare(engine: str, config: SweepConfig | None = None) -> None:
 
     if engine != "numpy" and numba_available():
         from aacas.engines.compiled import supports, warm_up
-        from aacas.scenario.models import build_setup
+        from aacas.scenario.build import build_setup
 
         warm_up()
         if config is not None:

@@ -118,7 +118,7 @@ def resolve_store_engine(config: SweepConfig, engine: str) -> str:
         ConfigError: for an unknown engine, or numba where it cannot run.
     """
     from aacas.engines.game import resolve_engine
-    from aacas.scenario.models import build_setup
+    from aacas.scenario.build import build_setup
 
     return resolve_engine(engine, build_setup(config.scenario))
 

@@ -34,15 +34,11 @@ from aacas.core.errors import ConfigError
 from aacas.core.sampling import Method, unit_points
 from aacas.core.schema import AGENT_DIM, VARIABLES, Outcome, result_variables, variable_attrs
 from aacas.engines import MAX_STEPS, Choice, choose, simulate
-from aacas.scenario.models import (
-    Scenario,
-    build_setup,
-    canonical,
-    field_spec,
-    format_validation_error,
-    parse_path,
-    preset,
-)
+from aacas.scenario.build import build_setup
+from aacas.scenario.fields import field_spec
+from aacas.scenario.models import Scenario, format_validation_error
+from aacas.scenario.paths import canonical, parse_path
+from aacas.scenario.presets import preset
 from aacas.scenario.setup import GameSetup
 
 AxisValue = float | str | bool | None

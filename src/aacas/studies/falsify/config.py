@@ -10,7 +10,8 @@ from pydantic import BaseModel, Field, ValidationError, model_validator
 from aacas.components.disturbances.sequence import agent_index
 from aacas.core.errors import ConfigError
 from aacas.core.units import MAX_ENTRIES, STRICT, Positive, Rate
-from aacas.scenario.models import canonical, format_validation_error, parse_path
+from aacas.scenario.models import format_validation_error
+from aacas.scenario.paths import canonical, parse_path
 
 Method = Literal["ce", "cmaes", "random"]
 #: The most simulations of one search, and the largest population.

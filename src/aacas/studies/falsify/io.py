@@ -9,7 +9,8 @@ from typing import Any
 
 from aacas.core.atomic import write_file, write_text
 from aacas.core.errors import AacasError, ConfigError
-from aacas.scenario.models import Scenario, preset
+from aacas.scenario.models import Scenario
+from aacas.scenario.presets import preset
 from aacas.studies.falsify.config import FalsifyConfig
 from aacas.studies.falsify.grid import FalsifySweep
 from aacas.studies.falsify.searches import FalsifyResult

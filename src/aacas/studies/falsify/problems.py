@@ -16,7 +16,10 @@ import numpy as np
 from aacas.components.disturbances.sequence import SequenceConfig, agent_index
 from aacas.core.errors import ConfigError
 from aacas.engines import simulate
-from aacas.scenario.models import Scenario, build_setup, canonical, field_spec
+from aacas.scenario.build import build_setup
+from aacas.scenario.fields import field_spec
+from aacas.scenario.models import Scenario
+from aacas.scenario.paths import canonical
 from aacas.studies.falsify.config import FalsifyConfig
 
 
