@@ -371,3 +371,32 @@ def test_dask_scheduler_address(tmp_path: Path) -> None:
     assert r.exit_code == 0, r.output
     local = aacas.run_sweep(aacas.SweepConfig.from_toml(cfg))
     _assert_same_results(xr.open_zarr(tmp_path / "a.zarr").load(), local)
+
+
+@pytest.mark.parametrize("sensor", ['sigma = 0.1', 'kind = "quantised"'])
+def test_an_infinite_default_survives_the_store_and_the_netcdf_file(
+    tmp_path: Path, sensor: str
+) -> None:
+    # A sensor's range defaults to inf: the store and the .nc file must read back, and
+    # the same command must resume, not refuse, the store it wrote.
+    text = f"""
+[scenario]
+t_max = 1.0
+[scenario.evader.sensor]
+{sensor}
+[[axes]]
+field = "pursuer.x"
+values = [5.0, 10.0]
+"""
+    cfg = _write(tmp_path, text, "s.toml")
+    for out in (tmp_path / "s.zarr", tmp_path / "s.nc"):
+        r = runner.invoke(app, ["sweep", str(cfg), "--out", str(out), "--engine", "numpy"])
+        assert r.exit_code == 0, r.output
+        r = runner.invoke(app, ["summary", str(out)])
+        assert r.exit_code == 0, r.output
+    stored = SweepStore.open(tmp_path / "s.zarr").config
+    assert stored.scenario.evader.sensor is not None
+    assert stored.scenario.evader.sensor.range == float("inf")
+    again = ["sweep", str(cfg), "--out", str(tmp_path / "s.zarr"), "--engine", "numpy"]
+    r = runner.invoke(app, again)
+    assert r.exit_code == 0, r.output

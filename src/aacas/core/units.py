@@ -21,7 +21,13 @@ Angle = Annotated[float, Field(ge=-MAX_LENGTH, le=MAX_LENGTH)]
 #: The model settings of every config: unknown keys, NaN and infinities are errors, and
 #: values must have their field's type (an int is a float; a bool or a quoted number is
 #: neither).
-STRICT: ConfigDict = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
+STRICT: ConfigDict = ConfigDict(
+    extra="forbid",
+    frozen=True,
+    allow_inf_nan=False,
+    strict=True,
+    ser_json_inf_nan="constants",  # an infinite default (a range) survives JSON as Infinity
+)
 #: The most entries of a per-episode list (a turn sequence, switch times, disturbance
 #: segments).
 MAX_ENTRIES = 256

@@ -66,7 +66,7 @@ class MapConfig(SweepConfig):
     the falsifier's, in ``aacas.studies`` (:attr:`Result.search` reads it).
     """
 
-    model_config = ConfigDict(extra="allow", frozen=True)
+    model_config = ConfigDict(extra="allow", frozen=True, ser_json_inf_nan="constants")
 
 
 @dataclass

@@ -80,7 +80,9 @@ class Axis(BaseModel):
     both agents' ``u_max``).
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, allow_inf_nan=False, ser_json_inf_nan="constants"
+    )
 
     field: str
     name: str | None = Field(None, description="dimension name (default: field with '_' for '.')")
@@ -186,7 +188,9 @@ class Axis(BaseModel):
 class Sampling(BaseModel):
     """How a sampled sweep draws its ``range`` axes: ``n`` points by ``method``."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, strict=True, ser_json_inf_nan="constants"
+    )
 
     method: Method = "sobol"
     n: int = Field(gt=0, le=MAX_EPISODES, description="number of sample points")
@@ -209,7 +213,7 @@ class SweepConfig(BaseModel):
     draws; a deterministic game repeats itself exactly).
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, ser_json_inf_nan="constants")
 
     name: str = "sweep"
     scenario: Scenario = Scenario()
