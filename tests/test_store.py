@@ -373,7 +373,7 @@ def test_dask_scheduler_address(tmp_path: Path) -> None:
     _assert_same_results(xr.open_zarr(tmp_path / "a.zarr").load(), local)
 
 
-@pytest.mark.parametrize("sensor", ['sigma = 0.1', 'kind = "quantised"'])
+@pytest.mark.parametrize("sensor", ["sigma = 0.1", 'kind = "quantised"'])
 def test_an_infinite_default_survives_the_store_and_the_netcdf_file(
     tmp_path: Path, sensor: str
 ) -> None:
