@@ -11,6 +11,11 @@ class ConfigError(AacasError, ValueError):
     """A configuration value is invalid; the message names the field and the value."""
 
 
+class ComponentError(AacasError):
+    """A component misbehaved as it ran: it raised, or gave values of the wrong shape, or
+    not finite; the message names the component, its class and what it gave."""
+
+
 def first_line(exc: BaseException) -> str:
     """``Class: first line of the message`` (just the class where there is no message)."""
     text = str(exc).strip().splitlines()

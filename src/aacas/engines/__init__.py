@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from aacas.core.errors import ConfigError
+from aacas.core.errors import ComponentError, ConfigError
 from aacas.core.kinematics import Array, Unicycle
 from aacas.core.lazy import submodule as _submodule
 from aacas.core.schema import Outcomes
@@ -152,10 +152,40 @@ def simulate(
     check_size(setup)
     name = resolve(engine, setup)
     if name == "numba":
-        return _compiled().run(setup, chunk_size, workers, progress)
+        return _finite(setup, _compiled().run(setup, chunk_size, workers, progress), name)
     from aacas.engines import numpy as numpy_engine
 
-    return numpy_engine.run(setup, chunk_size, workers, progress)
+    return _finite(setup, numpy_engine.run(setup, chunk_size, workers, progress), name)
+
+
+def _finite(setup: GameSetup, out: Outcomes, engine: str) -> Outcomes:
+    """``out``, if every final state is finite.
+
+    Raises:
+        ComponentError: some episode's state is not finite, naming the episode and the
+            agents whose rules could have caused it (a compiled rule's NaN or inf
+            command; the numpy engine names the rule at the step itself).
+    """
+    states = [out.evader, *out.pursuers]
+    bad = np.zeros(len(out.outcome), dtype=bool)
+    for st in states:
+        bad |= ~(np.isfinite(st.x) & np.isfinite(st.y) & np.isfinite(st.heading))
+    if not bad.any():
+        return out
+    e = int(np.flatnonzero(bad)[0])
+    agents = [("evader", setup.evader)] + [
+        (f"pursuers[{j}]", p) for j, p in enumerate(setup.pursuers)
+    ]
+    who = ", ".join(
+        f"{n} (kind {a.component.kind!r}, {type(a.component).__module__}."
+        f"{type(a.component).__name__})"
+        for n, a in agents
+    )
+    raise ComponentError(
+        f"episode {e}: the state became NaN or infinite on the {engine} engine "
+        f"({int(bad.sum())} of {len(bad)} episodes); a rule gave a command that is not a "
+        f"finite number: {who}"
+    )
 
 
 def _whole(value: Any) -> bool:

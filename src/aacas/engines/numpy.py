@@ -44,6 +44,7 @@ from aacas.components.disturbances.base import GustView
 from aacas.components.filters.base import FilterView
 from aacas.components.monitors import Tracker, wcv
 from aacas.components.sensors.base import Truth
+from aacas.core.errors import AacasError, ComponentError, first_line
 from aacas.core.kinematics import Array, Unicycle, euler_step, heading_rate, wrap_angle
 from aacas.core.obstacles import PolynomialPaths
 from aacas.core.processes import die_with_parent, process_context
@@ -411,6 +412,44 @@ class StepFlags:
         )
 
 
+def _run_rule(name: str, comp: Any, b: WorkingBatch, *args: Any) -> tuple[Array, Any]:
+    """An agent rule's ``comp.command(*args)``, ``(values, memory)``, checked.
+
+    Raises:
+        ComponentError: the rule raised, or gave something other than one finite number
+            per working row (naming the agent, its kind and class, and the episode).
+    """
+    cls = type(comp)
+    who = f"{name} (kind {comp.kind!r}, {cls.__module__}.{cls.__name__})"
+    try:
+        out = comp.command(*args)
+    except AacasError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a user rule that fails: name it
+        raise ComponentError(f"{who}: its rule raised {first_line(exc)}") from exc
+    if not (isinstance(out, tuple) and len(out) == 2):
+        raise ComponentError(f"{who}: its rule returned {type(out).__name__}, not (values, memory)")
+    value, memory = out
+    n = len(b.steps)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ComponentError(
+            f"{who}: its rule returned {type(value).__name__} values, not numbers"
+        ) from None
+    if arr.shape not in ((n,), ()):
+        raise ComponentError(f"{who}: its rule returned shape {arr.shape}, not ({n},)")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        row = int(np.flatnonzero(np.broadcast_to(bad, (n,)))[0])
+        first = float(np.broadcast_to(arr, (n,))[row])
+        raise ComponentError(
+            f"{who}: its rule gave {first!r} in episode {int(b.ids[row])} at step "
+            f"{int(b.steps[row])}; a command must be a finite number"
+        )
+    return arr if arr.shape else np.full(n, float(arr)), memory
+
+
 def _command(agent: Agent, heading: Array, value: Array, clipped: bool) -> Array:
     """The agent's turn rate (rad/s) from its rule's output, clipped to its ``u_max``."""
     comp = agent.component
@@ -468,7 +507,14 @@ def step(
         if b.sense is not None:
             obstacles = _sensed(b, t, dt, obstacles)
         view = EvaderView(evader, b.geo.goal, obstacles, t, Randoms(s.key, b.steps, 0), tables[0])
-        value, b.emem = s.evader.component.command(view, s.evader.params, b.emem)
+        value, b.emem = _run_rule(
+            "evader",
+            s.evader.component,
+            b,
+            view,
+            s.evader.params,
+            b.emem,
+        )
         u = _command(s.evader, evader.heading, value, flags.clip[0])
         if s.filter is not None:  # it sees the obstacles as the evader does
             u = _filtered(b, u, obstacles, wind, tables[-1])
@@ -485,7 +531,14 @@ def step(
             pview = PursuerView(
                 p, new_evader, t, rng, None if wind is None else wind[:2], tables[j + 1]
             )
-            value, b.pmem[j] = agent.component.command(pview, agent.params, b.pmem[j])
+            value, b.pmem[j] = _run_rule(
+                f"pursuers[{j}]",
+                agent.component,
+                b,
+                pview,
+                agent.params,
+                b.pmem[j],
+            )
             up = _command(agent, p.heading, value, flags.clip[j + 1])
         else:
             up = _given(agent, given)
