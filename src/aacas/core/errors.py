@@ -12,8 +12,10 @@ class ConfigError(AacasError, ValueError):
 
 
 class ComponentError(AacasError):
-    """A component misbehaved as it ran: it raised, or gave values of the wrong shape, or
-    not finite; the message names the component, its class and what it gave."""
+    """A component misbehaved as it ran; the message names it, its class and what it gave.
+
+    It raised, or gave values of the wrong type or shape, or values that are not finite.
+    """
 
 
 def first_line(exc: BaseException) -> str:
