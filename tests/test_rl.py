@@ -174,8 +174,10 @@ def rollout(env: rl.EvaderEnv, seed: int | None, n: int = 40) -> list[np.ndarray
     obs, _ = env.reset(seed=seed)
     out = [obs]
     for k in range(n):
-        obs, r, *_ = env.step(np.array([math.sin(0.1 * k)]))
+        obs, r, term, trunc, _ = env.step(np.array([math.sin(0.1 * k)]))
         out += [obs, np.array([r])]
+        if term or trunc:  # a step after the end is refused
+            break
     return out
 
 

@@ -17,7 +17,7 @@ from typing import Any
 
 import gymnasium
 
-from aacas.rl.game import Game, load_scenario
+from aacas.rl.game import ActionError, Game, load_scenario
 from aacas.rl.gym_env import EvaderEnv, EvaderVectorEnv
 
 #: The Gymnasium id of :class:`EvaderEnv`.
@@ -41,6 +41,7 @@ def __getattr__(name: str) -> Any:
 
 __all__ = [
     "EVADER_ID",
+    "ActionError",
     "EvaderEnv",
     "EvaderVectorEnv",
     "Game",

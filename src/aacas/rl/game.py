@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from aacas.components.base import episode_keys, uniform
-from aacas.core.errors import ConfigError
+from aacas.core.errors import AacasError, ConfigError
 from aacas.core.kinematics import Array
 from aacas.core.schema import Outcome
 from aacas.engines.stepper import Stepper, StepResult
@@ -54,7 +54,18 @@ MAX_CORNER_ROWS = 1 << 20
 #: Relative margin added to the closed-form observation bounds (covers rounding).
 BOUND_MARGIN = 0.01
 
+#: Seeds below this are the episodes' seed as they are; a larger one is hashed to 64 bits.
+SEED_WORDS = 2**64
+
 ScenarioLike = Scenario | str | os.PathLike[str]
+
+
+class ActionError(AacasError, ValueError):
+    """An action outside its agent's action space, or for an agent not in the game.
+
+    The message names the environment, the agent and what was wrong.
+    """
+
 
 _COLLISION, _GOAL, _TIMEOUT = int(Outcome.COLLISION), int(Outcome.GOAL), int(Outcome.TIMEOUT)
 
@@ -86,6 +97,63 @@ def load_scenario(scenario: ScenarioLike) -> Scenario:
     if isinstance(data.get("scenario"), Mapping):
         data = data["scenario"]
     return Scenario.from_dict(data, base=base)
+
+
+def _show(value: Any) -> str:
+    """A short text of a value given as an action or a seed."""
+    if isinstance(value, np.ndarray):
+        text = np.array2string(value, threshold=6, edgeitems=2, separator=", ")
+    else:
+        text = repr(value)
+    text = " ".join(text.split())
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _seed_word(seed: int) -> int:
+    """A seed's 64-bit word: the seed itself below 2 ** 64, else numpy's SeedSequence hash."""
+    if seed < SEED_WORDS:
+        return seed
+    return int(np.random.SeedSequence(seed).generate_state(1, np.uint64)[0])
+
+
+def check_seed(seed: Any, where: str, name: str = "seed") -> int:
+    """``seed`` as a Python int: a whole number ``>= 0`` (any size, as Gymnasium takes).
+
+    Raises:
+        ConfigError: not a whole number, or negative (``where: name = value: ...``).
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+        raise ConfigError(f"{where}: {name} = {_show(seed)}: expected a whole number >= 0")
+    if seed < 0:
+        raise ConfigError(f"{where}: {name} = {_show(seed)}: must be >= 0")
+    return int(seed)
+
+
+def seed_words(seed: Any, n: int, where: str) -> NDArray[np.uint64]:
+    """The 64-bit seeds of ``n`` rows: ``seed + i`` for a whole number, else ``seed[i]``.
+
+    Every seed is a whole number ``>= 0`` of any size: below ``2 ** 64`` it is its own
+    word, a larger one is hashed to 64 bits (:class:`numpy.random.SeedSequence`).
+
+    Raises:
+        ConfigError: a seed that is not a whole number ``>= 0``, or not ``n`` of them.
+    """
+    if isinstance(seed, list | tuple | np.ndarray):
+        if isinstance(seed, np.ndarray) and seed.ndim != 1:
+            raise ConfigError(f"{where}: seed: shape {seed.shape}, expected ({n},)")
+        if len(seed) != n:
+            raise ConfigError(f"{where}: seed: {len(seed)} seeds for {n} environments")
+        if isinstance(seed, np.ndarray) and seed.dtype.kind in "iu":
+            if seed.size and seed.min() < 0:
+                i = int(np.argmin(seed))
+                raise ConfigError(f"{where}: seed[{i}] = {seed[i]}: must be >= 0")
+            return seed.astype(np.uint64)
+        words = [_seed_word(check_seed(s, where, f"seed[{i}]")) for i, s in enumerate(seed)]
+        return np.array(words, dtype=np.uint64)
+    first = check_seed(seed, where)
+    if first + n <= SEED_WORDS:
+        return np.uint64(first) + np.arange(n, dtype=np.uint64)
+    return np.array([_seed_word(first + i) for i in range(n)], dtype=np.uint64)
 
 
 def _ranges(
@@ -253,10 +321,13 @@ class Game:
         return replace(setup, key=keys)
 
     def start(self, rows: ArrayLike, seeds: ArrayLike | None = None) -> None:
-        """Start the next episode in ``rows``: episode 0 of ``seeds``, else the row's next."""
+        """Start the next episode in ``rows``: episode 0 of ``seeds``, else the row's next.
+
+        ``seeds`` are 64-bit words (:func:`seed_words` makes them from any seeds).
+        """
         idx = np.asarray(rows, dtype=np.intp).reshape(-1)
         if seeds is not None:
-            self.seeds[idx] = np.asarray(seeds).astype(np.uint64)
+            self.seeds[idx] = np.asarray(seeds, dtype=np.uint64)
             self.episode[idx] = 0
         else:
             self.episode[idx] += 1
@@ -287,9 +358,45 @@ class Game:
         truncated = end & (r.outcome == _TIMEOUT)
         return reward, terminated, truncated, r
 
-    def clip(self, agent: int, action: ArrayLike) -> Array:
-        """Turn rates (rad/s) of ``agent`` clipped to its action bound."""
-        u = np.asarray(action, dtype=float).reshape(self.n)
+    def clip(self, agent: int, action: Any, shape: tuple[int, ...], where: str) -> Array:
+        """Turn rates (rad/s) of ``agent`` from an action, checked, clipped to its bound.
+
+        Args:
+            agent: the agent (0 the evader, ``j + 1`` pursuer ``j``).
+            action: its action: numbers of shape ``shape`` (``n`` values in all).
+            shape: the action space's shape.
+            where: the start of an error's message (the environment and the agent).
+
+        Raises:
+            ActionError: not numbers, of another shape, or not finite (naming the
+                sub-environments where ``n > 1``).
+        """
+        try:
+            u = np.asarray(action)
+        except (TypeError, ValueError) as exc:
+            raise ActionError(
+                f"{where} = {_show(action)}: not an array of numbers ({exc})"
+            ) from None
+        if u.dtype.kind not in "biuf":
+            raise ActionError(
+                f"{where} = {_show(action)}: not numbers (turn rates in rad/s, shape {shape})"
+            )
+        if u.shape != shape:
+            raise ActionError(
+                f"{where} = {_show(action)}: shape {u.shape}, expected {shape} "
+                f"(one turn rate in rad/s{' per sub-environment' if self.n > 1 else ''})"
+            )
+        u = u.astype(np.float64).reshape(self.n)
+        finite = np.isfinite(u)
+        if not finite.all():
+            if self.n == 1:
+                raise ActionError(f"{where} = {_show(action)}: not a finite turn rate (rad/s)")
+            bad = np.flatnonzero(~finite)
+            rows = ", ".join(f"{i} ({u[i]})" for i in bad[:5]) + (", ..." if len(bad) > 5 else "")
+            raise ActionError(
+                f"{where}: not a finite turn rate (rad/s) in {len(bad)} of {self.n} "
+                f"sub-environments: {rows}"
+            )
         high = self._u_high[agent]
         return np.clip(u, -high, high)
 
@@ -340,4 +447,4 @@ class Game:
         }
 
 
-__all__ = ["Game", "ScenarioLike", "load_scenario"]
+__all__ = ["ActionError", "Game", "ScenarioLike", "check_seed", "load_scenario", "seed_words"]

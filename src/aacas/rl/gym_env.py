@@ -19,13 +19,15 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
-from aacas.core.errors import ConfigError
-from aacas.rl.game import Game, ScenarioLike
+from aacas.rl.game import Game, ScenarioLike, check_seed, seed_words
 
 #: Seeds drawn for a first ``reset()`` without one are below this.
 SEED_RANGE = 2**63
 
 Obs = NDArray[Any]
+
+
+_ENDS = {0: "in a collision", 1: "at the goal", 2: "at the time limit"}
 
 
 def _spaces(game: Game) -> tuple[spaces.Box, spaces.Box]:
@@ -50,9 +52,10 @@ class EvaderEnv(gym.Env[Obs, Obs]):
     Observation: ``Box(2 + 4 K)`` float64, the goal and the ``K`` other agents
     relative to the evader in its frame (m, m/s). Action: ``Box(1)`` float64, the turn
     rate (rad/s) in ``[-u_max, u_max]`` (``gain * pi`` without a ``u_max``); larger
-    actions are clipped. Reward: progress to the goal over the start distance, plus
-    ``goal_reward`` or ``collision_reward`` at the end. Terminated on a collision or
-    the goal, truncated at ``t_max``.
+    finite actions are clipped, anything else (not finite, another shape, not numbers)
+    is an :class:`aacas.rl.ActionError`. Reward: progress to the goal over the start
+    distance, plus ``goal_reward`` or ``collision_reward`` at the end. Terminated on a collision or
+    the goal, truncated at ``t_max``; a step after either is refused until :meth:`reset`.
     """
 
     metadata: dict[str, Any] = {"render_modes": []}
@@ -74,6 +77,7 @@ class EvaderEnv(gym.Env[Obs, Obs]):
         )
         self.observation_space, self.action_space = _spaces(self.game)
         self._seeded = False
+        self._ended = False
 
     @property
     def scenario(self) -> Any:
@@ -85,24 +89,46 @@ class EvaderEnv(gym.Env[Obs, Obs]):
     ) -> tuple[Obs, dict[str, Any]]:
         """Start an episode: episode 0 of ``seed``, else the next of the current seed.
 
-        ``options`` are not used.
+        ``seed``: a whole number ``>= 0`` of any size (as Gymnasium takes); one of
+        ``2 ** 64`` or more is hashed to 64 bits. ``options`` are not used.
+
+        Raises:
+            ConfigError: a seed that is not a whole number ``>= 0``.
         """
+        where = f"{type(self).__name__}.reset"
+        if seed is not None:
+            seed = check_seed(seed, where)
         super().reset(seed=seed)
         if seed is not None:
-            self.game.start([0], seeds=[seed])
+            self.game.start([0], seeds=seed_words(seed, 1, where))
         elif not self._seeded:
             self.game.start([0], seeds=[int(self.np_random.integers(SEED_RANGE))])
         else:
             self.game.start([0])
         self._seeded = True
+        self._ended = False
         return self.game.observe([0])[0][0], _one(self.game.info())
 
     def step(self, action: ArrayLike) -> tuple[Obs, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Advance one step with the evader's turn rate ``action`` (rad/s, shape ``(1,)``)."""
+        """Advance one step with the evader's turn rate ``action`` (rad/s, shape ``(1,)``).
+
+        Raises:
+            ActionError: an action that is not finite numbers of shape ``(1,)``.
+            gymnasium.error.ResetNeeded: before the first :meth:`reset`, or after the
+                episode has ended (terminated or truncated).
+        """
+        name = type(self).__name__
         if not self._seeded:
-            raise gym.error.ResetNeeded("call reset() before step()")
-        u = self.game.clip(0, action)
+            raise gym.error.ResetNeeded(f"{name}.step: call reset() before step()")
+        if self._ended:
+            info = self.game.info()
+            raise gym.error.ResetNeeded(
+                f"{name}.step: the episode ended {_ENDS[int(info['outcome'][0])]} "
+                f"(step {int(info['steps'][0])}); call reset() to start the next one"
+            )
+        u = self.game.clip(0, action, (1,), f"{name}.step: the action of agent 'evader'")
         reward, terminated, truncated, _ = self.game.step([u] + [None] * self.game.n_pursuers)
+        self._ended = bool(terminated[0] or truncated[0])
         obs = self.game.observe([0])[0][0]
         return (
             obs,
@@ -134,7 +160,7 @@ class EvaderVectorEnv(VectorEnv[Obs, Obs, NDArray[Any]]):
 
     After an episode ends, the next :meth:`step` starts that sub-environment's next
     episode instead (its action is ignored, its reward 0): gymnasium's next-step
-    autoreset.
+    autoreset. Every action is checked, an ignored one included.
     """
 
     metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -165,20 +191,23 @@ class EvaderVectorEnv(VectorEnv[Obs, Obs, NDArray[Any]]):
     ) -> tuple[Obs, dict[str, Any]]:
         """Start an episode in every sub-environment (seeds ``seed + i``, or ``seed[i]``).
 
+        Seeds are whole numbers ``>= 0`` of any size, as for :meth:`EvaderEnv.reset`.
         ``options`` are not used.
+
+        Raises:
+            ConfigError: a seed that is not a whole number ``>= 0``, or a list of
+                another length than ``num_envs``.
         """
         rows = np.arange(self.num_envs)
+        where = f"{type(self).__name__}.reset"
+        seeds: Any = None
         if seed is None:
-            seeds = None
             if not self._seeded:
                 seeds = self.np_random.integers(SEED_RANGE, size=self.num_envs)
-        elif isinstance(seed, int | np.integer):
-            super().reset(seed=int(seed))
-            seeds = int(seed) + rows
         else:
-            seeds = np.asarray(seed, dtype=np.int64)
-            if seeds.shape != (self.num_envs,):
-                raise ConfigError(f"seed: {len(seeds)} seeds for {self.num_envs} environments")
+            seeds = seed_words(seed, self.num_envs, where)
+            if isinstance(seed, int | np.integer):
+                super().reset(seed=int(seed))
         self.game.start(rows, seeds)
         self._seeded = True
         self._autoreset[:] = False
@@ -187,10 +216,18 @@ class EvaderVectorEnv(VectorEnv[Obs, Obs, NDArray[Any]]):
     def step(
         self, actions: ArrayLike
     ) -> tuple[Obs, NDArray[Any], NDArray[Any], NDArray[Any], dict[str, Any]]:
-        """Advance every sub-environment one step; ``actions``: ``(num_envs, 1)`` turn rates."""
+        """Advance every sub-environment one step; ``actions``: ``(num_envs, 1)`` turn rates.
+
+        Raises:
+            ActionError: actions that are not finite numbers of shape ``(num_envs, 1)``
+                (naming the sub-environments).
+            gymnasium.error.ResetNeeded: before the first :meth:`reset`.
+        """
+        name = type(self).__name__
         if not self._seeded:
-            raise gym.error.ResetNeeded("call reset() before step()")
-        u = self.game.clip(0, actions)
+            raise gym.error.ResetNeeded(f"{name}.step: call reset() before step()")
+        where = f"{name}.step: the actions of agent 'evader'"
+        u = self.game.clip(0, actions, (self.num_envs, 1), where)
         reward, terminated, truncated, _ = self.game.step([u] + [None] * self.game.n_pursuers)
         again = np.flatnonzero(self._autoreset)
         if again.size:

@@ -6,7 +6,7 @@ observe the goal and the other agents in their own frame (:mod:`aacas.rl.game`).
 agent left out of a step's actions is steered by its own component's rule. The
 evader's reward is :class:`aacas.rl.EvaderEnv`'s, each pursuer's its negative; the
 episode ends for every agent at once (terminated on a collision or the goal,
-truncated at ``t_max``).
+truncated at ``t_max``). Actions are checked as in :class:`aacas.rl.EvaderEnv`.
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 from pettingzoo import ParallelEnv
 
-from aacas.rl.game import Game, ScenarioLike
+from aacas.core.errors import ConfigError
+from aacas.rl.game import ActionError, Game, ScenarioLike, check_seed, seed_words
 
 #: Seeds drawn for a first ``reset()`` without one are below this.
 SEED_RANGE = 2**63
@@ -77,22 +78,48 @@ class PursuitParallelEnv(ParallelEnv[str, Obs, Obs]):
         self._rng = np.random.default_rng()
         self._seeded = False
 
+    def _agents_text(self) -> str:
+        return ", ".join(repr(a) for a in self.possible_agents)
+
+    def _space(self, table: Mapping[str, spaces.Box], agent: str, what: str) -> spaces.Box:
+        if not isinstance(agent, str) or agent not in table:
+            raise ConfigError(
+                f"{type(self).__name__}.{what}: agent = {agent!r}: not an agent of this "
+                f"game; the agents are {self._agents_text()}"
+            )
+        return table[agent]
+
     @functools.cache  # noqa: B019  (the spaces never change)
     def observation_space(self, agent: str) -> spaces.Box:
-        """The agent's observation space (the same object every call)."""
-        return self._obs[agent]
+        """The agent's observation space (the same object every call).
+
+        Raises:
+            ConfigError: an agent that is not in :attr:`possible_agents` (listing them).
+        """
+        return self._space(self._obs, agent, "observation_space")
 
     @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Box:
-        """The agent's action space: its turn rate (rad/s)."""
-        return self._act[agent]
+        """The agent's action space: its turn rate (rad/s).
+
+        Raises:
+            ConfigError: an agent that is not in :attr:`possible_agents` (listing them).
+        """
+        return self._space(self._act, agent, "action_space")
 
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, Obs], dict[str, dict[str, Any]]]:
-        """Start an episode: episode 0 of ``seed``, else the next one. ``options`` unused."""
+        """Start an episode: episode 0 of ``seed``, else the next one. ``options`` unused.
+
+        ``seed``: a whole number ``>= 0`` of any size, as for :meth:`aacas.rl.EvaderEnv.reset`.
+
+        Raises:
+            ConfigError: a seed that is not a whole number ``>= 0``.
+        """
         if seed is not None:
-            self.game.start([0], seeds=[seed])
+            where = f"{type(self).__name__}.reset"
+            self.game.start([0], seeds=seed_words(check_seed(seed, where), 1, where))
         elif not self._seeded:
             self.game.start([0], seeds=[int(self._rng.integers(SEED_RANGE))])
         else:
@@ -110,15 +137,37 @@ class PursuitParallelEnv(ParallelEnv[str, Obs, Obs]):
         dict[str, bool],
         dict[str, dict[str, Any]],
     ]:
-        """Advance one step; each acting agent's turn rate (rad/s), the others by their rules."""
+        """Advance one step; each acting agent's turn rate (rad/s), the others by their rules.
+
+        Raises:
+            ActionError: an agent that is not in the game (listing the agents), or an
+                action that is not finite numbers of shape ``(1,)``.
+            RuntimeError: before the first :meth:`reset`, or after the episode ended.
+        """
+        env = type(self).__name__
         if not self.agents:
-            raise RuntimeError("the episode has ended: call reset()")
+            if not self._seeded:
+                raise RuntimeError(f"{env}.step: call reset() before step()")
+            raise RuntimeError(
+                f"{env}.step: the episode has ended for every agent; call reset() to start "
+                "the next one"
+            )
+        if not isinstance(actions, Mapping):
+            raise ActionError(
+                f"{env}.step: actions = {type(actions).__name__}: expected a dict from agent "
+                f"name to its action; the agents are {self._agents_text()}"
+            )
         commands: list[Any] = [None] * self.game.n_agents
         for name, action in actions.items():
-            if name not in self._index:
-                raise KeyError(f"unknown agent {name!r}; agents are {self.possible_agents}")
+            if not isinstance(name, str) or name not in self._index:
+                raise ActionError(
+                    f"{env}.step: an action for agent {name!r}, not an agent of this game; "
+                    f"the agents are {self._agents_text()}"
+                )
             a = self._index[name]
-            commands[a] = self.game.clip(a, action)
+            commands[a] = self.game.clip(
+                a, action, (1,), f"{env}.step: the action of agent {name!r}"
+            )
         reward, terminated, truncated, _ = self.game.step(commands)
         r = float(reward[0])
         obs, infos = self._observations(), self._infos()

@@ -1,0 +1,263 @@
+"""The RL environments' inputs: actions, seeds, agents, the order of calls."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+import aacas
+
+gym = pytest.importorskip("gymnasium")
+pytest.importorskip("pettingzoo")
+
+import aacas.rl as rl  # noqa: E402
+
+POSITION_RANGES = {"pursuer.x": (0.0, 20.0), "pursuer.y": (-10.0, 10.0)}
+
+
+def _crowded() -> aacas.Scenario:
+    """Two pursuers, a scripted obstacle and wind (as ``tests/test_rl.py``'s)."""
+    return aacas.Scenario.from_dict(
+        {
+            "wind_x": 0.5,
+            "pursuers": [
+                {"kind": "lead_point", "x": 12.0, "y": 5.0},
+                {"kind": "pure_pursuit", "x": 15.0, "y": -6.0, "speed": 3.0, "u_max": 1.5},
+            ],
+            "obstacles": [{"coeffs_x": [30.0, -2.0, 0.0], "coeffs_y": [1.0, 0.0, 0.05]}],
+        },
+        base=aacas.preset("paper-v1"),
+    )
+
+
+def _no_pursuer() -> aacas.Scenario:
+    return aacas.preset("paper-v1").with_values({"pursuers[0].enabled": False})
+
+
+# ---- actions -----------------------------------------------------------------------------
+BAD_ACTIONS: list[tuple[str, Any, str]] = [
+    ("nan", np.array([np.nan]), "= [nan]: not a finite turn rate (rad/s)"),
+    ("inf", np.array([np.inf]), "= [inf]: not a finite turn rate"),
+    ("-inf", [-np.inf], "not a finite turn rate"),
+    ("two values", np.zeros(2), "shape (2,), expected (1,)"),
+    ("a scalar", 0.5, "= 0.5: shape (), expected (1,)"),
+    ("a column", np.zeros((1, 1)), "shape (1, 1), expected (1,)"),
+    ("a string", "left", "= 'left': not numbers"),
+    ("strings", ["0.5"], "not numbers"),
+    ("None", None, "= None: not numbers"),
+    ("complex", np.array([1j]), "not numbers"),
+    ("ragged", [[0.0], [0.0, 1.0]], "not an array of numbers"),
+]
+
+
+@pytest.mark.parametrize(
+    ("case", "action", "message"), BAD_ACTIONS, ids=[c[0] for c in BAD_ACTIONS]
+)
+def test_single_env_refuses_a_bad_action(case: str, action: Any, message: str) -> None:
+    env = rl.EvaderEnv()
+    env.reset(seed=0)
+    with pytest.raises(rl.ActionError) as exc:
+        env.step(action)
+    text = str(exc.value)
+    assert text.startswith("EvaderEnv.step: the action of agent 'evader'"), text
+    assert message in text and "\n" not in text, text
+    assert isinstance(exc.value, ValueError) and isinstance(exc.value, aacas.AacasError)
+    # Nothing moved: the next good step is the episode's first.
+    _, _, _, _, info = env.step(np.zeros(1))
+    assert info["steps"] == 1
+
+
+def test_gym_make_reports_the_same_error() -> None:
+    env = gym.make(rl.EVADER_ID)
+    env.reset(seed=0)
+    with pytest.raises(rl.ActionError, match=r"'evader' = \[nan\]: not a finite"):
+        env.step(np.array([np.nan]))
+
+
+def test_finite_actions_outside_the_box_are_still_clipped() -> None:
+    env = rl.EvaderEnv("paper-v2")  # u_max 2 rad/s
+    env.reset(seed=0)
+    env.step(np.array([1e9]))
+    assert env.game.stepper.evader.heading[0] == pytest.approx(2.0 * 0.01)
+
+
+@pytest.mark.parametrize(
+    ("actions", "message"),
+    [
+        (
+            np.array([[0.0], [np.nan], [0.0], [np.inf]]),
+            "in 2 of 4 sub-environments: 1 (nan), 3 (inf)",
+        ),
+        (
+            np.zeros((3, 1)),
+            "shape (3, 1), expected (4, 1) (one turn rate in rad/s per sub-environment)",
+        ),
+        (np.zeros(4), "shape (4,), expected (4, 1)"),
+        ("x", "= 'x': not numbers (turn rates in rad/s, shape (4, 1))"),
+    ],
+)
+def test_vector_env_refuses_bad_actions(actions: Any, message: str) -> None:
+    vec = rl.EvaderVectorEnv(4)
+    vec.reset(seed=0)
+    with pytest.raises(rl.ActionError) as exc:
+        vec.step(actions)
+    text = str(exc.value)
+    assert text.startswith("EvaderVectorEnv.step: the actions of agent 'evader'"), text
+    assert message in text and "\n" not in text, text
+    assert (vec.step(np.zeros((4, 1)))[4]["steps"] == 1).all()
+
+
+def test_vector_env_names_at_most_five_bad_sub_environments() -> None:
+    vec = rl.EvaderVectorEnv(12)
+    vec.reset(seed=0)
+    with pytest.raises(
+        rl.ActionError, match=r"in 12 of 12 sub-environments: 0 \(nan\), .*, 4 \(nan\), \.\.\.$"
+    ):
+        vec.step(np.full((12, 1), np.nan))
+
+
+@pytest.mark.parametrize(
+    ("actions", "message"),
+    [
+        ({"evader": np.array([np.nan])}, "the action of agent 'evader' = [nan]: not a finite"),
+        (
+            {"pursuer_1": np.array([np.inf])},
+            "the action of agent 'pursuer_1' = [inf]: not a finite",
+        ),
+        ({"pursuer_0": np.zeros(3)}, "agent 'pursuer_0' = [0., 0., 0.]: shape (3,), expected (1,)"),
+        ({"pursuer_0": "hard left"}, "agent 'pursuer_0' = 'hard left': not numbers"),
+        (
+            {"evader": np.zeros(1), "pursuer_9": np.zeros(1)},
+            "an action for agent 'pursuer_9', not an agent of this game; "
+            "the agents are 'evader', 'pursuer_0', 'pursuer_1'",
+        ),
+        ([np.zeros(1)], "actions = list: expected a dict from agent name to its action"),
+    ],
+)
+def test_parallel_env_refuses_bad_actions(actions: Any, message: str) -> None:
+    env = rl.PursuitParallelEnv(_crowded())
+    env.reset(seed=0)
+    with pytest.raises(rl.ActionError) as exc:
+        env.step(actions)
+    text = str(exc.value)
+    assert text.startswith("PursuitParallelEnv.step: "), text
+    assert message in text, text
+    assert env.step({})[4]["evader"]["steps"] == 1
+
+
+def test_parallel_env_spaces_of_an_unknown_agent_list_the_agents() -> None:
+    env = rl.PursuitParallelEnv()
+    for method in (env.observation_space, env.action_space):
+        with pytest.raises(aacas.ConfigError, match=r"agent = 'ghost': .* 'evader', 'pursuer_0'$"):
+            method("ghost")
+
+
+# ---- order of calls ----------------------------------------------------------------------
+def _play_out(env: rl.EvaderEnv) -> dict[str, Any]:
+    term = trunc = False
+    info: dict[str, Any] = {}
+    while not (term or trunc):
+        _, _, term, trunc, info = env.step(np.zeros(1))
+    return info
+
+
+def test_single_env_refuses_a_step_after_the_end() -> None:
+    env = rl.EvaderEnv(_no_pursuer())
+    env.reset(seed=0)
+    assert _play_out(env)["steps"] == 476
+    with pytest.raises(gym.error.ResetNeeded, match=r"ended at the goal \(step 476\); call reset"):
+        env.step(np.zeros(1))
+    env.reset()
+    assert env.step(np.zeros(1))[4]["steps"] == 1
+    # Truncated too (the time limit, circling at the bound).
+    env.reset(seed=0)
+    term = trunc = False
+    while not (term or trunc):
+        _, _, term, trunc, _ = env.step(np.full(1, 6.0))
+    with pytest.raises(gym.error.ResetNeeded, match="ended at the time limit"):
+        env.step(np.zeros(1))
+
+
+def test_step_before_reset_names_the_env() -> None:
+    with pytest.raises(gym.error.ResetNeeded, match=r"^EvaderEnv.step: call reset\(\) before"):
+        rl.EvaderEnv().step(np.zeros(1))
+    with pytest.raises(RuntimeError, match=r"^PursuitParallelEnv.step: call reset\(\) before"):
+        rl.PursuitParallelEnv().step({})
+
+
+def test_parallel_env_refuses_a_step_after_the_end() -> None:
+    env = rl.PursuitParallelEnv()
+    env.reset(seed=0)
+    while env.agents:
+        env.step({})
+    with pytest.raises(RuntimeError, match="has ended for every agent; call reset"):
+        env.step({})
+
+
+# ---- seeds -------------------------------------------------------------------------------
+def _start(env: Any, seed: Any) -> np.ndarray:
+    obs = env.reset(seed=seed)[0]
+    return obs["evader"] if isinstance(obs, dict) else obs
+
+
+@pytest.mark.parametrize(
+    "make", [rl.EvaderEnv, rl.PursuitParallelEnv, lambda **k: rl.EvaderVectorEnv(1, **k)]
+)
+def test_a_seed_of_any_size_is_taken_as_gymnasium_takes_it(make: Any) -> None:
+    env = make(randomize=POSITION_RANGES)
+    big = _start(env, 2**70)
+    assert np.array_equal(big, _start(env, 2**70))  # deterministic
+    assert not np.array_equal(big, _start(env, 2**70 + 1))
+    assert not np.array_equal(big, _start(env, 2**70 % 2**64))  # not wrapped to 64 bits
+    assert not np.array_equal(_start(env, 2**64 + 5), _start(env, 5))
+    assert np.array_equal(_start(env, np.int64(5)), _start(env, 5))
+    top = _start(env, 2**64 - 1)  # the largest 64-bit seed is itself
+    assert np.array_equal(top, _start(make(randomize=POSITION_RANGES), 2**64 - 1))
+
+
+@pytest.mark.parametrize(
+    ("seed", "message"),
+    [
+        (-1, "seed = -1: must be >= 0"),
+        (1.5, "seed = 1.5: expected a whole number >= 0"),
+        ("7", "seed = '7': expected a whole number >= 0"),
+        (True, "seed = True: expected a whole number >= 0"),
+    ],
+)
+@pytest.mark.parametrize(
+    "make", [rl.EvaderEnv, rl.PursuitParallelEnv, lambda: rl.EvaderVectorEnv(2)]
+)
+def test_a_bad_seed_is_one_config_error(make: Any, seed: Any, message: str) -> None:
+    env = make()
+    with pytest.raises(aacas.ConfigError) as exc:
+        env.reset(seed=seed)
+    assert str(exc.value).endswith(f".reset: {message}"), str(exc.value)
+
+
+@pytest.mark.parametrize(
+    ("seed", "message"),
+    [
+        ([3, -1, 4], "seed[1] = -1: must be >= 0"),
+        (np.array([3, 4, -2]), "seed[2] = -2: must be >= 0"),
+        ([1.0, 2.0, 3.0], "seed[0] = 1.0: expected a whole number >= 0"),
+        ([1, 2], "seed: 2 seeds for 3 environments"),
+        (np.zeros((3, 1), dtype=int), "seed: shape (3, 1), expected (3,)"),
+    ],
+)
+def test_vector_env_refuses_bad_seed_lists(seed: Any, message: str) -> None:
+    with pytest.raises(aacas.ConfigError) as exc:
+        rl.EvaderVectorEnv(3).reset(seed=seed)
+    assert str(exc.value) == f"EvaderVectorEnv.reset: {message}"
+
+
+def test_vector_env_seeds_of_any_size_match_single_envs() -> None:
+    n = 3
+    vec = rl.EvaderVectorEnv(n, randomize=POSITION_RANGES)
+    single = rl.EvaderEnv(randomize=POSITION_RANGES)
+    for base in (2**64 - 2, 2**70):  # seed + i crosses 2 ** 64, or lies beyond it
+        obs = vec.reset(seed=base)[0]
+        assert all(np.array_equal(obs[i], single.reset(seed=base + i)[0]) for i in range(n))
+        listed = vec.reset(seed=[base + i for i in range(n)])[0]
+        assert np.array_equal(listed, obs)
