@@ -1,7 +1,10 @@
-"""The RL environments' inputs: actions, seeds, agents, the order of calls."""
+"""The RL environments' inputs (actions, seeds, agents, order of calls) and their frames."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+import warnings
 from typing import Any
 
 import numpy as np
@@ -11,6 +14,8 @@ import aacas
 
 gym = pytest.importorskip("gymnasium")
 pytest.importorskip("pettingzoo")
+
+from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import aacas.rl as rl  # noqa: E402
 
@@ -261,3 +266,143 @@ def test_vector_env_seeds_of_any_size_match_single_envs() -> None:
         assert all(np.array_equal(obs[i], single.reset(seed=base + i)[0]) for i in range(n))
         listed = vec.reset(seed=[base + i for i in range(n)])[0]
         assert np.array_equal(listed, obs)
+
+
+# ---- rendering ---------------------------------------------------------------------------
+BLUE = (31, 119, 180)  # tab:blue, the evader
+RED = (214, 39, 40)  # tab:red, the first pursuer
+GOLD = (255, 215, 0)  # the goal
+
+
+def _pixels(frame: np.ndarray, colour: tuple[int, int, int]) -> np.ndarray:
+    """(row, column) of the pixels of exactly ``colour``."""
+    return np.argwhere((frame == np.array(colour, dtype=np.uint8)).all(axis=2))
+
+
+def _check_frame(frame: Any) -> np.ndarray:
+    assert isinstance(frame, np.ndarray)
+    assert frame.shape == (480, 480, 3) and frame.dtype == np.uint8
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 20  # not blank
+    for colour in (BLUE, RED, GOLD):
+        assert len(_pixels(frame, colour)) > 10, colour
+    return frame
+
+
+def test_render_modes_are_declared() -> None:
+    for cls in (rl.EvaderEnv, rl.EvaderVectorEnv, rl.PursuitParallelEnv):
+        assert cls.metadata["render_modes"] == ["rgb_array"]
+    assert rl.EvaderEnv().metadata["render_fps"] == pytest.approx(100.0)  # 1 / dt
+    with pytest.raises(aacas.ConfigError, match=r"EvaderEnv: render_mode = 'human': expected None"):
+        rl.EvaderEnv(render_mode="human")
+    with pytest.raises(aacas.ConfigError, match="PursuitParallelEnv: render_mode = 'ansi'"):
+        rl.PursuitParallelEnv(render_mode="ansi")
+
+
+def test_rgb_array_frame_shows_the_state_with_y_up() -> None:
+    # Evader at the origin, goal at (20, 0) to its right, the pursuer above it at (10, 8).
+    scenario = aacas.preset("paper-v1", pursuer__x=10.0, pursuer__y=8.0)
+    env = gym.make(rl.EVADER_ID, scenario=scenario, render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = _check_frame(env.render())
+    blue = _pixels(frame, BLUE).mean(axis=0)
+    red = _pixels(frame, RED).mean(axis=0)
+    gold = _pixels(frame, GOLD).mean(axis=0)
+    assert gold[1] > red[1] > blue[1]  # x to the right
+    assert red[0] < blue[0] - 50  # y up: the pursuer (y = 8 m) is higher in the image
+    assert abs(gold[0] - blue[0]) < 5  # the goal at the evader's y
+    obs = env.unwrapped.game.observe([0])[0].copy()
+    again = env.render()
+    assert np.array_equal(frame, again)  # rendering changes nothing
+    assert np.array_equal(obs, env.unwrapped.game.observe([0])[0])
+    for _ in range(50):
+        env.step(np.zeros(1))
+    moved = env.render()
+    assert not np.array_equal(moved, frame)
+    assert _pixels(moved, BLUE).mean(axis=0)[1] > blue[1]  # the evader flew right
+    env.close()
+
+
+def test_check_env_with_rgb_array() -> None:
+    env = gym.make(rl.EVADER_ID, scenario=_crowded(), render_mode="rgb_array").unwrapped
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env)
+    messages = [str(w.message) for w in caught]
+    assert all("normalized" in m for m in messages), messages
+
+
+def test_rgb_array_list_through_gymnasium() -> None:
+    env = gym.make(rl.EVADER_ID, render_mode="rgb_array_list")  # gymnasium's RenderCollection
+    env.reset(seed=0)
+    env.step(np.zeros(1))
+    frames = env.render()
+    assert len(frames) == 2 and all(f.shape == (480, 480, 3) for f in frames)
+
+
+def test_render_without_a_mode_or_before_reset() -> None:
+    env = rl.EvaderEnv()
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match='render_mode="rgb_array"'):
+        assert env.render() is None
+    with pytest.raises(gym.error.ResetNeeded, match="render: call reset"):
+        rl.EvaderEnv(render_mode="rgb_array").render()
+    with pytest.raises(RuntimeError, match="render: call reset"):
+        rl.PursuitParallelEnv(render_mode="rgb_array").render()
+
+
+def test_vector_env_renders_each_sub_environment() -> None:
+    vec = gym.make_vec(rl.EVADER_ID, num_envs=3, randomize=POSITION_RANGES, render_mode="rgb_array")
+    assert vec.render_mode == "rgb_array"
+    vec.reset(seed=0)
+    frames = vec.render()
+    assert isinstance(frames, tuple) and len(frames) == 3
+    for f in frames:
+        _check_frame(f)
+    assert not np.array_equal(frames[0], frames[1])  # other pursuer starts
+    vec.close()
+
+
+def test_parallel_env_with_rgb_array() -> None:
+    from pettingzoo.test import parallel_api_test
+
+    env = rl.PursuitParallelEnv(_crowded(), randomize=POSITION_RANGES, render_mode="rgb_array")
+    parallel_api_test(env, num_cycles=300)
+    env.reset(seed=0)
+    frame = _check_frame(env.render())
+    assert len(_pixels(frame, (148, 103, 189))) > 10  # the second pursuer, C4 (tab:purple)
+    env.close()
+
+
+def test_render_marks_follow_the_trajectory_figures() -> None:
+    from matplotlib.colors import to_hex
+
+    from aacas.plots import trajectories
+    from aacas.rl import render
+
+    setup = aacas.build_setup(_crowded())
+    _, traj = aacas.record(setup)
+    fig = trajectories(traj, goal=(20.0, 0.0), collision_radius=2.0)
+    lines = {line.get_label(): line for line in fig.axes[0].get_lines()}
+    assert to_hex(lines["evader"].get_color()) == to_hex(render.EVADER_COLOUR)
+    assert to_hex(lines["pursuer"].get_color()) == to_hex(render.pursuer_colour(0))
+    assert to_hex(lines["obstacle"].get_color()) == to_hex(render.OBSTACLE_COLOUR)
+    goal = lines["goal"]
+    assert goal.get_marker() == render.GOAL_STYLE["marker"]
+    assert to_hex(goal.get_color()) == to_hex(render.GOAL_STYLE["color"])
+    circle = fig.axes[0].patches[0]
+    assert to_hex(circle.get_edgecolor()) == to_hex(render.COLLISION_COLOUR)
+    colours = {render.pursuer_colour(j) for j in range(1, 8)}
+    assert len(colours) == 7 and not colours & {"C0", "C3", "C7"}  # never blue, red or grey
+
+
+def test_rendering_loads_matplotlib_only_when_drawing_and_leaves_the_backend() -> None:
+    code = (
+        "import sys, numpy as np, aacas.rl as rl\n"
+        "env = rl.EvaderEnv(render_mode='rgb_array'); env.reset(seed=0); env.step(np.zeros(1))\n"
+        "print('matplotlib' in sys.modules)\n"
+        "import matplotlib; matplotlib.use('svg')\n"
+        "env.render()\n"
+        "print(matplotlib.get_backend(), 'matplotlib.pyplot' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "svg", "False"]

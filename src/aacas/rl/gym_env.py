@@ -20,6 +20,7 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
 from aacas.rl.game import Game, ScenarioLike, check_seed, seed_words
+from aacas.rl.render import RENDER_MODES, Renderer, check_render_mode
 
 #: Seeds drawn for a first ``reset()`` without one are below this.
 SEED_RANGE = 2**63
@@ -28,6 +29,11 @@ Obs = NDArray[Any]
 
 
 _ENDS = {0: "in a collision", 1: "at the goal", 2: "at the time limit"}
+
+
+def _metadata(cls_metadata: dict[str, Any], game: Game) -> dict[str, Any]:
+    """The class's metadata with ``render_fps``: one frame a step, in real time (1 / dt)."""
+    return {**cls_metadata, "render_fps": 1.0 / game.stepper.dt}
 
 
 def _spaces(game: Game) -> tuple[spaces.Box, spaces.Box]:
@@ -48,6 +54,8 @@ class EvaderEnv(gym.Env[Obs, Obs]):
             anew each episode from its seed, e.g. ``{"pursuer.x": (0, 20)}``.
         goal_reward: reward on reaching the goal (-).
         collision_reward: reward on a collision (-).
+        render_mode: ``None`` or ``"rgb_array"``: :meth:`render` returns an
+            ``(H, W, 3)`` uint8 frame of the current state.
 
     Observation: ``Box(2 + 4 K)`` float64, the goal and the ``K`` other agents
     relative to the evader in its frame (m, m/s). Action: ``Box(1)`` float64, the turn
@@ -58,7 +66,7 @@ class EvaderEnv(gym.Env[Obs, Obs]):
     the goal, truncated at ``t_max``; a step after either is refused until :meth:`reset`.
     """
 
-    metadata: dict[str, Any] = {"render_modes": []}
+    metadata: dict[str, Any] = {"render_modes": RENDER_MODES}
 
     def __init__(
         self,
@@ -67,7 +75,9 @@ class EvaderEnv(gym.Env[Obs, Obs]):
         randomize: Mapping[str, Any] | None = None,
         goal_reward: float = 1.0,
         collision_reward: float = -1.0,
+        render_mode: str | None = None,
     ) -> None:
+        self.render_mode = check_render_mode(render_mode, type(self).__name__)
         self.game = Game(
             scenario,
             1,
@@ -75,9 +85,11 @@ class EvaderEnv(gym.Env[Obs, Obs]):
             goal_reward=goal_reward,
             collision_reward=collision_reward,
         )
+        self.metadata = _metadata(type(self).metadata, self.game)
         self.observation_space, self.action_space = _spaces(self.game)
         self._seeded = False
         self._ended = False
+        self._renderer = Renderer(self.game)
 
     @property
     def scenario(self) -> Any:
@@ -138,6 +150,29 @@ class EvaderEnv(gym.Env[Obs, Obs]):
             _one(self.game.info()),
         )
 
+    def render(self) -> NDArray[np.uint8] | None:
+        """The current state as an ``(H, W, 3)`` uint8 RGB frame (``render_mode="rgb_array"``).
+
+        Without a render mode it warns and returns ``None``, as Gymnasium's own
+        environments do.
+
+        Raises:
+            gymnasium.error.ResetNeeded: before the first :meth:`reset`.
+        """
+        if self.render_mode is None:
+            gym.logger.warn(
+                f"{type(self).__name__}.render: no render_mode was given; make the "
+                'environment with render_mode="rgb_array"'
+            )
+            return None
+        if not self._seeded:
+            raise gym.error.ResetNeeded(f"{type(self).__name__}.render: call reset() first")
+        return self._renderer.frame(0)
+
+    def close(self) -> None:
+        """Drop the render figure, if any."""
+        self._renderer.close()
+
 
 def _one(info: dict[str, NDArray[Any]]) -> dict[str, Any]:
     return {k: v[0].item() for k, v in info.items()}
@@ -157,13 +192,18 @@ class EvaderVectorEnv(VectorEnv[Obs, Obs, NDArray[Any]]):
         randomize: as for :class:`EvaderEnv`.
         goal_reward: as for :class:`EvaderEnv`.
         collision_reward: as for :class:`EvaderEnv`.
+        render_mode: ``None`` or ``"rgb_array"``: :meth:`render` returns one frame per
+            sub-environment.
 
     After an episode ends, the next :meth:`step` starts that sub-environment's next
     episode instead (its action is ignored, its reward 0): gymnasium's next-step
     autoreset. Every action is checked, an ignored one included.
     """
 
-    metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata: dict[str, Any] = {
+        "render_modes": RENDER_MODES,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
 
     def __init__(
         self,
@@ -174,14 +214,18 @@ class EvaderVectorEnv(VectorEnv[Obs, Obs, NDArray[Any]]):
         randomize: Mapping[str, Any] | None = None,
         goal_reward: float = 1.0,
         collision_reward: float = -1.0,
+        render_mode: str | None = None,
     ) -> None:
+        self.render_mode = check_render_mode(render_mode, type(self).__name__)
         self.game = Game(scenario, num_envs, overrides, randomize, goal_reward, collision_reward)
+        self.metadata = _metadata(type(self).metadata, self.game)
         self.num_envs = self.game.n
         self.single_observation_space, self.single_action_space = _spaces(self.game)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._seeded = False
+        self._renderer = Renderer(self.game)
 
     def reset(
         self,
@@ -238,6 +282,28 @@ class EvaderVectorEnv(VectorEnv[Obs, Obs, NDArray[Any]]):
         self._autoreset = terminated | truncated
         obs = self.game.observe([0])[0]
         return obs, reward, terminated, truncated, _batch_info(self.game.info())
+
+    def render(self) -> tuple[NDArray[np.uint8], ...] | None:
+        """Each sub-environment's current state as an ``(H, W, 3)`` uint8 frame.
+
+        Without a render mode it warns and returns ``None``.
+
+        Raises:
+            gymnasium.error.ResetNeeded: before the first :meth:`reset`.
+        """
+        if self.render_mode is None:
+            gym.logger.warn(
+                f"{type(self).__name__}.render: no render_mode was given; make the "
+                'environment with render_mode="rgb_array"'
+            )
+            return None
+        if not self._seeded:
+            raise gym.error.ResetNeeded(f"{type(self).__name__}.render: call reset() first")
+        return tuple(self._renderer.frame(i) for i in range(self.num_envs))
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Drop the render figure, if any."""
+        self._renderer.close()
 
 
 def _batch_info(info: dict[str, NDArray[Any]]) -> dict[str, Any]:

@@ -22,6 +22,7 @@ from pettingzoo import ParallelEnv
 
 from aacas.core.errors import ConfigError
 from aacas.rl.game import ActionError, Game, ScenarioLike, check_seed, seed_words
+from aacas.rl.render import RENDER_MODES, Renderer, check_render_mode
 
 #: Seeds drawn for a first ``reset()`` without one are below this.
 SEED_RANGE = 2**63
@@ -37,9 +38,11 @@ class PursuitParallelEnv(ParallelEnv[str, Obs, Obs]):
         randomize: per-episode numeric field paths with ``(low, high)`` ranges.
         goal_reward: the evader's reward on reaching the goal (-).
         collision_reward: the evader's reward on a collision (-).
+        render_mode: ``None`` or ``"rgb_array"``: :meth:`render` returns an
+            ``(H, W, 3)`` uint8 frame of the current state.
     """
 
-    metadata: dict[str, Any] = {"name": "aacas_pursuit_v0", "render_modes": []}
+    metadata: dict[str, Any] = {"name": "aacas_pursuit_v0", "render_modes": RENDER_MODES}
 
     def __init__(
         self,
@@ -48,7 +51,9 @@ class PursuitParallelEnv(ParallelEnv[str, Obs, Obs]):
         randomize: Mapping[str, Any] | None = None,
         goal_reward: float = 1.0,
         collision_reward: float = -1.0,
+        render_mode: str | None = None,
     ) -> None:
+        self.render_mode = check_render_mode(render_mode, type(self).__name__)
         self.game = Game(
             scenario,
             1,
@@ -56,6 +61,7 @@ class PursuitParallelEnv(ParallelEnv[str, Obs, Obs]):
             goal_reward=goal_reward,
             collision_reward=collision_reward,
         )
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.game.stepper.dt}
         self.possible_agents = ["evader"] + [f"pursuer_{j}" for j in range(self.game.n_pursuers)]
         self.agents: list[str] = []
         self._index = {name: i for i, name in enumerate(self.possible_agents)}
@@ -77,6 +83,7 @@ class PursuitParallelEnv(ParallelEnv[str, Obs, Obs]):
         }
         self._rng = np.random.default_rng()
         self._seeded = False
+        self._renderer = Renderer(self.game)
 
     def _agents_text(self) -> str:
         return ", ".join(repr(a) for a in self.possible_agents)
@@ -177,6 +184,30 @@ class PursuitParallelEnv(ParallelEnv[str, Obs, Obs]):
         if terminated[0] or truncated[0]:
             self.agents = []
         return obs, rewards, terms, truncs, infos
+
+    def render(self) -> NDArray[np.uint8] | None:
+        """The current state as an ``(H, W, 3)`` uint8 RGB frame (``render_mode="rgb_array"``).
+
+        Without a render mode it warns and returns ``None``.
+
+        Raises:
+            RuntimeError: before the first :meth:`reset`.
+        """
+        if self.render_mode is None:
+            from gymnasium import logger
+
+            logger.warn(
+                f"{type(self).__name__}.render: no render_mode was given; make the "
+                'environment with render_mode="rgb_array"'
+            )
+            return None
+        if not self._seeded:
+            raise RuntimeError(f"{type(self).__name__}.render: call reset() first")
+        return self._renderer.frame(0)
+
+    def close(self) -> None:
+        """Drop the render figure, if any."""
+        self._renderer.close()
 
     def _observations(self) -> dict[str, Obs]:
         obs = self.game.observe(range(self.game.n_agents))

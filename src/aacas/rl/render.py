@@ -1,0 +1,160 @@
+"""Frames of a game's current state for ``render_mode="rgb_array"`` (matplotlib's Agg).
+
+Matplotlib is imported on the first frame, never by ``import aacas.rl``, and only through
+its object-oriented API (a :class:`matplotlib.figure.Figure` on an Agg canvas): no
+pyplot, and the user's backend is left as it is. The marks are those of
+:func:`aacas.plots.trajectories` and :func:`aacas.plots.animation`: the evader a blue
+dot, pursuer 0 a red square (the other pursuers squares in other colours), the goal a
+gold star, the collision radius a red dotted circle around the evader, the scripted
+obstacles grey crosses; each aircraft has a short line along its heading. x points right and y
+up, on equal axes that hold the episode's start, the goal and every agent now.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from aacas.core.errors import ConfigError
+from aacas.core.schema import Outcome
+from aacas.rl.game import Game
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+#: The render modes of every environment of :mod:`aacas.rl`.
+RENDER_MODES = ["rgb_array"]
+#: A frame's width and height (px).
+FRAME_PX = 480
+_DPI = 80
+
+#: Colours and marks, as :mod:`aacas.plots` draws trajectories.
+EVADER_COLOUR = "tab:blue"
+OBSTACLE_COLOUR = "tab:gray"
+COLLISION_COLOUR = "red"
+GOAL_STYLE: dict[str, Any] = {
+    "marker": "*",
+    "color": "gold",
+    "markersize": 16,
+    "markeredgecolor": "k",
+}
+
+
+#: Colours of pursuers 1, 2, ... in turn: matplotlib's cycle without the evader's blue
+#: (C0), the first pursuer's red (C3) and the obstacles' grey (C7).
+OTHER_PURSUER_COLOURS = ("C4", "C5", "C6", "C8", "C9", "C1", "C2")
+
+
+def pursuer_colour(j: int) -> str:
+    """Pursuer ``j``'s colour: ``tab:red`` for the first, then :data:`OTHER_PURSUER_COLOURS`."""
+    if j == 0:
+        return "tab:red"
+    return OTHER_PURSUER_COLOURS[(j - 1) % len(OTHER_PURSUER_COLOURS)]
+
+
+def check_render_mode(mode: Any, where: str) -> str | None:
+    """``mode`` if it is ``None`` or one of :data:`RENDER_MODES`.
+
+    Raises:
+        ConfigError: another mode (naming the environment and the modes).
+    """
+    if mode is not None and mode not in RENDER_MODES:
+        raise ConfigError(
+            f"{where}: render_mode = {mode!r}: expected None or one of {RENDER_MODES}"
+        )
+    return mode
+
+
+class Renderer:
+    """Draws row ``row`` of a :class:`Game` as it is now, into a reused figure."""
+
+    def __init__(self, game: Game) -> None:
+        self.game = game
+        self._figure: tuple[Figure, FigureCanvasAgg] | None = None
+
+    def _canvas(self) -> tuple[Figure, FigureCanvasAgg]:
+        if self._figure is None:
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
+            from matplotlib.figure import Figure
+
+            size = FRAME_PX / _DPI
+            fig = Figure(figsize=(size, size), dpi=_DPI)
+            self._figure = fig, FigureCanvasAgg(fig)
+        return self._figure
+
+    def frame(self, row: int = 0) -> NDArray[np.uint8]:
+        """Row ``row`` now: an ``(FRAME_PX, FRAME_PX, 3)`` uint8 RGB image."""
+        fig, canvas = self._canvas()
+        fig.clear()
+        ax = fig.add_subplot()
+        fig.subplots_adjust(left=0.13, right=0.97, bottom=0.1, top=0.97)
+        self._draw(ax, row)
+        canvas.draw()
+        return np.array(canvas.buffer_rgba(), dtype=np.uint8)[:, :, :3]
+
+    def _draw(self, ax: Axes, row: int) -> None:
+        from matplotlib.patches import Circle
+
+        st = self.game.stepper
+        s = st.batch
+        aircraft = [st.evader, *st.pursuers]
+        starts = [s.evader.state, *(p.state for p in s.pursuers)]
+        ox, oy = st.obstacle_positions()
+        xs = [a.x[row] for a in aircraft] + [a.x[row] for a in starts] + list(ox[row])
+        ys = [a.y[row] for a in aircraft] + [a.y[row] for a in starts] + list(oy[row])
+        if s.paths is not None:
+            sx, sy = s.paths.position(np.zeros(st.n))
+            xs += list(sx[row])
+            ys += list(sy[row])
+        gx, gy = float(s.goal_x[row]), float(s.goal_y[row])
+        xs.append(gx)
+        ys.append(gy)
+        radius = float(s.collision_radius[row])
+        x0, x1 = float(np.min(xs)), float(np.max(xs))
+        y0, y1 = float(np.min(ys)), float(np.max(ys))
+        half = 0.55 * max(x1 - x0, y1 - y0) + radius + 1.0
+        cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+        ax.set_xlim(cx - half, cx + half)
+        ax.set_ylim(cy - half, cy + half)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        arrow = 0.08 * half
+
+        ax.plot(gx, gy, ls="", zorder=3, **GOAL_STYLE)
+        for k in range(ox.shape[1]):
+            ax.plot(ox[row, k], oy[row, k], "x", color=OBSTACLE_COLOUR, markersize=9, mew=2)
+        for a, state in enumerate(aircraft):
+            colour = EVADER_COLOUR if a == 0 else pursuer_colour(a - 1)
+            x, y = float(state.x[row]), float(state.y[row])
+            c, sn = float(state.cos[row]), float(state.sin[row])
+            ax.plot([x, x + arrow * c], [y, y + arrow * sn], color=colour, lw=2, zorder=4)
+            marker = "o" if a == 0 else "s"
+            ax.plot(x, y, marker, color=colour, markersize=9, zorder=5)
+        e = st.evader
+        ax.add_patch(
+            Circle(
+                (float(e.x[row]), float(e.y[row])),
+                radius,
+                fill=False,
+                color=COLLISION_COLOUR,
+                linestyle=":",
+                linewidth=1.5,
+            )
+        )
+        text = f"t = {float(st.t[row]):5.2f} s"
+        code = int(st.outcome[row])
+        if code >= 0:
+            text += f"  {Outcome(code).name.lower().replace('timeout', 'time-out')}"
+        ax.text(0.02, 0.97, text, transform=ax.transAxes, va="top", family="monospace")
+
+    def close(self) -> None:
+        """Drop the figure (a later frame makes a new one)."""
+        self._figure = None
+
+
+__all__ = ["RENDER_MODES", "Renderer", "check_render_mode", "pursuer_colour"]
