@@ -365,12 +365,19 @@ def test_vector_env_renders_each_sub_environment() -> None:
 def test_parallel_env_with_rgb_array() -> None:
     from pettingzoo.test import parallel_api_test
 
-    env = rl.PursuitParallelEnv(_crowded(), randomize=POSITION_RANGES, render_mode="rgb_array")
+    env = rl.parallel_env(_crowded(), randomize=POSITION_RANGES, render_mode="rgb_array")
     parallel_api_test(env, num_cycles=300)
     env.reset(seed=0)
     frame = _check_frame(env.render())
     assert len(_pixels(frame, (148, 103, 189))) > 10  # the second pursuer, C4 (tab:purple)
     env.close()
+
+
+def test_parallel_env_takes_the_scenario_positionally() -> None:
+    env = rl.parallel_env("paper-v2")
+    assert env.action_space("evader").high[0] == 2.0  # paper-v2's evader u_max
+    assert rl.parallel_env(scenario="paper-v2").action_space("evader").high[0] == 2.0
+    assert rl.parallel_env().possible_agents == ["evader", "pursuer_0"]
 
 
 def test_render_marks_follow_the_trajectory_figures() -> None:

@@ -218,9 +218,9 @@ class PursuitParallelEnv(ParallelEnv[str, Obs, Obs]):
         return {name: dict(info) for name in self.possible_agents}
 
 
-def parallel_env(**kwargs: Any) -> PursuitParallelEnv:
-    """A :class:`PursuitParallelEnv` (PettingZoo's usual constructor name)."""
-    return PursuitParallelEnv(**kwargs)
+def parallel_env(scenario: ScenarioLike = "paper-v1", **kwargs: Any) -> PursuitParallelEnv:
+    """A :class:`PursuitParallelEnv` (PettingZoo's usual constructor name), same arguments."""
+    return PursuitParallelEnv(scenario, **kwargs)
 
 
 __all__ = ["PursuitParallelEnv", "parallel_env"]
