@@ -9,7 +9,9 @@ scalar re-implementation, and ``U(T)`` for the HJ filter.
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import math
+from pathlib import Path
 from typing import Any
 
 import numba as nb
@@ -90,11 +92,11 @@ def test_the_clip_is_the_qp_solution() -> None:
 
 
 @nb.njit
-def _rows(u_nom, a, b, w):  # type: ignore[no-untyped-def]
+def _rows(u_nom, a, b, w, tie=0.0):  # type: ignore[no-untyped-def]
     u = np.empty_like(u_nom)
     bad = np.empty_like(u_nom)
     for i in range(len(u)):
-        u[i], bad[i] = qp_clip_row(u_nom[i], a[i], b[i], w[i])
+        u[i], bad[i] = qp_clip_row(u_nom[i], a[i], b[i], w[i], tie)
     return u, bad
 
 
@@ -103,6 +105,18 @@ def test_the_compiled_clip_gives_the_numpy_bits() -> None:
     u, bad = qp_clip(u_nom, a, b, w)
     v, vbad = _rows(u_nom, a, b, w)
     assert np.array_equal(u, v) and np.array_equal(bad, vbad != 0.0)
+
+
+def test_the_tie_break_turns_left_only_where_the_turn_rate_cannot_help() -> None:
+    a, b, u_nom, w = _instances(20_000, np.random.default_rng(3))
+    u0, bad0 = qp_clip(u_nom, a, b, w)
+    u1, bad1 = qp_clip(u_nom, a, b, w, 1.0)
+    tie = (a == 0.0) & (b > 0.0)  # infeasible, and no turn rate changes the constraint
+    assert tie.sum() > 50 and np.array_equal(bad0, bad1)
+    assert (u0[tie] == 0.0).all() and np.array_equal(u1[tie], w[tie])
+    assert np.array_equal(u0[~tie], u1[~tie])
+    v, vbad = _rows(u_nom, a, b, w, 1.0)
+    assert np.array_equal(u1, v) and np.array_equal(bad1, vbad != 0.0)
 
 
 # ---- the barriers' formulas ---------------------------------------------------------------
@@ -264,22 +278,69 @@ def _admissible(kind: str, over: dict[str, np.ndarray], alpha1: float = 2.0) -> 
     return cone_value(dx, dy, dvx, dvy, R) >= 0
 
 
-@pytest.mark.parametrize("kind", ["hocbf_distance", "collision_cone"])
-def test_the_filtered_evader_keeps_clear_of_a_constant_velocity_obstacle(kind: str) -> None:
-    over = _obstacle_starts(3000, seed=6)
-    ok = _admissible(kind, over)
+def _families() -> Any:
+    """``benchmarks/filter_guarantee.py``: the start families and their scenario."""
+    path = Path(__file__).parents[1] / "benchmarks" / "filter_guarantee.py"
+    spec = importlib.util.spec_from_file_location("filter_guarantee", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _run_family(fg: Any, kind: str, family: str, u_max: Any, tie: str, bare: bool = False) -> Any:
+    over = fg.starts(family, 300)
+    ok = fg.admissible(kind, over)
     over = {k: v[ok] for k, v in over.items()}
-    assert ok.sum() >= 1500
-    sc = _obstacle_scenario(kind)
+    sc = fg.scenario(kind, u_max, tie)
+    if bare:
+        sc = sc.with_values({"evader.filter": None})
     setup = _go_home(build_setup(sc, over))
-    assert setup.filter is not None and np.all(setup.filter.bound * sc.dt == 0.5)
     out = aacas.simulate(setup, engine="numpy")
-    # R - O(dt): at most one step's relative motion (<= 9 m/s * 0.01 s) inside.
-    assert out.min_separation.min() >= R - 9.0 * sc.dt
-    assert (out.outcome == Outcome.GOAL).sum() > len(out.outcome) // 2  # it still gets home
-    # without the filter the same starts do collide (the test can fail)
-    bare = aacas.simulate(_go_home(build_setup(sc.with_values({"evader.filter": None}), over)))
-    assert (bare.outcome == Outcome.COLLISION).sum() > 100
+    speed = np.hypot(over["obstacles[0].coeffs_x[1]"], over["obstacles[0].coeffs_y[1]"])
+    inside = fg.R - out.min_separation  # how far into the protected disc (m)
+    allowed = (fg.V + speed) * setup.dt  # one Euler step of relative motion
+    return inside, allowed, np.asarray(out.filter_infeasible_steps), int(ok.sum())
+
+
+@pytest.mark.parametrize("kind", ["hocbf_distance", "collision_cone"])
+def test_the_filter_keeps_its_set_wherever_it_was_feasible_throughout(kind: str) -> None:
+    # The collision radius (1e-3 m) is far below the filter's R (2 m): an episode does
+    # not end as it enters the disc, so its smallest separation is the test.
+    fg = _families()
+    admissible = 0
+    for family in fg.FAMILIES:
+        inside, allowed, infeasible, n = _run_family(fg, kind, family, 0.5, "left")
+        clean = infeasible == 0
+        assert not (inside[clean] > allowed[clean]).any(), family
+        admissible += n
+        if kind == "hocbf_distance" and family == "random":
+            assert (inside > allowed).sum() >= 5  # broken only with infeasible steps
+    assert admissible >= 240
+    # The same starts without the filter go deep inside (the test can fail).
+    inside, allowed, _, _ = _run_family(fg, kind, "random", 0.5, "left", bare=True)
+    assert (inside > allowed).sum() > 20
+
+
+def test_at_the_default_bound_a_feasible_hocbf_enters_by_its_sampling_error_at_most() -> None:
+    # 0.5 rad per step: the barrier holds in continuous time; sampled, two crossing
+    # starts (of 300) enter by up to 0.31 m without an infeasible step.
+    fg = _families()
+    worst = 0.0
+    for family in fg.FAMILIES:
+        inside, _, infeasible, _ = _run_family(fg, "hocbf_distance", family, None, "left")
+        worst = max(worst, float(inside[infeasible == 0].max(initial=0.0)))
+    assert 0.0 < worst <= 0.35
+
+
+def test_the_tie_break_turns_away_from_an_obstacle_dead_ahead() -> None:
+    fg = _families()
+    for family in ("head-on", "tail chase"):
+        none, allowed, _, n = _run_family(fg, "hocbf_distance", family, None, "none")
+        left, allowed, _, _ = _run_family(fg, "hocbf_distance", family, None, "left")
+        assert n > 250
+        assert (none > allowed).sum() > 0.75 * n  # straight on: it flies through
+        assert not (left > allowed).any()
 
 
 def test_a_tight_turn_bound_makes_steps_infeasible() -> None:

@@ -86,6 +86,14 @@ class BuiltinFilterConfig(FilterConfig):
     alpha1: Rate = Field(2.0, description="hocbf_distance: class-K gain of h (1/s)")
     alpha2: Rate = Field(2.0, description="hocbf_distance: class-K gain of psi1 (1/s)")
     gamma: Rate = Field(1.0, description="collision_cone: class-K gain of h (1/s)")
+    tie_break: Literal["left", "none"] = Field(
+        "left",
+        description=(
+            "barrier kinds: where the constraint is infeasible and the turn rate cannot "
+            "change it (the obstacle dead ahead or behind), 'left' turns left at the full "
+            "bound, 'none' flies straight"
+        ),
+    )
     robust: bool = Field(
         False,
         description=(
@@ -202,13 +210,15 @@ def cone_value(dx, dy, dvx, dvy, radius):  # type: ignore[no-untyped-def]
     return dx * dvx + dy * dvy + s * np.sqrt(dvx * dvx + dvy * dvy)
 
 
-def qp_clip(u_nom: Array, a: Array, b: Array, w: Array) -> tuple[Array, NDArray[np.bool_]]:
+def qp_clip(
+    u_nom: Array, a: Array, b: Array, w: Array, tie: Array | float = 0.0
+) -> tuple[Array, NDArray[np.bool_]]:
     """The exact solution of ``min (u - u_nom)^2`` s.t. ``a u >= b``, ``|u| <= w``.
 
     The feasible set is an interval ``I``: ``[max(-w, b/a), w]`` for ``a > 0``,
     ``[-w, min(w, b/a)]`` for ``a < 0``, ``[-w, w]`` or empty for ``a = 0`` (``b <= 0``
     or not). The solution is ``u_nom`` clipped to ``I``; where ``I`` is empty,
-    ``w sign(a)``.
+    ``w sign(a)``, and ``tie * w`` where ``a = 0`` (``tie`` 1: turn left, 0: straight).
 
     Returns:
         The turn rates (rad/s) and where the constraint was infeasible.
@@ -218,7 +228,8 @@ def qp_clip(u_nom: Array, a: Array, b: Array, w: Array) -> tuple[Array, NDArray[
     hi = np.where(a < 0.0, np.minimum(w, q), w)
     bad = (lo > hi) | ((a == 0.0) & (b > 0.0))
     u = np.minimum(np.maximum(u_nom, lo), hi)
-    return np.where(bad, w * np.sign(a), u), bad
+    side = np.where(a > 0.0, 1.0, np.where(a < 0.0, -1.0, tie))
+    return np.where(bad, w * side, u), bad
 
 
 _hocbf_row = nb.njit(inline="always", error_model="numpy")(hocbf_constraint)
@@ -226,7 +237,7 @@ _cone_row = nb.njit(inline="always", error_model="numpy")(cone_constraint)
 
 
 @nb.njit(inline="always", error_model="numpy")
-def qp_clip_row(u_nom, a, b, w):  # type: ignore[no-untyped-def]
+def qp_clip_row(u_nom, a, b, w, tie=0.0):  # type: ignore[no-untyped-def]
     """:func:`qp_clip` for one row: ``(u, 1.0 if infeasible else 0.0)``."""
     q = b / a if a != 0.0 else 0.0
     lo = (q if q > -w else -w) if a > 0.0 else -w
@@ -234,7 +245,7 @@ def qp_clip_row(u_nom, a, b, w):  # type: ignore[no-untyped-def]
     bad = lo > hi or (a == 0.0 and b > 0.0)
     u = lo if u_nom < lo else (hi if u_nom > hi else u_nom)
     if bad:
-        return (w if a > 0.0 else (-w if a < 0.0 else 0.0)), 1.0
+        return (w if a > 0.0 else (-w if a < 0.0 else tie * w)), 1.0
     return u, 0.0
 
 
@@ -268,7 +279,7 @@ def pursuer_bound(component: Any, gain: Array, u_max: Array) -> Array:
 def barrier_setup(
     config: Any, columns: Mapping[str, Array], context: Any
 ) -> tuple[dict[str, Array], dict[str, Any]]:
-    """A barrier filter's parameters: ``radius`` (plus ``margin``), ``bound`` and ``amax``.
+    """A barrier filter's parameters: ``radius`` (plus ``margin``), ``bound``, ``tie``, ``amax``.
 
     ``amax`` per obstacle: ``v_p u_p`` (:func:`pursuer_bound`) for a pursuer with
     ``robust``, else 0 (a scripted obstacle's acceleration is known exactly).
@@ -283,6 +294,7 @@ def barrier_setup(
         for j, p in enumerate(context.pursuers):
             amax[:, j] = p.state.speed * pursuer_bound(p.component, p.gain, p.u_max)
     params = {"radius": radius, "bound": barrier_bound(context.evader.u_max, context.dt)}
+    params["tie"] = np.full(n, 1.0 if getattr(config, "tie_break", "none") == "left" else 0.0)
     params["amax"] = amax
     return params, {"robust": bool(config.robust)}
 
@@ -320,24 +332,24 @@ def nearest_row(s, i, W, A, X):  # type: ignore[no-untyped-def]
 def hocbf_row(s, i, W, A, F, X, u):  # type: ignore[no-untyped-def]
     """The HOCBF filter on one row: ``(u, infeasible)``.
 
-    ``F = (RADIUS, BOUND, ALPHA1, ALPHA2)``; ``X[k][9]`` the obstacle's ``amax``; ``u`` the
+    ``F = (RADIUS, BOUND, ALPHA1, ALPHA2, TIE)``; ``X[k][9]`` the obstacle's ``amax``; ``u`` the
     nominal turn rate, already clipped to the bound.
     """
     dx, dy, ovx, ovy, ax, ay, k = nearest_row(s, i, W, A, X)
     evx, evy = agent_velocity(s, i, W, A)
     a, b = _hocbf_row(dx, dy, evx - ovx, evy - ovy, ax, ay, s[X[k][9] + i], s[A[5] + i],
                       -s[A[4] + i], s[A[3] + i], s[F[0] + i], s[F[2] + i], s[F[3] + i])  # fmt: skip
-    return qp_clip_row(u, a, b, s[F[1] + i])
+    return qp_clip_row(u, a, b, s[F[1] + i], s[F[4] + i])
 
 
 @nb.njit(inline="always", error_model="numpy")
 def cone_row(s, i, W, A, F, X, u):  # type: ignore[no-untyped-def]
-    """The collision-cone filter on one row: ``(u, infeasible)``; ``F = (RADIUS, BOUND, GAMMA)``."""
+    """The cone filter on one row: ``(u, infeasible)``; ``F = (RADIUS, BOUND, GAMMA, TIE)``."""
     dx, dy, ovx, ovy, ax, ay, k = nearest_row(s, i, W, A, X)
     evx, evy = agent_velocity(s, i, W, A)
     a, b = _cone_row(dx, dy, evx - ovx, evy - ovy, ax, ay, s[X[k][9] + i], s[A[5] + i],
                      -s[A[4] + i], s[A[3] + i], s[F[0] + i], s[F[2] + i])  # fmt: skip
-    return qp_clip_row(u, a, b, s[F[1] + i])
+    return qp_clip_row(u, a, b, s[F[1] + i], s[F[3] + i])
 
 
 def barrier_inputs(view: Any, params: Mapping[str, Array]) -> BarrierInputs:
@@ -370,6 +382,7 @@ def reference_filter(
     gamma: float = 1.0,
     amax: float = 0.0,
     wind: tuple[float, float] = (0.0, 0.0),
+    tie_break: str = "none",
 ) -> tuple[float, bool]:
     """One barrier filter step written out with ``math`` only (no shared code).
 
@@ -385,6 +398,8 @@ def reference_filter(
         gamma: the cone's gain (1/s).
         amax: the robust acceleration bound (m/s^2).
         wind: the wind (m/s).
+        tie_break: ``"left"``: an infeasible constraint that the turn rate cannot change
+            turns left at the bound; ``"none"``: straight.
 
     Returns:
         The turn rate and whether the constraint was infeasible.
@@ -422,7 +437,7 @@ def reference_filter(
     elif lg < 0:
         hi = min(hi, rhs / lg)
     elif rhs > 0:
-        return 0.0, True
+        return (bound if tie_break == "left" else 0.0), True
     if lo > hi:
         return math.copysign(bound, lg), True
     return min(max(u_nom, lo), hi), False

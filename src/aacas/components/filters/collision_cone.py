@@ -33,7 +33,9 @@ class CollisionCone(SafetyFilter):
 
     kind = "collision_cone"
     Config = BuiltinFilterConfig
-    compiled = FilterRule(row=cone_row, params=("radius", "bound", "gamma"), per_obstacle=("amax",))
+    compiled = FilterRule(
+        row=cone_row, params=("radius", "bound", "gamma", "tie"), per_obstacle=("amax",)
+    )
 
     def static_fields(self, config: Any) -> frozenset[str]:
         """As ``hocbf_distance``'s."""
@@ -52,7 +54,7 @@ class CollisionCone(SafetyFilter):
     ) -> tuple[Array, Mask]:
         """The clip of ``u_nom`` to the barrier's interval."""
         a, b = cone_constraint(*barrier_inputs(view, params), params["gamma"])
-        return qp_clip(view.u_nom, a, b, params["bound"])
+        return qp_clip(view.u_nom, a, b, params["bound"], params["tie"])
 
 
 __all__ = ["CollisionCone"]

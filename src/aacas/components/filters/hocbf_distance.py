@@ -34,7 +34,9 @@ class HocbfDistance(SafetyFilter):
     kind = "hocbf_distance"
     Config = BuiltinFilterConfig
     compiled = FilterRule(
-        row=hocbf_row, params=("radius", "bound", "alpha1", "alpha2"), per_obstacle=("amax",)
+        row=hocbf_row,
+        params=("radius", "bound", "alpha1", "alpha2", "tie"),
+        per_obstacle=("amax",),
     )
 
     def static_fields(self, config: Any) -> frozenset[str]:
@@ -55,12 +57,21 @@ class HocbfDistance(SafetyFilter):
     ) -> tuple[Array, Mask]:
         """The clip of ``u_nom`` to the barrier's interval."""
         a, b = hocbf_constraint(*barrier_inputs(view, params), params["alpha1"], params["alpha2"])
-        return qp_clip(view.u_nom, a, b, params["bound"])
+        return qp_clip(view.u_nom, a, b, params["bound"], params["tie"])
 
 
 #: The built-in filters' static fields: one batch per value.
 STATIC = frozenset(
-    {"kind", "robust", "pursuer_speed", "pursuer_u_max", "horizon", "nodes", "accuracy"}
+    {
+        "kind",
+        "tie_break",
+        "robust",
+        "pursuer_speed",
+        "pursuer_u_max",
+        "horizon",
+        "nodes",
+        "accuracy",
+    }
 )
 
 __all__ = ["HocbfDistance", "STATIC"]
