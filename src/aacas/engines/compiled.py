@@ -542,21 +542,30 @@ def _build(
     e_row = _ref(erule.row, "E_ROW", imports)
     if erule.prep is not None:
         st.append(f"{_ref(erule.prep, 'E_PREP', imports)}(s, rows, {PE}, {ME}, {XV}{TE})")
+    rare = erule.rare is not None
     st += [
+        *(["n_rare = 0"] if rare else []),
         "for i in range(rows):",
         f"    a, b, r = {e_row}(s, ints, i, {W}, {AE}, {PE}, {ME}, {XV}{TE})",
         f"    s[{TX} + i] = a",
         f"    s[{TY} + i] = b",
         f"    s[{RARE} + i] = r",
+        *(["    n_rare += 1 if r != 0.0 else 0"] if rare else []),
     ]
-    if erule.rare is not None:
+    if rare:
+        # Only the flagged rows, found by a scan that stops at the last of them: a loop
+        # over every row with the rule inside a branch is vectorised by LLVM into masked
+        # loads and stores of the whole rare rule for every row, every step.
         e_rare = _ref(erule.rare, "E_RARE", imports)
         st += [
-            "for i in range(rows):",
-            f"    if s[{RARE} + i] != 0.0:",
-            f"        a, b, r = {e_rare}(s, ints, i, {W}, {AE}, {PE}, {ME}, {XV}{TE})",
-            f"        s[{TX} + i] = a",
-            f"        s[{TY} + i] = b",
+            "i = 0",
+            "for _r in range(n_rare):",
+            f"    while s[{RARE} + i] == 0.0:",
+            "        i += 1",
+            f"    a, b, r = {e_rare}(s, ints, i, {W}, {AE}, {PE}, {ME}, {XV}{TE})",
+            f"    s[{TX} + i] = a",
+            f"    s[{TY} + i] = b",
+            "    i += 1",
         ]
 
     def steer(
