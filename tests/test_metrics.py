@@ -274,7 +274,7 @@ def test_without_a_well_clear_table_nothing_is_computed_and_the_kernel_is_unchan
     # The paper's kernel text, pinned: the metrics leave it as it is (and so its cache and
     # speed); the pin changes only with the kernel template or the import paths in it.
     text = _build(setup)[0]
-    assert hashlib.sha256(text.encode()).hexdigest()[:16] == "2086962ff8952ce0"
+    assert hashlib.sha256(text.encode()).hexdigest()[:16] == "5946482239f3081a"
     on = build_setup(Scenario.from_dict({"well_clear": {}}, base=preset("paper-v1")))
     assert "wd2" in _build(on)[0] and "wd2" not in text
     # The paper's outcomes do not change with the metrics on.

@@ -217,18 +217,26 @@ def top_up(table, keys, limit, clock, order, s, ints, ctl):
 
 @nb.njit(inline="always", error_model="numpy")
 def _measure(s, ints, clock, rows, swept):
-    """End checks, vector passes: clock, separations, goal distance, outcome code."""
+    """End checks: clock, separations, goal distance, outcome code; the rows that ended.
+
+    The clock is a pass of its own (scalar: the table lookup), so that the positions
+    and distances are vector passes. Returns how many rows ended this step or are idle.
+    """
     for i in range(rows):
         k = ints[STEP + i] + ints[ALIVE + i]  # a finished row keeps its clock
         ints[STEP + i] = k
-        t = clock[k]
-        s[{T} + i] = t
+        s[{T} + i] = clock[k]
+    for i in range(rows):
+        t = s[{T} + i]
 {measure}
     if swept:  # closest approach within the step (hypot: a libm call, scalar)
         for i in range(rows):
 {swept}
+    ends = 0
     for i in range(rows):
 {finish}
+        ends += 1 if (code >= 0.0) | (ints[ALIVE + i] == 0) else 0
+    return ends
 
 
 @nb.njit(error_model="numpy", cache=True, nogil=True)
@@ -244,28 +252,29 @@ def advance(table, keys, limit, clock, order, dt, swept, s, ints, ctl, max_steps
         if rows == 0:
             break
 {step}
-        _measure(s, ints, clock, rows, swept)
+        ends = _measure(s, ints, clock, rows, swept)
         dead = 0
-        for i in range(rows):
-            if ints[ALIVE + i] == 0:
-                dead += 1
-                continue
-            code = s[{CODE} + i]
-            if code < 0.0:
-                continue
-            e = ints[ID + i]
-            outcome[e] = int(code)
-            steps_out[e] = ints[STEP + i]
-            msep_out[e] = s[{MSEP} + i]
+        if ends > 0:  # most steps end no episode
+            for i in range(rows):
+                if ints[ALIVE + i] == 0:
+                    dead += 1
+                    continue
+                code = s[{CODE} + i]
+                if code < 0.0:
+                    continue
+                e = ints[ID + i]
+                outcome[e] = int(code)
+                steps_out[e] = ints[STEP + i]
+                msep_out[e] = s[{MSEP} + i]
 {store}
-            finished += 1
-            if nxt < n:
-                _load(table, keys, limit, clock, order[nxt], i, s, ints)
-                nxt += 1
-            else:
-                ints[ALIVE + i] = 0
-                dead += 1
-                hungry = more
+                finished += 1
+                if nxt < n:
+                    _load(table, keys, limit, clock, order[nxt], i, s, ints)
+                    nxt += 1
+                else:
+                    ints[ALIVE + i] = 0
+                    dead += 1
+                    hungry = more
         if dead > 0 and (dead * 8 >= rows or dead == rows):
             rows = _compact(s, ints, rows)
         if hungry:
@@ -708,7 +717,7 @@ def _build(
         swept=ind(sw, 12),
         finish=ind(fin, 8),
         step=ind(st, 8),
-        store=ind(store, 12),
+        store=ind(store, 16),
         outputs="" if flt is None else ", finf",
         tables="".join(
             ", TE" if a == 0 else (", TF" if a == -1 else f", TP{a - 1}") for a, _ in targs
