@@ -380,11 +380,18 @@ def _rare(s, ints, i, W, A, P, M, X):  # type: ignore[no-untyped-def]
 
 @nb.njit(inline="always", error_model="numpy")
 def _prep(s, rows, P, M, X):  # type: ignore[no-untyped-def]
-    """``exp(-d)`` of every obstacle's distance, vectorised (the adaptive gain's term)."""
-    for k in range(len(X)):
-        d = X[k][5]
-        kg = M[k][3]
-        exp_neg_array(s[d : d + rows], s[kg : kg + rows])
+    """``exp(-d)`` of every obstacle's distance, vectorised (the adaptive gain's term).
+
+    Skipped when no row has ``k1 != 0``: :func:`_gain` reads it only there.
+    """
+    adaptive = False
+    for i in range(rows):
+        adaptive = adaptive | (s[P[3] + i] != 0.0)
+    if adaptive:
+        for k in range(len(X)):
+            d = X[k][5]
+            kg = M[k][3]
+            exp_neg_array(s[d : d + rows], s[kg : kg + rows])
 
 
 _PARAMS = (
