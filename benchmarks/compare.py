@@ -9,12 +9,13 @@ filter ``KIND`` against the lead-point pursuer on a 100 x 100 position grid.
 ``git worktree add /tmp/old <commit>`` and ``/tmp/old/src``). Each round runs one
 fresh process per tree, in turn, so that the machine's drift falls on both alike;
 each process times the whole paper as one batch (best of 3) on the given engine.
-Prints every round and the best of each tree. Not part of the test suite.
+Prints every round, then the best and the median of each tree. Not part of the test suite.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import subprocess
 import sys
 
@@ -61,7 +62,7 @@ def main() -> None:
     p.add_argument("--engine", default="numba")
     p.add_argument("--filter", default="", help="time a game behind this safety filter")
     args = p.parse_args()
-    best = {args.old: 0.0, args.new: 0.0}
+    rates: dict[str, list[float]] = {args.old: [], args.new: []}
     for r in range(args.rounds):
         for src in (args.old, args.new):
             code = _CHILD.format(
@@ -69,14 +70,17 @@ def main() -> None:
             )
             out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
             rate = float(out.stdout.strip().splitlines()[-1])
-            best[src] = max(best[src], rate)
+            rates[src].append(rate)
             print(f"round {r + 1}: {src}: {rate / 1e6:.1f} M episode-steps/s", flush=True)
-    old, new = best[args.old], best[args.new]
-    print(
-        f"best: {args.old} {old / 1e6:.1f} M/s, {args.new} {new / 1e6:.1f} M/s "
-        f"({new / old - 1:+.1%}); engine {args.engine}, {args.workers} CPU(s)"
-        + (f", filter {args.filter}" if args.filter else ", the paper batch")
+    what = f"engine {args.engine}, {args.workers} CPU(s)" + (
+        f", filter {args.filter}" if args.filter else ", the paper batch"
     )
+    for name, pick in (("best", max), ("median", statistics.median)):
+        old, new = pick(rates[args.old]), pick(rates[args.new])
+        print(
+            f"{name}: {args.old} {old / 1e6:.1f} M/s, {args.new} {new / 1e6:.1f} M/s "
+            f"({new / old - 1:+.1%}); {what}"
+        )
 
 
 if __name__ == "__main__":
