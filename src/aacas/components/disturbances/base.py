@@ -41,7 +41,13 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, Field
 
-from aacas.core import batching
+from aacas.components.stage import (
+    StageComponent,
+    StagePart,
+    checked_memory,
+    checked_params,
+    component_name,
+)
 from aacas.core.kinematics import Array
 from aacas.core.units import STRICT
 
@@ -135,18 +141,13 @@ class DisturbanceRule:
     constants: Callable[[Mapping[str, Any]], tuple[int, ...]] = lambda static: ()
 
 
-class Disturbance:
+class Disturbance(StageComponent):
     """Base of every disturbance: a kind, a config model, a setup and batched rules."""
 
     stage: ClassVar[str] = "disturb"
-    kind: ClassVar[str]
     Config: ClassVar[type[DisturbanceConfig]] = DisturbanceConfig
     #: The compiled engine's rules, if the disturbance has them.
     compiled: ClassVar[DisturbanceRule | None] = None
-
-    def static_fields(self, config: DisturbanceConfig) -> frozenset[str]:
-        """Config fields that are one value per batch (the default: ``kind`` only)."""
-        return frozenset({"kind"})
 
     def setup(
         self,
@@ -196,18 +197,13 @@ class Disturbance:
     ) -> None:
         """After every aircraft moved: advance the memory (default: nothing)."""
 
-    def describe(self) -> str:
-        """A one-line description (the class docstring's first line)."""
-        return (type(self).__doc__ or self.kind).strip().splitlines()[0]
-
 
 def _name(component: Any) -> str:
-    cls = type(component)
-    return f"disturbance {component.kind!r} ({cls.__module__}.{cls.__name__})"
+    return component_name("disturbance", component)
 
 
 @dataclass(frozen=True)
-class BatchDisturbance:
+class BatchDisturbance(StagePart):
     """The disturbance of ``B`` episodes: its component, parameters and static values.
 
     Attributes:
@@ -217,15 +213,8 @@ class BatchDisturbance:
         agents: the aircraft it moves (:meth:`Disturbance.moves`).
     """
 
-    component: Any
-    params: Mapping[str, Array]
-    static: tuple[tuple[str, Any], ...] = ()
     agents: tuple[int, ...] = ()
-
-    @property
-    def kind(self) -> str:
-        """The disturbance's kind."""
-        return str(self.component.kind)
+    what: ClassVar[str] = "disturbances"
 
     def key(self) -> tuple[Any, ...]:
         """What two batches must share to run together."""
@@ -235,13 +224,7 @@ class BatchDisturbance:
     def memory(self, key: NDArray[np.uint64]) -> dict[str, NDArray[Any]]:
         """The memory of the batch's episodes at their start, checked."""
         out = self.component.memory(self.params, dict(self.static), key)
-        for name, arr in out.items():
-            if not isinstance(arr, np.ndarray) or arr.ndim == 0 or arr.shape[0] != len(key):
-                raise TypeError(
-                    f"{_name(self.component)}: memory {name!r} is not an array of "
-                    f"{len(key)} episodes"
-                )
-        return out
+        return checked_memory(_name(self.component), out, len(key))
 
     def gusts(self, view: GustView, memory: dict[str, NDArray[Any]]) -> list[Gust | None]:
         """Per aircraft (the evader, then the pursuers): its gust, ``None`` where none."""
@@ -259,17 +242,6 @@ class BatchDisturbance:
         """:meth:`Disturbance.advance` of the batch."""
         self.component.advance(view, self.params, dict(self.static), memory)
 
-    def take(self, index: NDArray[np.intp]) -> BatchDisturbance:
-        """Rows ``index``."""
-        return batching.take(self, index)
-
-    @staticmethod
-    def concat(parts: list[BatchDisturbance]) -> BatchDisturbance:
-        """One disturbance over the episodes of ``parts`` (they must share :meth:`key`)."""
-        if any(p.key() != parts[0].key() for p in parts):
-            raise ValueError("cannot merge batches with different disturbances")
-        return batching.concat(parts)
-
 
 def disturbance_setup(
     component: Disturbance,
@@ -283,17 +255,7 @@ def disturbance_setup(
         TypeError: an array of another shape (naming the disturbance).
     """
     params, static = component.setup(config, columns, context)
-    out: dict[str, Array] = {}
-    for key, value in params.items():
-        a = np.array(value, dtype=float)
-        if a.ndim == 0:
-            a = np.full(context.n, float(a))
-        if a.shape not in ((context.n,), (context.n, context.aircraft)):
-            raise TypeError(
-                f"{_name(component)}: parameter {key!r} has shape {a.shape}, not "
-                f"({context.n},) or ({context.n}, {context.aircraft})"
-            )
-        out[str(key)] = a
+    out = checked_params(_name(component), params, context.n, context.aircraft)
     agents = tuple(int(a) for a in component.moves(static, context.aircraft))
     if not agents:
         return None

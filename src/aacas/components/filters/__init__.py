@@ -5,13 +5,11 @@ imported when the registry is first used (:func:`load_kinds`), so a new filter i
 new module. The protocol and the barrier math are re-exported here.
 """
 
-import importlib
-import pkgutil
-
 from aacas.components.filters.barriers import *  # noqa: F403
 from aacas.components.filters.barriers import __all__ as _barriers
 from aacas.components.filters.base import *  # noqa: F403
 from aacas.components.filters.base import __all__ as _base
+from aacas.components.stage import load_kinds as _load_kinds
 from aacas.core.lazy import submodule as _submodule
 
 #: Modules of this package that hold no filter kind.
@@ -22,10 +20,7 @@ __all__ = [*_base, *_barriers, "SUPPORT", "load_kinds"]
 
 def load_kinds() -> None:
     """Import every filter kind of this package (each registers itself)."""
-    found = pkgutil.iter_modules(__path__)  # noqa: F405
-    for info in sorted(found, key=lambda m: m.name):
-        if info.name not in SUPPORT and not info.name.startswith("_"):
-            importlib.import_module(f"{__name__}.{info.name}")
+    _load_kinds(__name__, __path__, SUPPORT)  # noqa: F405
 
 
 def __getattr__(name: str) -> object:

@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, Field
 
-from aacas.core import batching
+from aacas.components.stage import StageComponent, StagePart, checked_params, component_name
 from aacas.core.kinematics import Array, Unicycle
 from aacas.core.tables import frozen_tables
 from aacas.core.units import STRICT, NonNegative, Positive
@@ -150,18 +150,13 @@ class FilterRule:
     tables: tuple[str, ...] = ()
 
 
-class SafetyFilter:
+class SafetyFilter(StageComponent):
     """Base of every safety filter: a kind, a config model, a setup and a batched rule."""
 
     stage: ClassVar[str] = "filter"
-    kind: ClassVar[str]
     Config: ClassVar[type[FilterConfig]] = FilterConfig
     #: The compiled engine's rule, if the filter has one.
     compiled: ClassVar[FilterRule | None] = None
-
-    def static_fields(self, config: FilterConfig) -> frozenset[str]:
-        """Config fields that are one value per batch (the default: ``kind`` only)."""
-        return frozenset({"kind"})
 
     def setup(
         self, config: FilterConfig, columns: Mapping[str, Array], context: FilterContext
@@ -191,13 +186,9 @@ class SafetyFilter:
         """The turn rates (rad/s) to fly, ``(B,)``, and where the constraint was infeasible."""
         raise NotImplementedError
 
-    def describe(self) -> str:
-        """A one-line description (the class docstring's first line)."""
-        return (type(self).__doc__ or self.kind).strip().splitlines()[0]
-
 
 @dataclass(frozen=True)
-class EvaderFilter:
+class EvaderFilter(StagePart):
     """The evader's filter in ``B`` episodes: its component, parameters and static values.
 
     Attributes:
@@ -207,34 +198,12 @@ class EvaderFilter:
             other values never merge.
     """
 
-    component: Any
-    params: Mapping[str, Array]
-    static: tuple[tuple[str, Any], ...] = ()
-
-    @property
-    def kind(self) -> str:
-        """The filter's kind."""
-        return str(self.component.kind)
+    what: ClassVar[str] = "filters"
 
     @property
     def bound(self) -> Array:
         """The turn-rate bound (rad/s), ``(B,)``."""
         return self.params["bound"]
-
-    def key(self) -> tuple[Any, ...]:
-        """What two batches must share to run together."""
-        return (type(self.component), tuple(sorted(self.params)), self.static)
-
-    def take(self, index: NDArray[np.intp]) -> EvaderFilter:
-        """Rows ``index``."""
-        return batching.take(self, index)
-
-    @staticmethod
-    def concat(parts: list[EvaderFilter]) -> EvaderFilter:
-        """One filter over the episodes of ``parts`` (they must share :meth:`key`)."""
-        if any(p.key() != parts[0].key() for p in parts):
-            raise ValueError("cannot merge batches with different filters")
-        return batching.concat(parts)
 
 
 def filter_tables(flt: EvaderFilter) -> dict[str, NDArray[Any]]:
@@ -245,7 +214,7 @@ def filter_tables(flt: EvaderFilter) -> dict[str, NDArray[Any]]:
             filter does not give (naming the filter).
     """
     comp = flt.component
-    name = f"filter {comp.kind!r} ({type(comp).__module__}.{type(comp).__name__})"
+    name = component_name("filter", comp)
     rule = comp.compiled
     wanted = tuple(rule.tables) if rule is not None else ()
     return frozen_tables(comp.tables(dict(flt.static)), name, wanted)
@@ -264,15 +233,8 @@ def filter_setup(
             compiled rule's parameter it lacks (naming the filter).
     """
     params, static = component.setup(config, columns, context)
-    name = f"filter {component.kind!r} ({type(component).__module__}.{type(component).__name__})"
-    out: dict[str, Array] = {}
-    for key, value in params.items():
-        a = np.array(value, dtype=float)
-        if a.ndim == 0:
-            a = np.full(context.n, float(a))
-        if a.shape[0] != context.n or a.ndim > 2:
-            raise TypeError(f"{name}: parameter {key!r} has shape {a.shape}, not ({context.n},)")
-        out[str(key)] = a
+    name = component_name("filter", component)
+    out = checked_params(name, params, context.n, context.n_obstacles)
     if "bound" not in out:
         raise TypeError(f"{name}: its setup gives no 'bound' (the turn-rate bound, rad/s)")
     rule = component.compiled

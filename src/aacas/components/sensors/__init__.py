@@ -5,11 +5,9 @@ imported when the registry is first used (:func:`load_kinds`), so a new sensor i
 new module. The protocol is re-exported here.
 """
 
-import importlib
-import pkgutil
-
 from aacas.components.sensors.base import *  # noqa: F403
 from aacas.components.sensors.base import __all__ as _base
+from aacas.components.stage import load_kinds as _load_kinds
 from aacas.core.lazy import submodule as _submodule
 
 #: Modules of this package that hold no sensor kind.
@@ -20,10 +18,7 @@ __all__ = [*_base, "SUPPORT", "load_kinds"]
 
 def load_kinds() -> None:
     """Import every sensor kind of this package (each registers itself)."""
-    found = pkgutil.iter_modules(__path__)  # noqa: F405
-    for info in sorted(found, key=lambda m: m.name):
-        if info.name not in SUPPORT and not info.name.startswith("_"):
-            importlib.import_module(f"{__name__}.{info.name}")
+    _load_kinds(__name__, __path__, SUPPORT)  # noqa: F405
 
 
 def __getattr__(name: str) -> object:

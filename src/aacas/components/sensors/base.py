@@ -40,7 +40,13 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, Field
 
-from aacas.core import batching
+from aacas.components.stage import (
+    StageComponent,
+    StagePart,
+    checked_memory,
+    checked_params,
+    component_name,
+)
 from aacas.core.kinematics import Array
 from aacas.core.units import STRICT
 
@@ -130,18 +136,13 @@ class SensorRule:
     constants: Callable[[Mapping[str, Any]], tuple[int, ...]] = lambda static: ()
 
 
-class Sensor:
+class Sensor(StageComponent):
     """Base of every sensor: a kind, a config model, a setup, memory and a batched rule."""
 
     stage: ClassVar[str] = "sense"
-    kind: ClassVar[str]
     Config: ClassVar[type[SensorConfig]] = SensorConfig
     #: The compiled engine's rule, if the sensor has one.
     compiled: ClassVar[SensorRule | None] = None
-
-    def static_fields(self, config: SensorConfig) -> frozenset[str]:
-        """Config fields that are one value per batch (the default: ``kind`` only)."""
-        return frozenset({"kind"})
 
     def setup(
         self, config: SensorConfig, columns: Mapping[str, Array], context: SensorContext
@@ -177,13 +178,9 @@ class Sensor:
         """The estimate at this step; may update ``memory`` (in place, or by new arrays)."""
         raise NotImplementedError
 
-    def describe(self) -> str:
-        """A one-line description (the class docstring's first line)."""
-        return (type(self).__doc__ or self.kind).strip().splitlines()[0]
-
 
 @dataclass(frozen=True)
-class EvaderSensor:
+class EvaderSensor(StagePart):
     """The evader's sensor in ``B`` episodes: its component, parameters and static values.
 
     Attributes:
@@ -193,18 +190,7 @@ class EvaderSensor:
             other values never merge.
     """
 
-    component: Any
-    params: Mapping[str, Array]
-    static: tuple[tuple[str, Any], ...] = ()
-
-    @property
-    def kind(self) -> str:
-        """The sensor's kind."""
-        return str(self.component.kind)
-
-    def key(self) -> tuple[Any, ...]:
-        """What two batches must share to run together."""
-        return (type(self.component), tuple(sorted(self.params)), self.static)
+    what: ClassVar[str] = "sensors"
 
     def memory(self, n: int, k: int) -> dict[str, NDArray[Any]]:
         """The memory of ``n`` fresh episodes (:meth:`Sensor.memory`), checked.
@@ -213,12 +199,7 @@ class EvaderSensor:
             TypeError: an array whose first axis is not the episodes (naming the sensor).
         """
         out = self.component.memory(dict(self.static), n, k)
-        for name, arr in out.items():
-            if not isinstance(arr, np.ndarray) or arr.ndim == 0 or arr.shape[0] != n:
-                raise TypeError(
-                    f"{_name(self.component)}: memory {name!r} is not an array of {n} episodes"
-                )
-        return out
+        return checked_memory(_name(self.component), out, n)
 
     def observe(
         self, truth: Truth, memory: dict[str, NDArray[Any]]
@@ -231,21 +212,9 @@ class EvaderSensor:
             raise TypeError(f"{_name(self.component)}: observe gives {len(out)} arrays, not 5")
         return out
 
-    def take(self, index: NDArray[np.intp]) -> EvaderSensor:
-        """Rows ``index``."""
-        return batching.take(self, index)
-
-    @staticmethod
-    def concat(parts: list[EvaderSensor]) -> EvaderSensor:
-        """One sensor over the episodes of ``parts`` (they must share :meth:`key`)."""
-        if any(p.key() != parts[0].key() for p in parts):
-            raise ValueError("cannot merge batches with different sensors")
-        return batching.concat(parts)
-
 
 def _name(component: Any) -> str:
-    cls = type(component)
-    return f"sensor {component.kind!r} ({cls.__module__}.{cls.__name__})"
+    return component_name("sensor", component)
 
 
 def sensor_setup(
@@ -261,16 +230,7 @@ def sensor_setup(
             does not give (naming the sensor).
     """
     params, static = component.setup(config, columns, context)
-    out: dict[str, Array] = {}
-    for key, value in params.items():
-        a = np.array(value, dtype=float)
-        if a.ndim == 0:
-            a = np.full(context.n, float(a))
-        if a.shape != (context.n,):
-            raise TypeError(
-                f"{_name(component)}: parameter {key!r} has shape {a.shape}, not ({context.n},)"
-            )
-        out[str(key)] = a
+    out = checked_params(_name(component), params, context.n)
     rule = component.compiled
     if rule is not None:
         missing = [p for p in rule.params if p not in out]
