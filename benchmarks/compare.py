@@ -3,7 +3,9 @@
 Run: ``.venv/bin/python benchmarks/compare.py OLD_SRC NEW_SRC [--rounds 4] [--workers 1]``
 
 ``--filter KIND`` times a filtered game instead: AACAS ``both`` behind the safety
-filter ``KIND`` against the lead-point pursuer on a 100 x 100 position grid.
+filter ``KIND`` against the lead-point pursuer on a 100 x 100 position grid;
+``--scenario JSON`` times that grid with the scenario ``JSON`` (for example
+``'{"evader": {"variant": "both", "sensor": {"preset": "flight"}}}'``).
 
 ``OLD_SRC`` and ``NEW_SRC`` are ``src`` folders (a checkout of another commit, say
 ``git worktree add /tmp/old <commit>`` and ``/tmp/old/src``). Each round runs one
@@ -37,9 +39,13 @@ except ImportError:  # a tree from before the layers
     from aacas.reproduce import sweeps
     from aacas.scenarios import build_setup
     from aacas.sweep import cell_groups
-if {filter!r}:
+if {filter!r} or {scenario!r}:
+    import json
     from aacas import Scenario
-    sc = Scenario.from_dict({{"evader": {{"variant": "both", "filter": {{"kind": {filter!r}}}}}}})
+    data = json.loads({scenario!r} or "{{}}")
+    if {filter!r}:
+        data = {{"evader": {{"variant": "both", "filter": {{"kind": {filter!r}}}}}}}
+    sc = Scenario.from_dict(data)
     x, y = np.meshgrid(np.linspace(0.0, 20.0, 100), np.linspace(-10.0, 10.0, 100))
     s = build_setup(sc, {{"pursuer.x": x.ravel(), "pursuer.y": y.ravel()}})
 else:
@@ -64,19 +70,29 @@ def main() -> None:
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--engine", default="numba")
     p.add_argument("--filter", default="", help="time a game behind this safety filter")
+    p.add_argument(
+        "--scenario",
+        default="",
+        help="time this scenario (JSON, e.g. with a sensor or turbulence) on the grid",
+    )
     args = p.parse_args()
     rates: dict[str, list[float]] = {args.old: [], args.new: []}
     for r in range(args.rounds):
         for src in (args.old, args.new):
             code = _CHILD.format(
-                src=src, engine=args.engine, workers=args.workers, filter=args.filter
+                src=src,
+                engine=args.engine,
+                workers=args.workers,
+                filter=args.filter,
+                scenario=args.scenario,
             )
             out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
             rate = float(out.stdout.strip().splitlines()[-1])
             rates[src].append(rate)
             print(f"round {r + 1}: {src}: {rate / 1e6:.1f} M episode-steps/s", flush=True)
+    game = f", filter {args.filter}" if args.filter else ", the paper batch"
     what = f"engine {args.engine}, {args.workers} CPU(s)" + (
-        f", filter {args.filter}" if args.filter else ", the paper batch"
+        f", scenario {args.scenario}" if args.scenario and not args.filter else game
     )
     for name, pick in (("best", max), ("median", statistics.median)):
         old, new = pick(rates[args.old]), pick(rates[args.new])
