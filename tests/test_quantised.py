@@ -87,7 +87,7 @@ def _rows(P, x, y, d, out):  # type: ignore[no-untyped-def]
     s[5] = 1e9
     M = (4, 5, 6, 7, 8, 9)
     for k in range(len(x)):
-        out[k] = quantised_row(s, 0, 0, k, 0.01, 1, 1024, (), (0, 1, 2, 3), M, x[k], y[k],
+        out[k] = quantised_row(s, 0, 0, k, 0.01, 1, 1024, (0, 1, 2, 3), M, x[k], y[k],
                                1.5, -0.5, 1.25, d[k])  # fmt: skip
 
 

@@ -83,7 +83,8 @@ def _disturb(
     rule = turb.component.compiled
     static = dict(turb.static)
     names = tuple(rule.params(static))
-    C = tuple(int(c) for c in rule.constants(static))
+    # Constants as literal arguments, one each: the compiler folds branches on them.
+    consts = "".join(f", {int(c)}" for c in rule.constants(static))
     inits = tuple(float(v) for v in rule.memory(static))
     gust = _ref(rule.gust, "D_GUST", out.imports)
     shared: dict[str, int] = {}
@@ -110,17 +111,17 @@ def _disturb(
         base = DISTURBANCE_STREAMS + STREAMS_PER_AIRCRAFT * a
         A = agents[a]
         pre += [
-            f"    gx, gy = {gust}(s, i, dkey, dk, dt0, dt, {base}, {C}, {P}, {M}, "
-            f"s[{A[3]} + i], s[{A[4]} + i])",
+            f"    gx, gy = {gust}(s, i, dkey, dk, dt0, dt, {base}, {P}, {M}, "
+            f"s[{A[3]} + i], s[{A[4]} + i]{consts})",
             f"    s[{GX} + i] = gx",
             f"    s[{GY} + i] = gy",
         ]
         if rule.init is not None:
             init = _ref(rule.init, "D_INIT", out.imports)
-            out.load.append(f"{init}(s, i, keys[e], {base}, {C}, {P}, {M})")
+            out.load.append(f"{init}(s, i, keys[e], {base}, {P}, {M}{consts})")
         if rule.advance is not None:
             adv = _ref(rule.advance, "D_ADV", out.imports)
-            post.append(f"    {adv}(s, i, ints[KEY + i], ints[STEP + i], {base}, {C}, {P}, {M})")
+            post.append(f"    {adv}(s, i, ints[KEY + i], ints[STEP + i], {base}, {P}, {M}{consts})")
         out.gusts[a] = (GX, GY)
     out.pre += pre
     if post:
@@ -189,27 +190,36 @@ def emit(
         )
     static = dict(sensor.static)
     P = tuple(tab(f"sensor.{q}", "sensor") for q in rule.params)
-    C = tuple(int(c) for c in rule.constants(static))
+    consts = "".join(f", {int(c)}" for c in rule.constants(static))  # literal arguments
     inits = tuple(float(v) for v in rule.memory(static))
     row = _ref(rule.row, "S_ROW", out.imports)
     lines = ["for i in range(rows):", "    k = ints[STEP + i]", "    key = ints[KEY + i]"]
     est = []
     for j, o in enumerate(obs):
         M = tuple(state(v) for v in inits)  # consecutive fields, ROWS apart
-        X, Y, VX, VY, SP, D = (new() for _ in range(6))
         vx, vy = truth_v[j]
         base = SENSOR_STREAMS + STREAMS_PER_OBSTACLE * j
         truth = f"s[{o[0]} + i], s[{o[1]} + i], {vx}, {vy}, s[{o[4]} + i], s[{o[5]} + i]"
+        call = f"{row}(s, i, key, k, dt, {rows}, {base}, {P}, {M}, {truth}{consts})"
+        D = new()
+        if rule.estimate is not None:  # the row leaves the estimate in its memory
+            X, Y, VX, VY, SP = (M[q] for q in rule.estimate)
+            lines += [f"    {call}"]
+            estimate = f"s[{X} + i]", f"s[{Y} + i]"
+        else:
+            X, Y, VX, VY, SP = (new() for _ in range(5))
+            lines += [
+                f"    ex, ey, evx, evy, esp = {call}",
+                f"    s[{X} + i] = ex",
+                f"    s[{Y} + i] = ey",
+                f"    s[{VX} + i] = evx",
+                f"    s[{VY} + i] = evy",
+                f"    s[{SP} + i] = esp",
+            ]
+            estimate = "ex", "ey"
         lines += [
-            f"    ex, ey, evx, evy, esp = {row}(s, i, key, k, dt, {rows}, {base}, {C}, {P}, "
-            f"{M}, {truth})",
-            f"    s[{X} + i] = ex",
-            f"    s[{Y} + i] = ey",
-            f"    s[{VX} + i] = evx",
-            f"    s[{VY} + i] = evy",
-            f"    s[{SP} + i] = esp",
-            f"    ex = s[{AE[0]} + i] - ex",
-            f"    ey = s[{AE[1]} + i] - ey",
+            f"    ex = s[{AE[0]} + i] - {estimate[0]}",
+            f"    ey = s[{AE[1]} + i] - {estimate[1]}",
             f"    s[{D} + i] = math.sqrt(ex * ex + ey * ey)",
         ]
         est.append((X, Y, VX, VY, SP, D, 0))

@@ -117,20 +117,22 @@ class DisturbanceRule:
     """A disturbance's rules for the compiled engine: numba functions it inlines.
 
     Per moved aircraft, on working row ``i``, with ``key`` and ``k`` the episode's random
-    key and step, ``base`` the aircraft's first random stream, ``C`` :attr:`constants`,
+    key and step, ``base`` the aircraft's first random stream, ``C`` :attr:`constants`
+    (literal integers, the rules' last arguments, one each, so that the compiler folds
+    branches on them),
     ``P`` the offsets of the aircraft's parameters (:attr:`params`; a ``(B, A)``
     parameter gives each aircraft its own column), ``M`` of its memory fields:
 
     Attributes:
-        gust: ``gust(s, i, key, k, t, dt, base, C, P, M, c, sn)`` -> ``(gx, gy)``, ``t``
+        gust: ``gust(s, i, key, k, t, dt, base, P, M, c, sn, *C)`` -> ``(gx, gy)``, ``t``
             the clock at the start of the step, ``c``, ``sn`` the aircraft's heading.
         params: ``params(static)``: the parameter names, in the order of ``P``.
         memory: ``memory(static)``: the start value of each memory field of one aircraft.
-        init: ``init(s, i, key, base, C, P, M)`` at an episode's start (after its
+        init: ``init(s, i, key, base, P, M, *C)`` at an episode's start (after its
             memory and parameters are loaded), or ``None``.
-        advance: ``advance(s, i, key, k, base, C, P, M)`` after every aircraft moved,
+        advance: ``advance(s, i, key, k, base, P, M, *C)`` after every aircraft moved,
             or ``None``.
-        constants: ``constants(static)``: integers the rules take as ``C``.
+        constants: ``constants(static)``: integers the rules take last, as ``*C``.
     """
 
     gust: Callable[..., Any]

@@ -234,7 +234,7 @@ def lateral(params: Mapping[str, Array], memory: Mapping[str, NDArray[Any]], j: 
 
 # ---- compiled: P = PARAMS' offsets, M = (U, Z1, Z2) ----------------------------------------
 @nb.njit(inline="always", error_model="numpy")
-def dryden_init(s, i, key, base, C, P, M):  # type: ignore[no-untyped-def]
+def dryden_init(s, i, key, base, P, M):  # type: ignore[no-untyped-def]
     """:meth:`Dryden.memory` for one row and one aircraft."""
     s[M[0] + i] = s[P[0] + i] * normal_row(key, 0, base + 6, base + 7)
     s[M[1] + i] = normal_row(key, 0, base + 8, base + 9)
@@ -242,7 +242,7 @@ def dryden_init(s, i, key, base, C, P, M):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(inline="always", error_model="numpy")
-def dryden_gust(s, i, key, k, t, dt, base, C, P, M, c, sn):  # type: ignore[no-untyped-def]
+def dryden_gust(s, i, key, k, t, dt, base, P, M, c, sn):  # type: ignore[no-untyped-def]
     """:meth:`Dryden.gusts` for one row and one aircraft."""
     u = s[M[0] + i]
     v = s[P[3] + i] * (0.5 * s[M[1] + i] + _H3 * s[M[2] + i])
@@ -250,7 +250,7 @@ def dryden_gust(s, i, key, k, t, dt, base, C, P, M, c, sn):  # type: ignore[no-u
 
 
 @nb.njit(inline="always", error_model="numpy")
-def dryden_advance(s, i, key, k, base, C, P, M):  # type: ignore[no-untyped-def]
+def dryden_advance(s, i, key, k, base, P, M):  # type: ignore[no-untyped-def]
     """:meth:`Dryden.advance` for one row and one aircraft."""
     nu, n1 = normal_pair_row(key, k, base, base + 1)
     n2 = normal_row(key, k, base + 2, base + 3)

@@ -176,12 +176,12 @@ class Sequence(Disturbance):
 
 
 @nb.njit(inline="always", error_model="numpy")
-def sequence_gust(s, i, key, k, t, dt, base, C, P, M, c, sn):  # type: ignore[no-untyped-def]
+def sequence_gust(s, i, key, k, t, dt, base, P, M, c, sn, n):  # type: ignore[no-untyped-def]
     """:meth:`Sequence.gusts` for one row (the same operations).
 
-    ``C = (K,)`` segments; ``P = (SEGMENT, DX0 .. DX[K-1], DY0 .. DY[K-1])``.
+    ``n`` the number of segments (the constant); ``P = (SEGMENT, DX0 .. DX[n-1], DY0 ..
+    DY[n-1])``.
     """
-    n = C[0]
     dk = math.floor(t / s[P[0] + i])
     dgx = s[P[1] + i]
     dgy = s[P[1 + n] + i]

@@ -116,24 +116,29 @@ class SensorRule:
     """A sensor's rule for the compiled engine: a numba function it inlines.
 
     Attributes:
-        row: ``row(s, i, key, k, dt, stride, base, C, P, M, tx, ty, tvx, tvy, tsp, td)``
+        row: ``row(s, i, key, k, dt, stride, base, P, M, tx, ty, tvx, tvy, tsp, td, *C)``
             -> ``(x, y, vx, vy, speed)``, the estimate of one obstacle in working row
             ``i``: ``key`` and ``k`` the episode's random key and step, ``base`` the
             obstacle's first random stream (:data:`SENSOR_STREAMS` ``+ 8 k``), ``C``
-            :attr:`constants` of the batch, ``P`` the offsets of the parameters
+            :attr:`constants` of the batch (literal integers, one argument each, so
+            that the compiler folds branches on them), ``P`` the offsets of the parameters
             :attr:`params` names, ``M`` the offsets of the obstacle's memory fields
             (consecutive, ``stride`` apart: field ``j`` is ``s[M[0] + j * stride + i]``),
             and the truth as :class:`Truth` has it.
         params: names of the sensor's ``(B,)`` parameters, in the order of ``P``.
         memory: ``memory(static)``: the initial value of each memory field of one
             obstacle, in the order of ``M`` (the start of every episode).
-        constants: ``constants(static)``: integers the row takes as ``C``.
+        constants: ``constants(static)``: integers the row takes last, as ``*C``.
+        estimate: where the row leaves the estimate it returns, as indices into ``M``
+            (x, y, vx, vy, speed), or ``None``: the engine then keeps what the row
+            returns in fields of its own (five more stores per obstacle and step).
     """
 
     row: Callable[..., Any]
     params: tuple[str, ...] = ()
     memory: Callable[[Mapping[str, Any]], tuple[float, ...]] = lambda static: ()
     constants: Callable[[Mapping[str, Any]], tuple[int, ...]] = lambda static: ()
+    estimate: tuple[int, int, int, int, int] | None = None
 
 
 class Sensor(StageComponent):

@@ -335,15 +335,14 @@ def sense_row(s, i, key, k, frame, dt, base, tracker, S, E, tx, ty, tvx, tvy, ts
 
 
 @nb.njit(inline="always", error_model="numpy")
-def noisy_row(s, i, key, k, dt, stride, base, C, P, M, tx, ty, tvx, tvy, tsp, td):  # type: ignore[no-untyped-def]
+def noisy_row(s, i, key, k, dt, stride, base, P, M, tx, ty, tvx, tvy, tsp, td, tracker, lat):  # type: ignore[no-untyped-def]
     """:class:`Noisy`'s compiled rule (:class:`aacas.components.sensors.base.SensorRule`).
 
-    ``C = (tracker, latency)``; ``M``: the nine :data:`ESTIMATE` fields, then the ring
+    ``tracker`` (0 none, 1 alpha-beta, 2 Kalman) and ``lat`` (the latency, steps) are the
+    constants; ``M``: the nine :data:`ESTIMATE` fields, then the ring
     buffer of ``6 (latency + 1)`` fields (truth ``c`` of slot ``j`` at ``M[9] + (6 j + c)
     stride``).
     """
-    tracker = C[0]
-    lat = C[1]
     if lat:
         ring = M[9]
         slot = (k % (lat + 1)) * 6 * stride
@@ -375,7 +374,7 @@ def _constants(static: Mapping[str, Any]) -> tuple[int, ...]:
     return TRACKERS.index(str(static["tracker"])), int(static["latency"])
 
 
-Noisy.compiled = SensorRule(noisy_row, PARAMS, _memory, _constants)
+Noisy.compiled = SensorRule(noisy_row, PARAMS, _memory, _constants, estimate=(0, 1, 2, 3, 4))
 register(Noisy)
 
 

@@ -94,7 +94,7 @@ class Quantised(Sensor):
 
 
 @nb.njit(inline="always", error_model="numpy")
-def quantised_row(s, i, key, k, dt, stride, base, C, P, M, tx, ty, tvx, tvy, tsp, td):  # type: ignore[no-untyped-def]
+def quantised_row(s, i, key, k, dt, stride, base, P, M, tx, ty, tvx, tvy, tsp, td):  # type: ignore[no-untyped-def]
     """:meth:`Quantised.observe` for one row and one obstacle (the same operations).
 
     ``M = (X, Y, VX, VY, SPEED, TRACK)``.
@@ -114,7 +114,10 @@ def quantised_row(s, i, key, k, dt, stride, base, C, P, M, tx, ty, tvx, tvy, tsp
 
 
 Quantised.compiled = SensorRule(
-    quantised_row, PARAMS, memory=lambda static: (FAR, FAR, 0.0, 0.0, 0.0, 0.0)
+    quantised_row,
+    PARAMS,
+    memory=lambda static: (FAR, FAR, 0.0, 0.0, 0.0, 0.0),
+    estimate=(0, 1, 2, 3, 4),
 )
 register(Quantised)
 
