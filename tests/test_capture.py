@@ -117,6 +117,18 @@ def test_the_paper_game_agrees_with_hj_reachability() -> None:
     assert np.abs(ref.value[differ]).max() <= cell  # within one cell of the boundary
 
 
+def test_a_faster_pursuer_with_bounded_turns_agrees_with_hj_reachability() -> None:
+    # a game where the turn bounds matter (a pursuer at half its bound loses 50 % of U)
+    pytest.importorskip("hj_reachability")
+    ref = hj.unavoidable_set(4.0, 5.0, 1.0, 2.0, nodes=31, horizon=3.0)
+    table = capture.capture_table(key=capture.CaptureKey.from_reach_key(ref.key), cache=False)
+    differ = table.unavoidable() != ref.unavoidable
+    assert ref.unavoidable.sum() > 1000
+    # measured: 237 of 29,791 nodes (hj_reachability's coarse tube is the larger), |V| <= 0.57 m
+    assert differ.sum() <= 0.01 * differ.size, differ.sum()
+    assert np.abs(ref.value[differ]).max() <= max(ref.grid.spacing[:2])  # one cell: 1.2 m
+
+
 def test_sets_grow_with_the_horizon_and_agree_with_the_value() -> None:
     key = capture.CaptureKey(4.0, 4.0, 2.0, TWO_PI, horizon=3.0, nodes=31)
     table = capture.capture_table(key=key, cache=False)
