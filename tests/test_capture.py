@@ -203,23 +203,3 @@ def test_bad_parameters_name_themselves(options: dict[str, float], match: str) -
 def test_unknown_options_are_refused() -> None:
     with pytest.raises(ConfigError, match="accuracy"):
         capture.capture_table(4.0, 4.0, accuracy="low")
-
-
-def test_unavoidable_set_takes_the_capture_solver_by_name(
-    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
-) -> None:
-    monkeypatch.setenv("AACAS_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(hj, "_MEMORY", {})
-    default = hj.game_key(4.0, 4.0, nodes=21, horizon=1.0)
-    assert default.solver == "hj_reachability" and "solver" not in default.describe()
-    key = hj.game_key(4.0, 4.0, nodes=21, horizon=1.0, solver="capture")
-    assert hj.cache_path(key) != hj.cache_path(default)
-    table = hj.unavoidable_set(key=key)
-    direct = capture.capture_table(key=capture.CaptureKey.from_reach_key(key), cache=False)
-    np.testing.assert_array_equal(table.unavoidable, direct.unavoidable())
-    assert table.s_e.shape == table.dv_dpsi.shape == key.shape
-    assert hj.cache_path(key).is_file()
-    with pytest.raises(ConfigError, match="solver"):
-        hj.game_key(4.0, 4.0, solver="fast")
-    with pytest.raises(ConfigError, match="closed-loop"):
-        hj.ReachKey(4.0, 4.0, policy="flee", solver="capture")

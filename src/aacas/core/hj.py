@@ -54,9 +54,6 @@ TWO_PI = 2.0 * math.pi
 INSTALL_HINT = "pip install 'aacas[reach]'"
 #: The largest grid (nodes in all) a table may have.
 MAX_NODES = 300**3
-#: The solvers of ``U(T)``: ``hj_reachability`` (JAX, the default) and ``capture``, the
-#: compiled capture-time solver of :mod:`aacas.core.capture`.
-SOLVERS: tuple[str, ...] = ("hj_reachability", "capture")
 
 
 def hj_version() -> str:
@@ -106,8 +103,6 @@ class ReachKey:
         domain: ``(x_min, x_max, y_min, y_max)`` (m); ``psi`` covers ``[-pi, pi)``.
         accuracy: the solver's accuracy, one of :data:`ACCURACIES`.
         policy: ``""`` for ``U(T)``; the name of the evader policy of a closed-loop set.
-        solver: one of :data:`SOLVERS` (``capture`` ignores ``accuracy`` and computes
-            ``U(T)`` only).
     """
 
     evader_speed: float
@@ -120,7 +115,6 @@ class ReachKey:
     domain: tuple[float, float, float, float] = DEFAULT_DOMAIN
     accuracy: str = "medium"
     policy: str = ""
-    solver: str = "hj_reachability"
 
     def __post_init__(self) -> None:
         for name in ("evader_speed", "pursuer_speed", "evader_u_max", "pursuer_u_max"):
@@ -157,10 +151,6 @@ class ReachKey:
             raise ConfigError(f"accuracy = {self.accuracy!r}: choose from {', '.join(ACCURACIES)}")
         if not isinstance(self.policy, str):
             raise ConfigError(f"policy = {self.policy!r}: expected a name")
-        if self.solver not in SOLVERS:
-            raise ConfigError(f"solver = {self.solver!r}: choose from {', '.join(SOLVERS)}")
-        if self.solver == "capture" and self.policy:
-            raise ConfigError("solver = 'capture': closed-loop sets need hj_reachability")
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -185,14 +175,7 @@ class ReachKey:
         out = asdict(self)
         out["nodes"] = list(self.shape)
         out["domain"] = list(self.domain)
-        del out["solver"]  # absent for the default: older cache files keep their names
-        if self.solver == "capture":
-            from aacas.core.capture import CaptureKey
-
-            del out["accuracy"]
-            out["solver"] = CaptureKey.from_reach_key(self).describe()
-        else:
-            out["hj_reachability"] = hj_version()
+        out["hj_reachability"] = hj_version()
         return out
 
     def digest(self) -> str:
@@ -382,8 +365,8 @@ def game_key(
     pursuer_u_max: float = TWO_PI,
     **options: Any,
 ) -> ReachKey:
-    """A :class:`ReachKey` for ``U(T)`` (``options``: radius, ..., accuracy, solver)."""
-    unknown = set(options) - {"radius", "horizon", "nodes", "domain", "accuracy", "solver"}
+    """A :class:`ReachKey` for ``U(T)`` (``options``: radius, horizon, nodes, domain, accuracy)."""
+    unknown = set(options) - {"radius", "horizon", "nodes", "domain", "accuracy"}
     if unknown:
         raise ConfigError(f"{sorted(unknown)[0]}: unknown reachability option")
     return ReachKey(evader_speed, pursuer_speed, evader_u_max, pursuer_u_max, **options)
@@ -409,9 +392,7 @@ def unavoidable_set(
         key: all parameters at once (then the others are ignored).
         cache: read and write the disk cache (and this process's memory of it).
         **options: ``radius`` (m, 2), ``horizon`` (s, 4.75), ``nodes`` (51),
-            ``domain`` (m, :data:`DEFAULT_DOMAIN`), ``accuracy`` ("medium"),
-            ``solver`` ("hj_reachability"; "capture": :mod:`aacas.core.capture`,
-            no JAX needed).
+            ``domain`` (m, :data:`DEFAULT_DOMAIN`), ``accuracy`` ("medium").
 
     Raises:
         ConfigError: a bad parameter, or JAX / hj-reachability not installed.
@@ -422,8 +403,6 @@ def unavoidable_set(
         raise ConfigError(f"policy = {key.policy!r}: U(T) has no evader policy")
 
     def compute() -> ValueTable:
-        if key.solver == "capture":
-            return _capture_solve(key)
         hj, _ = _import_hj()
         dynamics = hj.systems.Air3d(
             key.evader_speed, key.pursuer_speed, key.evader_u_max, key.pursuer_u_max
@@ -431,28 +410,6 @@ def unavoidable_set(
         return _solve(key, dynamics)
 
     return _cached(key, compute, cache)
-
-
-def _capture_solve(key: ReachKey) -> ValueTable:
-    """``U(T)`` by the capture-time solver; the switching functions by central differences."""
-    from aacas.core.capture import CaptureKey, capture_table
-
-    t0 = time.perf_counter()
-    table = capture_table(key=CaptureKey.from_reach_key(key), cache=False)
-    v = table.value.astype(np.float64)
-    hx, hy, hpsi = key.grid.spacing
-    v_x, v_y = np.gradient(v, hx, hy, axis=(0, 1))
-    v_psi = (np.roll(v, -1, axis=2) - np.roll(v, 1, axis=2)) / (2.0 * hpsi)
-    x = key.grid.axis(0)[:, None, None]
-    y = key.grid.axis(1)[None, :, None]
-    return ValueTable(
-        key,
-        key.grid,
-        table.value,
-        v_psi.astype(np.float32),
-        (y * v_x - x * v_y - v_psi).astype(np.float32),
-        seconds=time.perf_counter() - t0,
-    )
 
 
 def _closed_loop_dynamics(key: ReachKey, policy: Callable[..., Any]) -> Any:
@@ -538,7 +495,6 @@ __all__ = [
     "DEFAULT_DOMAIN",
     "INSTALL_HINT",
     "MAX_NODES",
-    "SOLVERS",
     "TWO_PI",
     "ReachKey",
     "ValueTable",
