@@ -54,7 +54,9 @@ def test_the_first_contact_is_the_sampled_one(
     )
     ts = np.linspace(0.0, 30.0, 300_001)
     inside = np.hypot(dx + vx * ts, dy + vy * ts) < r
-    if math.hypot(dx, dy) <= r:
+    if abs(math.hypot(dx, dy) - r) <= 1e-12 * r:
+        assert t == 0.0 or math.isinf(t) or t <= 1e-9  # on the circle: rounding decides
+    elif math.hypot(dx, dy) <= r:
         assert t == 0.0
     elif not inside.any():
         # a miss, or a contact after the sampled span, or a graze between samples
