@@ -10,7 +10,7 @@ import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
@@ -26,7 +26,8 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Circle, Patch  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from aacas.engines import Trajectories  # noqa: E402
+if TYPE_CHECKING:
+    from aacas.engines import Trajectories
 
 _LABELS = {
     "pursuer_x": "pursuer start x",

@@ -14,7 +14,8 @@ import numpy as np
 import xarray as xr
 
 from aacas.core.errors import ConfigError
-from aacas.engines.game import Outcome
+from aacas.core.schema import Outcome
+from aacas.sweeps.maps import map_differences as map_differences  # its former home
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -67,15 +68,6 @@ def outcome_counts(ds: xr.Dataset, *keep: Hashable) -> xr.Dataset:
             )
         }
     )
-
-
-def map_differences(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Indices ``(i, j, ...)`` where two boolean maps differ, one row per cell."""
-    a = np.asarray(a, dtype=bool)
-    b = np.asarray(b, dtype=bool)
-    if a.shape != b.shape:
-        raise ValueError(f"maps differ in shape: {a.shape} vs {b.shape}")
-    return np.argwhere(a != b)
 
 
 @xr.register_dataset_accessor("aacas")

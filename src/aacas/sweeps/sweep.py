@@ -16,10 +16,9 @@ import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
-import xarray as xr
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -32,7 +31,7 @@ from pydantic import (
 
 from aacas.core.errors import ConfigError
 from aacas.core.sampling import Method, unit_points
-from aacas.core.schema import AGENT_DIM, VARIABLES, Outcome, result_variables, variable_attrs
+from aacas.core.schema import AGENT_DIM, VARIABLES, result_variables
 from aacas.engines import MAX_STEPS, Choice, choose, simulate
 from aacas.scenario.models import (
     Scenario,
@@ -44,6 +43,11 @@ from aacas.scenario.models import (
     preset,
 )
 from aacas.scenario.setup import GameSetup
+from aacas.sweeps.parts import PER_AGENT, DatasetParts, Labelled
+from aacas.sweeps.parts import describe as describe  # the name this module always had
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 AxisValue = float | str | bool | None
 #: The dimension along which a sampled sweep's samples lie.
@@ -581,10 +585,6 @@ def simulate_groups(
     return results
 
 
-#: The per-agent result variable (dims: the sweep's, then ``agent``).
-PER_AGENT = "agent_min_separation"
-
-
 def agent_names(config: SweepConfig) -> list[str]:
     """Labels of the ``agent`` dim of a sweep's per-agent results (pursuers, then obstacles)."""
     sc = config.scenario
@@ -595,27 +595,29 @@ def agent_names(config: SweepConfig) -> list[str]:
 
 def empty_dataset(config: SweepConfig) -> xr.Dataset:
     """The labelled coordinates and attributes of a sweep's result, without data."""
+    return empty_parts(config).dataset()
+
+
+def empty_parts(config: SweepConfig) -> DatasetParts:
+    """:func:`empty_dataset` as :class:`~aacas.sweeps.parts.DatasetParts` (no xarray)."""
     sc = config.scenario
-    coords: dict[str, Any] = {a.dim: _coord(a, sc) for a in config.grid_axes}
+    coords: dict[str, Labelled] = {a.dim: _coord(a, sc) for a in config.grid_axes}
     for name, values in config.samples().items():
         axis = next(a for a in config.sampled_axes if a.dim == name)
-        coords[name] = xr.DataArray(values, dims=[SAMPLE_DIM], attrs=_coord_attrs(axis, sc))
+        coords[name] = ((SAMPLE_DIM,), values, _coord_attrs(axis, sc))
     if config.repeats > 1:
-        coords[REPEAT_DIM] = xr.DataArray(
+        coords[REPEAT_DIM] = (
+            (REPEAT_DIM,),
             np.arange(config.repeats),
-            dims=[REPEAT_DIM],
-            attrs={"long_name": "repeated episode of the cell (own random draws)"},
+            {"long_name": "repeated episode of the cell (own random draws)"},
         )
-    ds = xr.Dataset(coords=coords)
-    ds.attrs.update(
-        {
-            "title": config.name,
-            "aacas_version": _version(),
-            "config": config.model_dump_json(),
-            "scenario": config.scenario.model_dump_json(),
-        }
-    )
-    return ds
+    attrs = {
+        "title": config.name,
+        "aacas_version": _version(),
+        "config": config.model_dump_json(),
+        "scenario": config.scenario.model_dump_json(),
+    }
+    return DatasetParts(coords, attrs)
 
 
 def engine_attrs(choices: list[Choice]) -> dict[str, str]:
@@ -628,28 +630,31 @@ def engine_attrs(choices: list[Choice]) -> dict[str, str]:
     return attrs
 
 
-def _dataset(
+def dataset_parts(
     config: SweepConfig,
     groups: list[CellGroup],
     values: dict[str, np.ndarray],
     choices: list[Choice],
-) -> xr.Dataset:
+) -> DatasetParts:
+    """A sweep's result (:func:`simulate_groups`'s ``values``) as parts of its Dataset."""
     cells = np.concatenate([g.cells for g in groups])
-    ds = empty_dataset(config)
-    ds.attrs.update(engine_attrs(choices))
+    parts = empty_parts(config)
+    parts.attrs.update(engine_attrs(choices))
     for key, dtype in result_variables(config.metrics, config.filtered).items():
         grid: np.ndarray = np.zeros(config.size, dtype=dtype)
         grid[cells] = values[key]
-        ds[key] = (config.dims, grid.reshape(config.shape))
-    ds["collided"] = ds["outcome"] == int(Outcome.COLLISION)
+        parts.variables[key] = (config.dims, grid.reshape(config.shape))
     names = agent_names(config)
     if PER_AGENT in values and values[PER_AGENT].shape[1] == len(names):
         per = np.zeros((config.size, len(names)))
         per[cells] = values[PER_AGENT]
-        ds[PER_AGENT] = ((*config.dims, AGENT_DIM), per.reshape((*config.shape, len(names))))
-        ds = ds.assign_coords({AGENT_DIM: np.array(names, dtype=object)})
-    describe(ds)
-    return ds
+        shape = (*config.shape, len(names))
+        parts.per_agent = (
+            (*config.dims, AGENT_DIM),
+            per.reshape(shape),
+            np.array(names, dtype=object),
+        )
+    return parts
 
 
 def run_sweeps(
@@ -661,6 +666,21 @@ def run_sweeps(
     engine: str = "auto",
 ) -> list[xr.Dataset]:
     """Run several sweeps together (compatible batches merged); one Dataset each."""
+    parts = simulate_sweeps(
+        configs, workers=workers, progress=progress, chunk_size=chunk_size, engine=engine
+    )
+    return [p.dataset() for p in parts]
+
+
+def simulate_sweeps(
+    configs: list[SweepConfig],
+    *,
+    workers: int = 1,
+    progress: Callable[[int], None] | None = None,
+    chunk_size: int | None = None,
+    engine: str = "auto",
+) -> list[DatasetParts]:
+    """:func:`run_sweeps`, each result as the parts of its Dataset (xarray not imported)."""
     for config in configs:
         config.check_values()
         config.check_size(config.size)
@@ -683,7 +703,8 @@ def run_sweeps(
         choices=choices,
     )
     return [
-        _dataset(c, g, v, ch) for c, g, v, ch in zip(configs, jobs, values, choices, strict=True)
+        dataset_parts(c, g, v, ch)
+        for c, g, v, ch in zip(configs, jobs, values, choices, strict=True)
     ]
 
 
@@ -722,25 +743,18 @@ def _coord_attrs(axis: Axis, scenario: Scenario) -> dict[str, str]:
     return attrs
 
 
-def _coord(axis: Axis, scenario: Scenario) -> xr.DataArray:
+def _coord(axis: Axis, scenario: Scenario) -> Labelled:
     pts = axis.points()
     if all(isinstance(v, int | float) and not isinstance(v, bool) for v in pts):
         values: Any = np.array(pts, dtype=float)
     else:
         # Object strings: stored as variable-length UTF-8 (a stable Zarr v3 type).
         values = np.array([str(v) for v in pts], dtype=object)
-    return xr.DataArray(values, dims=[axis.dim], attrs=_coord_attrs(axis, scenario))
+    return (axis.dim,), values, _coord_attrs(axis, scenario)
 
 
 #: Attributes of the result variables (CF style), from :mod:`aacas.core.schema`.
 VARIABLE_ATTRS: dict[str, dict[str, Any]] = {k: v.attrs for k, v in VARIABLES.items()}
-
-
-def describe(ds: xr.Dataset) -> None:
-    """Set the result variables' CF attributes (long names, units, flags)."""
-    for name in VARIABLES:
-        if name in ds:
-            ds[name].attrs.update(variable_attrs(name))
 
 
 def _version() -> str:
