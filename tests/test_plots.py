@@ -88,7 +88,7 @@ def test_panel_has_one_key(small: xr.Dataset) -> None:
 def test_reproduce_figures_show_the_data_cell_for_cell(
     reproduced: Reproduced, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import aacas.outputs.reproduce
+    import aacas.plots
 
     drawn: list[plt.Figure] = []
 
@@ -96,8 +96,8 @@ def test_reproduce_figures_show_the_data_cell_for_cell(
         drawn.append(failure_map(*args, **kwargs))  # type: ignore[arg-type]
         return drawn[-1]
 
-    monkeypatch.setattr(aacas.outputs.reproduce, "failure_map", keep)
-    monkeypatch.setattr(aacas.outputs.reproduce.plt, "close", lambda fig: None)
+    monkeypatch.setattr(aacas.plots, "failure_map", keep)
+    monkeypatch.setattr(plt, "close", lambda fig: None)
     ds = xr.open_dataset(reproduced.out / "data" / "position.nc", engine="h5netcdf")
     both = ds.sel(variant="both")
     dims = ("pursuer_x", "pursuer_y")

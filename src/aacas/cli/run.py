@@ -34,14 +34,23 @@ def reproduce(
     engine: EngineOption = "auto",
 ) -> None:
     """Run the paper's 12 sweeps; write Table I, the figures and the Datasets under OUT."""
-    from aacas.outputs.reproduce import episode_steps, reproduce, sweeps
+    from aacas.outputs.reproduce import episode_steps, output_process, reproduce, sweeps
 
-    _check_engine(engine)
-    total = sum(cfg.size for cfg in sweeps())
-    t0 = time.perf_counter()
-    startup = _process_age()
-    with _progress(total, "paper sweeps") as advance:
-        result = reproduce(out, progress=advance, figures=figures, workers=workers, engine=engine)
+    # The output process first: its imports (xarray, matplotlib) overlap the engine's.
+    with output_process(workers, figures=figures) as outputs:
+        _check_engine(engine)
+        total = sum(cfg.size for cfg in sweeps())
+        t0 = time.perf_counter()
+        startup = _process_age()
+        with _progress(total, "paper sweeps") as advance:
+            result = reproduce(
+                out,
+                progress=advance,
+                figures=figures,
+                workers=workers,
+                engine=engine,
+                outputs=outputs,
+            )
     wall = time.perf_counter() - t0 + startup
 
     _print_table_one(result.rows)

@@ -1,26 +1,40 @@
-"""``aacas reproduce``: the paper's twelve sweeps, Table I, figures, data files, a report."""
+"""``aacas reproduce``: the paper's twelve sweeps, Table I, figures, data files, a report.
+
+With more than one CPU the outputs are written by an output process that
+:func:`output_process` starts first, before the engine is imported: it imports
+xarray, matplotlib and h5netcdf while this process imports the engine and loads its
+kernels, and waits while the sweeps run. It then gets the results as numpy arrays
+(:class:`~aacas.sweeps.parts.DatasetParts`), makes the Datasets and writes the data
+files, the figures (over as many processes as CPUs, forked from it, each taking the
+next output to write) and the report. This process imports neither xarray nor
+matplotlib; :attr:`Reproduction.datasets` makes each Dataset when it is first read.
+"""
 
 from __future__ import annotations
 
 import csv
+import importlib
+import os
+import signal
+import sys
 import time
-from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import matplotlib.pyplot as plt
-import numpy as np
-import xarray as xr
+from typing import TYPE_CHECKING, Any
 
 from aacas.core.atomic import atomic_open, write_file, write_text
-from aacas.core.processes import default_workers, process_context
-from aacas.engines import numba_available
-from aacas.outputs.paper import paper_map
-from aacas.plots import failure_map, panel
-from aacas.studies import experiments
-from aacas.sweeps.analysis import map_differences
-from aacas.sweeps.sweep import SweepConfig, run_sweeps
+from aacas.core.processes import default_workers, die_with_parent, process_context
+
+if TYPE_CHECKING:
+    from multiprocessing.connection import Connection
+    from multiprocessing.sharedctypes import Synchronized
+
+    import xarray as xr
+
+    from aacas.sweeps.parts import DatasetParts
+    from aacas.sweeps.sweep import SweepConfig
 
 #: Paper figure number of each (test, variant) map.
 FIGURE_NUMBERS = {
@@ -54,11 +68,32 @@ class Row:
         return round(self.ours - self.paper, 10)
 
 
+class _Datasets(Mapping[str, "xr.Dataset"]):
+    """The sweeps' Datasets, each made from its parts when it is first read."""
+
+    def __init__(
+        self, parts: dict[str, DatasetParts], made: dict[str, xr.Dataset] | None = None
+    ) -> None:
+        self.parts = parts
+        self._made = dict(made or {})
+
+    def __getitem__(self, name: str) -> xr.Dataset:
+        if name not in self._made:
+            self._made[name] = self.parts[name].dataset()
+        return self._made[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.parts)
+
+    def __len__(self) -> int:
+        return len(self.parts)
+
+
 @dataclass
 class Reproduction:
     """What :func:`reproduce` computed and where it wrote it."""
 
-    datasets: dict[str, xr.Dataset]
+    datasets: Mapping[str, xr.Dataset]
     rows: list[Row]
     timings: dict[str, float] = field(default_factory=dict)
     files: list[Path] = field(default_factory=list)
@@ -66,15 +101,25 @@ class Reproduction:
 
 def sweeps() -> list[SweepConfig]:
     """The three sweeps of the paper (12 maps of 2,500 cells)."""
+    from aacas.studies import experiments
+
     return [experiments.position_test(), experiments.velocity_test(), experiments.restricted_test()]
 
 
-def _rows(name: str, ds: xr.Dataset) -> list[Row]:
+def _rows(name: str, parts: DatasetParts) -> list[Row]:
+    """Table I's rows of one sweep, counted from its outcome array."""
+    import numpy as np
+
+    from aacas.core.schema import Outcome
+    from aacas.outputs.paper import paper_map
+    from aacas.studies import experiments
+    from aacas.sweeps.maps import map_differences
+
     key_dim = "variant" if name in ("position", "velocity") else "u_max"
-    counts = ds.aacas.counts(key_dim)
-    rate = ds.aacas.success_rate(key_dim)
+    axis = parts.dims("outcome").index(key_dim)
+    outcome = parts.values("outcome")
     rows = []
-    for key in ds[key_dim].values:
+    for k, key in enumerate(parts.coords[key_dim][1]):
         if name == "restricted":
             paper = experiments.PUBLISHED_RESTRICTED[float(key)]
             map_name = f"restricted_umax_{float(key):g}"
@@ -83,19 +128,21 @@ def _rows(name: str, ds: xr.Dataset) -> list[Row]:
             paper = experiments.PUBLISHED_TABLE1[(name, str(key))]
             map_name = f"{name}_{key}"
             case = str(key)
+        ours = np.take(outcome, k, axis=axis)
+        collided = ours == int(Outcome.COLLISION)
+        done = ours >= 0
+        rate = np.sum(done & ~collided) / np.sum(done)
         published = paper_map(map_name)
-        ours_map = ds["collided"].sel({key_dim: key}).values
-        differing = None if published is None else len(map_differences(ours_map, published))
-        c = counts.sel({key_dim: key})
+        differing = None if published is None else len(map_differences(collided, published))
         rows.append(
             Row(
                 name,
                 case,
                 paper,
-                round(float(rate.sel({key_dim: key})) * 100, 10),
-                int(c["collisions"]),
-                int(c["goals"]),
-                int(c["timeouts"]),
+                round(float(rate) * 100, 10),
+                int(np.sum(collided)),
+                int(np.sum(ours == int(Outcome.GOAL))),
+                int(np.sum(ours == int(Outcome.TIMEOUT))),
                 differing,
             )
         )
@@ -240,6 +287,10 @@ def _figure_jobs(datasets: dict[str, xr.Dataset], rows: list[Row], out: Path) ->
 
 
 def _draw(job: _Figure) -> Path:
+    import matplotlib.pyplot as plt
+
+    from aacas.plots import failure_map, panel
+
     if job.by is None:
         fig = failure_map(job.data, *job.dims, title=job.title, marks=job.marks, y_down=True)
     else:
@@ -274,23 +325,220 @@ def _output(job: _Figure | _NetCDF) -> tuple[Path, str, float]:
     return _draw(job), "figures", time.process_time() - t0
 
 
+Done = tuple[Path, str, float]
+
+
+def _take(jobs: list[_Figure | _NetCDF], taken: Synchronized[int]) -> dict[int, Done]:
+    """Write the next job not yet taken (``taken`` counts them, over processes) until none."""
+    done: dict[int, Done] = {}
+    while True:
+        with taken.get_lock():
+            i = taken.value
+            if i >= len(jobs):
+                return done
+            taken.value = i + 1
+        done[i] = _output(jobs[i])
+
+
+def _take_and_send(
+    jobs: list[_Figure | _NetCDF], taken: Synchronized[int], conn: Connection, parent: int
+) -> None:
+    """A sibling output process: :func:`_take`, then send what it wrote (or its error)."""
+    die_with_parent(parent)
+    try:
+        result: tuple[bool, Any] = (True, _take(jobs, taken))
+    except BaseException as exc:  # sent to the process that forked this one, raised there
+        result = (False, exc)
+    _send(conn, result)
+
+
+def _send(conn: Connection, result: tuple[bool, Any]) -> None:
+    try:
+        conn.send(result)
+    except Exception:  # an error that does not pickle: its text
+        conn.send((False, RuntimeError(repr(result[1]))))
+    conn.close()
+
+
+def _receive(conn: Connection, what: str, proc: Any) -> Any:
+    """The value another process sent with :func:`_send` (raising the error it sent)."""
+    try:
+        ok, value = conn.recv()
+    except EOFError:
+        proc.join()
+        raise RuntimeError(
+            f"{what} ended (exit status {proc.exitcode}) before it was done"
+        ) from None
+    if not ok:
+        raise value
+    return value
+
+
 def write_outputs(
     jobs: list[_Figure | _NetCDF], workers: int = 1
 ) -> tuple[list[Path], dict[str, float]]:
-    """Write figures and data files, over ``workers`` processes; CPU seconds by kind."""
-    if workers <= 1:
-        done = [_output(job) for job in jobs]
+    """Write figures and data files over ``workers`` processes; CPU seconds by kind.
+
+    This process writes too; the others are started from it (forked: they share its
+    Datasets), and each process takes the next output that none has taken, the
+    slowest first (the Fig. 9 panel, then the data files, then the maps).
+    """
+    jobs = sorted(
+        jobs, key=lambda j: (isinstance(j, _Figure) and j.by is None, isinstance(j, _Figure))
+    )
+    done: dict[int, Done] = {}
+    helpers = min(workers, len(jobs)) - 1
+    if helpers <= 0:
+        done = {i: _output(job) for i, job in enumerate(jobs)}
     else:
-        # Slowest first: the Fig. 9 panel, then the data files.
-        jobs = sorted(
-            jobs, key=lambda j: (isinstance(j, _Figure) and j.by is None, isinstance(j, _Figure))
-        )
-        with ProcessPoolExecutor(workers, mp_context=process_context()) as pool:
-            done = list(pool.map(_output, jobs))
+        ctx = process_context()
+        taken = ctx.Value("i", 0)
+        started = []
+        try:
+            for _ in range(helpers):
+                receive, send = ctx.Pipe(duplex=False)
+                proc = ctx.Process(  # type: ignore[attr-defined]
+                    target=_take_and_send,
+                    args=(jobs, taken, send, os.getpid()),
+                    name="aacas-outputs",
+                )
+                proc.start()
+                send.close()
+                started.append((proc, receive))
+            done = _take(jobs, taken)
+            for proc, receive in started:
+                done.update(_receive(receive, "an output process", proc))
+                proc.join()
+        finally:
+            for proc, _ in started:
+                if proc.is_alive():
+                    proc.terminate()
+                    proc.join()
     cpu: dict[str, float] = {}
-    for _, kind, seconds in done:
-        cpu[kind] = cpu.get(kind, 0.0) + seconds
-    return [path for path, _, _ in done], cpu
+    for kind in ("io", "figures"):
+        seconds = [s for _, k, s in done.values() if k == kind]
+        if seconds:
+            cpu[kind] = sum(seconds)
+    return [done[i][0] for i in range(len(jobs))], cpu
+
+
+@dataclass(frozen=True)
+class _Work:
+    """What the outputs are made from: the results, Table I's rows, what to write."""
+
+    out: Path
+    parts: dict[str, DatasetParts]
+    rows: list[Row]
+    figures: bool
+    workers: int
+    timings: dict[str, float]
+    #: Wall seconds of the outputs spent before this work was handed over (Table I).
+    started: float
+
+
+def _write(work: _Work) -> tuple[list[Path], dict[str, float], dict[str, xr.Dataset]]:
+    """The Datasets, data files, figures, ``run.json`` and report; the timings so far."""
+    t0 = time.perf_counter()
+    out = work.out
+    datasets = {name: parts.dataset() for name, parts in work.parts.items()}
+    jobs: list[_Figure | _NetCDF] = [
+        _NetCDF(out / "data" / f"{name}.nc", ds) for name, ds in datasets.items()
+    ]
+    if work.figures:
+        (out / "figures").mkdir(parents=True, exist_ok=True)
+        jobs += _figure_jobs(datasets, work.rows, out / "figures")
+    files, cpu = write_outputs(jobs, work.workers)
+    timings = dict(work.timings)
+    timings["outputs"] = work.started + time.perf_counter() - t0
+    timings.update({f"{kind} (CPU)": seconds for kind, seconds in cpu.items()})
+    files += _write_report(out, work.parts, timings)
+    return files, timings, datasets
+
+
+def _prepare(figures: bool) -> None:
+    """Import what the outputs need (in the output process, while the engine loads)."""
+    # This process never makes a Dask array: with Dask marked absent here, xarray
+    # imports neither dask.array (to tell Dask arrays apart, about 0.5 s) nor
+    # dask.distributed (to pick a file lock) when it makes and writes the Datasets.
+    if "dask" not in sys.modules:
+        sys.modules["dask"] = None  # type: ignore[assignment]
+    names = ["xarray", "h5netcdf", "aacas.sweeps.parts", "aacas.outputs.report"]
+    for name in [*names, "aacas.plots"] if figures else names:
+        importlib.import_module(name)
+
+
+def _serve(conn: Connection, parent: int, figures: bool) -> None:
+    """The output process: import, wait for the work, write it, send back what it wrote."""
+    die_with_parent(parent)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the parent stops this process
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _prepare(figures)
+    try:
+        work = conn.recv()
+    except EOFError:  # the parent stopped before the outputs
+        return
+    try:
+        files, timings, _ = _write(work)
+        result: tuple[bool, Any] = (True, (files, timings))
+    except BaseException as exc:  # sent to the parent, raised there
+        result = (False, exc)
+    _send(conn, result)
+
+
+class OutputProcess:
+    """The process that writes :func:`reproduce`'s outputs (see :func:`output_process`)."""
+
+    def __init__(self, figures: bool = True) -> None:
+        ctx = process_context()
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(  # type: ignore[attr-defined]
+            target=_serve, args=(child, os.getpid(), figures), name="aacas-outputs"
+        )
+        self._proc.start()
+        child.close()
+        self._done = False
+
+    def write(self, work: _Work) -> tuple[list[Path], dict[str, float]]:
+        """Hand over the work; wait for the files written and the timings."""
+        self._conn.send(work)
+        value: tuple[list[Path], dict[str, float]] = _receive(
+            self._conn, "the output process", self._proc
+        )
+        self._done = True
+        return value
+
+    def close(self) -> None:
+        """End the process: it has ended by itself after its work, else it is stopped."""
+        self._conn.close()
+        if not self._done:
+            self._proc.terminate()
+        self._proc.join()
+
+
+@contextmanager
+def output_process(
+    workers: int | None = None, *, figures: bool = True
+) -> Iterator[OutputProcess | None]:
+    """Start :func:`reproduce`'s output process now, if it has more than one CPU.
+
+    Start it first, before anything imports the engine, and give it to
+    :func:`reproduce` (``outputs``): its imports then overlap the engine's. Without
+    one, :func:`reproduce` starts its own. It is stopped when the block ends.
+
+    Args:
+        workers: the CPUs :func:`reproduce` will use (default: all); with one there is
+            no output process (None).
+        figures: whether the figures will be drawn (the process then imports matplotlib).
+    """
+    workers = default_workers() if workers is None else workers
+    if workers <= 1:
+        yield None
+        return
+    proc = OutputProcess(figures)
+    try:
+        yield proc
+    finally:
+        proc.close()
 
 
 def reproduce(
@@ -300,17 +548,18 @@ def reproduce(
     figures: bool = True,
     workers: int | None = None,
     engine: str = "auto",
+    outputs: OutputProcess | None = None,
 ) -> Reproduction:
     """Run the paper's sweeps and write ``table1.*``, ``figures/`` and ``data/`` under ``out``.
 
     Also writes ``run.json`` (version, timings, episode-steps, configs) and
     ``report.html`` (:mod:`aacas.outputs.report`; the figures just drawn, embedded).
 
-    Timings: ``engine load`` (importing numba and loading the compiled kernels),
-    ``simulation`` and ``outputs`` (tables, data files and figures, written
-    over the worker processes together) are wall seconds; ``io (CPU)`` and
-    ``figures (CPU)`` the CPU seconds spent on each kind of output; ``report``
-    the wall seconds of writing the report.
+    Timings: ``engine load`` (loading the compiled kernels), ``simulation`` and
+    ``outputs`` (tables, Datasets, data files and figures, written over the output
+    processes together) are wall seconds; ``io (CPU)`` and ``figures (CPU)`` the
+    CPU seconds spent on each kind of output; ``report`` the wall seconds of
+    writing the report.
 
     Args:
         out: output folder.
@@ -319,56 +568,61 @@ def reproduce(
         workers: CPUs to use (default: all): simulation threads (compiled engine) or
             processes (numpy), and processes for the outputs.
         engine: simulation engine (``"auto"``, ``"numpy"`` or ``"numba"``).
+        outputs: the output process (:func:`output_process`); by default, with more
+            than one CPU, one is started here.
     """
     out = Path(out)
     (out / "data").mkdir(parents=True, exist_ok=True)
     workers = default_workers() if workers is None else workers
-    timings: dict[str, float] = {}
-    if engine != "numpy" and numba_available():
+    with ExitStack() as stack:
+        if outputs is None:
+            outputs = stack.enter_context(output_process(workers, figures=figures))
+        from aacas.engines import numba_available
+        from aacas.sweeps.sweep import simulate_sweeps
+
+        timings: dict[str, float] = {}
+        if engine != "numpy" and numba_available():
+            t0 = time.perf_counter()
+            from aacas.engines.compiled import warm_up
+
+            warm_up()
+            timings["engine load"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        from aacas.engines.compiled import warm_up
+        configs = sweeps()
+        results = simulate_sweeps(configs, workers=workers, progress=progress, engine=engine)
+        parts = {cfg.name: p for cfg, p in zip(configs, results, strict=True)}
+        timings["simulation"] = time.perf_counter() - t0
 
-        warm_up()
-        timings["engine load"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    configs = sweeps()
-    results = run_sweeps(configs, workers=workers, progress=progress, engine=engine)
-    datasets = {cfg.name: ds for cfg, ds in zip(configs, results, strict=True)}
-    timings["simulation"] = time.perf_counter() - t0
-    rows = [row for name, ds in datasets.items() for row in _rows(name, ds)]
-
-    t0 = time.perf_counter()
-    files = write_tables(rows, out)
-    jobs: list[_Figure | _NetCDF] = [
-        _NetCDF(out / "data" / f"{name}.nc", ds) for name, ds in datasets.items()
-    ]
-    if figures:
-        (out / "figures").mkdir(parents=True, exist_ok=True)
-        jobs += _figure_jobs(datasets, rows, out / "figures")
-    paths, cpu = write_outputs(jobs, workers)
-    files += paths
-    timings["outputs"] = time.perf_counter() - t0
-    timings.update({f"{kind} (CPU)": seconds for kind, seconds in cpu.items()})
-    files += _write_report(out, datasets, timings)
-    return Reproduction(datasets, rows, timings, files)
+        t0 = time.perf_counter()
+        rows = [row for name, p in parts.items() for row in _rows(name, p)]
+        files = write_tables(rows, out)
+        work = _Work(out, parts, rows, figures, workers, timings, time.perf_counter() - t0)
+        if outputs is not None:
+            written, timings = outputs.write(work)
+            datasets = _Datasets(parts)
+        else:
+            written, timings, made = _write(work)
+            datasets = _Datasets(parts, made)
+    return Reproduction(datasets, rows, timings, files + written)
 
 
 def _write_report(
-    out: Path, datasets: dict[str, xr.Dataset], timings: dict[str, float]
+    out: Path, parts: dict[str, DatasetParts], timings: dict[str, float]
 ) -> list[Path]:
     """Write ``run.json`` and ``report.html`` (the PNGs already drawn, embedded)."""
     from aacas.outputs import report
 
     t0 = time.perf_counter()
-    configs = {name: str(ds.attrs["config"]) for name, ds in datasets.items()}
-    run = report.write_run_file(
-        out, timings=timings, episode_steps=episode_steps(datasets), configs=configs
-    )
+    configs = {name: str(p.attrs["config"]) for name, p in parts.items()}
+    steps = sum(int(p.values("steps").sum()) for p in parts.values())
+    run = report.write_run_file(out, timings=timings, episode_steps=steps, configs=configs)
     page = report.write(out, out / "report.html")
     timings["report"] = time.perf_counter() - t0
     return [run, page]
 
 
-def episode_steps(datasets: dict[str, xr.Dataset]) -> int:
+def episode_steps(datasets: Mapping[str, xr.Dataset]) -> int:
     """Total episode-steps simulated."""
-    return int(sum(int(np.sum(ds["steps"].values)) for ds in datasets.values()))
+    if isinstance(datasets, _Datasets):  # without making the Datasets
+        return int(sum(int(p.values("steps").sum()) for p in datasets.parts.values()))
+    return int(sum(int(ds["steps"].values.sum()) for ds in datasets.values()))
