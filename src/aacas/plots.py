@@ -7,7 +7,7 @@ when one is given); nothing here runs a simulation.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -281,16 +281,80 @@ def failure_map(
         else:
             set_ticks(centres, names)
     if legend and handles:
-        ax.legend(
-            handles=handles,
-            loc="upper center",
-            bbox_to_anchor=(0.5, -0.12),
-            ncol=min(2, len(handles)),
-            fontsize="small",
-            frameon=False,
-        )
+        _map_key(ax, handles)
     _finish(ax, ds, x, y, title, y_down)
     return fig
+
+
+def _map_key(ax: Axes, handles: list[Any]) -> None:
+    """A failure map's key, below its axes (it replaces any key there)."""
+    ax.legend(
+        handles=handles,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.12),
+        ncol=min(2, len(handles)),
+        fontsize="small",
+        frameon=False,
+    )
+
+
+def _outcome_grid(ds: xr.Dataset, x: str, y: str) -> tuple[np.ndarray, int] | None:
+    """A map's outcomes over ``y`` x ``x`` (NaN where not computed) and how many are not.
+
+    None where the map is not of one episode per cell over exactly ``x`` and ``y``.
+    """
+    if "outcome" not in ds or set(ds["collided"].dims) != {x, y}:
+        return None
+    done = ds["outcome"] >= 0
+    values = ds["outcome"].where(done).transpose(y, x).values
+    return values, int((~done).sum())
+
+
+def failure_maps(
+    maps: Iterable[tuple[xr.Dataset, str | None]],
+    x: str,
+    y: str,
+    *,
+    marks: Mapping[str, Any] | None = None,
+    y_down: bool = False,
+) -> Iterator[Figure]:
+    """:func:`failure_map` of each ``(ds, title)`` in turn, drawn into one figure.
+
+    Yields the figure once each map is drawn: save it before asking for the next.
+    A map of outcomes (one episode per cell) over the same grid as the map before
+    keeps that map's axes, ticks and marks, and gets its own colours, key and
+    title: the figure is the one :func:`failure_map` draws for it, made without
+    building the axes again. Other maps are drawn afresh. The figure is closed
+    at the end.
+    """
+    fig: Figure | None = None
+    grid: tuple[np.ndarray, np.ndarray] | None = None
+    try:
+        for ds, title in maps:
+            outcome = _outcome_grid(ds, x, y)
+            here = (ds[x].values, ds[y].values)
+            same = (
+                fig is not None
+                and outcome is not None
+                and grid is not None
+                and all(np.array_equal(a, b) for a, b in zip(here, grid, strict=True))
+            )
+            if fig is not None and outcome is not None and same:
+                ax = fig.axes[0]
+                values, missing = outcome
+                counts = [int(np.sum(values == k)) for k in range(3)]
+                ax.collections[0].set_array(np.ma.masked_invalid(values))
+                _map_key(ax, outcome_handles(counts, missing) + _mark_handles(marks or {}))
+                ax.set_title(title or "")
+            else:
+                if fig is not None:
+                    plt.close(fig)
+                fig = failure_map(ds, x, y, title=title, marks=marks, y_down=y_down)
+                grid = here if outcome is not None else None
+            yield fig
+    finally:
+        if fig is not None:
+            plt.close(fig)
 
 
 def search_map(
