@@ -187,6 +187,27 @@ def test_reproduce_writes_tables_figures_and_data(reproduced: Reproduced) -> Non
     assert "report.html" in reproduced.stdout
 
 
+def test_reproduce_leaves_xarray_and_matplotlib_to_its_output_process(
+    reproduced: Reproduced, tmp_path: Path
+) -> None:
+    """A fresh process imports neither; its files are the in-process run's, byte for byte."""
+    out = tmp_path / "r"
+    code = (
+        "import sys; from aacas.cli import app; "
+        f"app(['reproduce', '--out', {str(out)!r}, '--workers', '2'], standalone_mode=False); "
+        "print(sorted(m for m in ('xarray', 'matplotlib', 'h5netcdf', 'dask') if m in sys.modules))"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert p.stdout.strip().splitlines()[-1] == "[]", p.stdout
+    names = sorted(
+        str(f.relative_to(out)) for f in out.rglob("*") if f.is_file() and f.suffix != ".json"
+    )
+    assert len(names) == 3 + 9 + 3  # the tables and report, the figures, the data files
+    for name in names:
+        if name != "report.html":  # it shows the run's timings
+            assert (out / name).read_bytes() == (reproduced.out / name).read_bytes(), name
+
+
 def test_version() -> None:
     import aacas
 

@@ -14,6 +14,7 @@ from aacas.outputs.reproduce import POSITION_MARKS, _draw, _Figure
 from aacas.plots import (
     animation,
     failure_map,
+    failure_maps,
     frame_indices,
     panel,
     position_marks,
@@ -76,6 +77,102 @@ def test_averaged_maps_say_over_what_and_variables_have_units(small: xr.Dataset)
     hits = int(small["collided"].sel(variant="both").sum())
     assert f"collision: {hits:,}" in _legend_texts(fig)
     plt.close(fig)
+
+
+def _png(fig: plt.Figure) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=70)
+    return buf.getvalue()
+
+
+def test_a_series_of_maps_draws_what_each_map_alone_draws(small: xr.Dataset) -> None:
+    """One figure for the series, each PNG byte for byte :func:`failure_map`'s."""
+    partial = small.sel(variant="both").copy(deep=True)
+    partial["outcome"][0, 0] = -1  # a cell not computed: a key with one more entry
+    other_grid = small.sel(variant="original").isel(pursuer_x=slice(0, 5))
+    maps = [
+        (small.sel(variant="original"), "first"),
+        (small.sel(variant="both"), "second"),
+        (partial, None),
+        (other_grid, "another grid"),
+        (small.sel(variant="both"), "back"),
+    ]
+    dims = ("pursuer_x", "pursuer_y")
+    alone = []
+    for ds, title in maps:
+        fig = failure_map(ds, *dims, title=title, marks=POSITION_MARKS, y_down=True)
+        alone.append(_png(fig))
+        plt.close(fig)
+    before = plt.get_fignums()
+    drawn = [_png(f) for f in failure_maps(maps, *dims, marks=POSITION_MARKS, y_down=True)]
+    assert drawn == alone
+    assert plt.get_fignums() == before
+
+
+def test_outputs_over_processes_are_the_ones_written_in_one(
+    small: xr.Dataset, tmp_path: Path
+) -> None:
+    import multiprocessing
+
+    from aacas.outputs.reproduce import _Maps, _NetCDF, write_outputs
+
+    dims = ("pursuer_x", "pursuer_y")
+
+    def jobs(out: Path) -> list[object]:
+        out.mkdir()
+        maps = tuple(
+            _Figure(out / f"{v}.png", small.sel(variant=v), dims, v, dict(POSITION_MARKS))
+            for v in ("original", "both")
+        )
+        panel = _Figure(out / "p.png", small, dims, "t", None, "variant", ("a", "b"), 60)
+        return [_NetCDF(out / "s.nc", small), _Maps(maps), panel]
+
+    one, cpu_one = write_outputs(jobs(tmp_path / "one"), workers=1)  # type: ignore[arg-type]
+    three, cpu = write_outputs(jobs(tmp_path / "three"), workers=3)  # type: ignore[arg-type]
+    assert (
+        [p.name for p in one]
+        == [p.name for p in three]
+        == ["p.png", "original.png", "both.png", "s.nc"]
+    )
+    assert all(a.read_bytes() == b.read_bytes() for a, b in zip(one, three, strict=True))
+    assert list(cpu) == list(cpu_one) == ["io", "figures"]
+    assert multiprocessing.active_children() == []
+
+
+def test_an_output_that_fails_in_another_process_fails_here(
+    small: xr.Dataset, tmp_path: Path
+) -> None:
+    import multiprocessing
+
+    from aacas.core.errors import ConfigError
+    from aacas.outputs.reproduce import _NetCDF, write_outputs
+
+    jobs = [_NetCDF(tmp_path / "no such folder" / "s.nc", small), _NetCDF(tmp_path / "s.nc", small)]
+    for order in (jobs, jobs[::-1]):  # whichever process takes the failing one
+        with pytest.raises(ConfigError, match="no such folder"):
+            write_outputs(order, workers=2)  # type: ignore[arg-type]
+    assert multiprocessing.active_children() == []
+
+
+def test_the_output_process_raises_what_fails_and_ends_with_its_block(tmp_path: Path) -> None:
+    from aacas.core.errors import ConfigError
+    from aacas.outputs.reproduce import _Work, output_process
+    from aacas.sweeps.sweep import simulate_sweeps
+
+    with output_process(1) as none:
+        assert none is None
+    with output_process(2, figures=False) as unused:
+        assert unused is not None
+    assert not unused._proc.is_alive()
+    parts = simulate_sweeps([aacas.experiments.position_test(("both",), n=3)])[0]
+    work = _Work(tmp_path / "nowhere", {"position": parts}, [], False, 1, {}, 0.0)
+    with output_process(2, figures=False) as proc:
+        assert proc is not None
+        with pytest.raises(ConfigError, match="nowhere"):
+            proc.write(work)
+    assert not proc._proc.is_alive()
 
 
 def test_panel_has_one_key(small: xr.Dataset) -> None:

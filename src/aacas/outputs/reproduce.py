@@ -12,6 +12,7 @@ matplotlib; :attr:`Reproduction.datasets` makes each Dataset when it is first re
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import importlib
 import os
@@ -246,18 +247,29 @@ class _Figure:
     dpi: int = 110
 
 
-def _figure_jobs(datasets: dict[str, xr.Dataset], rows: list[Row], out: Path) -> list[_Figure]:
+@dataclass(frozen=True)
+class _Maps:
+    """Maps over the same grid, drawn in turn into one figure (:func:`aacas.plots.failure_maps`)."""
+
+    maps: tuple[_Figure, ...]
+
+
+Job = _Figure | _Maps
+
+
+def _figure_jobs(datasets: Mapping[str, xr.Dataset], rows: list[Row], out: Path) -> list[Job]:
     rate = {(r.test, r.case): r.ours for r in rows}
-    jobs = []
+    jobs: list[Job] = []
     for test, dims, marks in (
         ("position", ("pursuer_x", "pursuer_y"), POSITION_MARKS),
         ("velocity", ("evader_speed", "pursuer_speed"), None),
     ):
         ds = datasets[test][["collided", "outcome"]]
+        maps = []
         for variant in ds["variant"].values:
             num = FIGURE_NUMBERS[(test, str(variant))]
             ours = rate[(test, str(variant))]
-            jobs.append(
+            maps.append(
                 _Figure(
                     out / f"fig{num:02d}_{test}_{variant}.png",
                     ds.sel(variant=variant),
@@ -266,6 +278,7 @@ def _figure_jobs(datasets: dict[str, xr.Dataset], rows: list[Row], out: Path) ->
                     dict(marks) if marks else None,
                 )
             )
+        jobs.append(_Maps(tuple(maps)))
     ds = datasets["restricted"][["collided", "outcome"]]
     titles = tuple(
         f"u_max = {u:g} rad/s: {rate[('restricted', f'u_max={u:g}')]:.2f} %"
@@ -286,6 +299,10 @@ def _figure_jobs(datasets: dict[str, xr.Dataset], rows: list[Row], out: Path) ->
     return jobs
 
 
+def _save(fig: Any, path: Path, dpi: int) -> Path:
+    return write_file(path, lambda tmp: fig.savefig(tmp, dpi=dpi))
+
+
 def _draw(job: _Figure) -> Path:
     import matplotlib.pyplot as plt
 
@@ -303,9 +320,19 @@ def _draw(job: _Figure) -> Path:
             suptitle=job.title,
             y_down=True,
         )
-    write_file(job.path, lambda tmp: fig.savefig(tmp, dpi=job.dpi))
+    _save(fig, job.path, job.dpi)
     plt.close(fig)
     return job.path
+
+
+def _draw_maps(job: _Maps) -> list[Path]:
+    from aacas.plots import failure_maps
+
+    first = job.maps[0]
+    figs = failure_maps(
+        ((m.data, m.title) for m in job.maps), *first.dims, marks=first.marks, y_down=True
+    )
+    return [_save(fig, m.path, m.dpi) for m, fig in zip(job.maps, figs, strict=True)]
 
 
 @dataclass(frozen=True)
@@ -316,19 +343,20 @@ class _NetCDF:
     data: xr.Dataset
 
 
-def _output(job: _Figure | _NetCDF) -> tuple[Path, str, float]:
-    """Write one output; return its path, kind ('figures' or 'io') and CPU seconds."""
+def _output(job: Job | _NetCDF) -> tuple[list[Path], str, float]:
+    """Write one output; return its paths, kind ('figures' or 'io') and CPU seconds."""
     t0 = time.process_time()
     if isinstance(job, _NetCDF):
         write_file(job.path, lambda tmp: job.data.to_netcdf(tmp, engine="h5netcdf"))
-        return job.path, "io", time.process_time() - t0
-    return _draw(job), "figures", time.process_time() - t0
+        return [job.path], "io", time.process_time() - t0
+    paths = _draw_maps(job) if isinstance(job, _Maps) else [_draw(job)]
+    return paths, "figures", time.process_time() - t0
 
 
-Done = tuple[Path, str, float]
+Done = tuple[list[Path], str, float]
 
 
-def _take(jobs: list[_Figure | _NetCDF], taken: Synchronized[int]) -> dict[int, Done]:
+def _take(jobs: list[Job | _NetCDF], taken: Synchronized[int]) -> dict[int, Done]:
     """Write the next job not yet taken (``taken`` counts them, over processes) until none."""
     done: dict[int, Done] = {}
     while True:
@@ -341,7 +369,7 @@ def _take(jobs: list[_Figure | _NetCDF], taken: Synchronized[int]) -> dict[int, 
 
 
 def _take_and_send(
-    jobs: list[_Figure | _NetCDF], taken: Synchronized[int], conn: Connection, parent: int
+    jobs: list[Job | _NetCDF], taken: Synchronized[int], conn: Connection, parent: int
 ) -> None:
     """A sibling output process: :func:`_take`, then send what it wrote (or its error)."""
     die_with_parent(parent)
@@ -353,10 +381,13 @@ def _take_and_send(
 
 
 def _send(conn: Connection, result: tuple[bool, Any]) -> None:
-    try:
-        conn.send(result)
-    except Exception:  # an error that does not pickle: its text
-        conn.send((False, RuntimeError(repr(result[1]))))
+    with contextlib.suppress(OSError):  # the other end has gone: no one to tell
+        try:
+            conn.send(result)
+        except OSError:
+            raise
+        except Exception:  # an error that does not pickle: its text
+            conn.send((False, RuntimeError(repr(result[1]))))
     conn.close()
 
 
@@ -374,18 +405,23 @@ def _receive(conn: Connection, what: str, proc: Any) -> Any:
     return value
 
 
+def _slowest_first(job: Job | _NetCDF) -> int:
+    """The order the outputs are taken in: a panel, the map series, the single maps, data."""
+    if isinstance(job, _Figure):
+        return 0 if job.by is not None else 2
+    return 1 if isinstance(job, _Maps) else 3
+
+
 def write_outputs(
-    jobs: list[_Figure | _NetCDF], workers: int = 1
+    jobs: list[Job | _NetCDF], workers: int = 1
 ) -> tuple[list[Path], dict[str, float]]:
     """Write figures and data files over ``workers`` processes; CPU seconds by kind.
 
     This process writes too; the others are started from it (forked: they share its
     Datasets), and each process takes the next output that none has taken, the
-    slowest first (the Fig. 9 panel, then the data files, then the maps).
+    slowest first (the Fig. 9 panel, then the map series, then the data files).
     """
-    jobs = sorted(
-        jobs, key=lambda j: (isinstance(j, _Figure) and j.by is None, isinstance(j, _Figure))
-    )
+    jobs = sorted(jobs, key=_slowest_first)
     done: dict[int, Done] = {}
     helpers = min(workers, len(jobs)) - 1
     if helpers <= 0:
@@ -409,17 +445,21 @@ def write_outputs(
             for proc, receive in started:
                 done.update(_receive(receive, "an output process", proc))
                 proc.join()
-        finally:
-            for proc, _ in started:
-                if proc.is_alive():
+        except BaseException as exc:
+            with taken.get_lock():
+                taken.value = len(jobs)  # the others take no more
+            if not isinstance(exc, Exception):  # stopped (Ctrl-C, SIGTERM): them too
+                for proc, _ in started:
                     proc.terminate()
-                    proc.join()
+            for proc, _ in started:
+                proc.join()
+            raise
     cpu: dict[str, float] = {}
     for kind in ("io", "figures"):
         seconds = [s for _, k, s in done.values() if k == kind]
         if seconds:
             cpu[kind] = sum(seconds)
-    return [done[i][0] for i in range(len(jobs))], cpu
+    return [path for i in range(len(jobs)) for path in done[i][0]], cpu
 
 
 @dataclass(frozen=True)
@@ -441,7 +481,7 @@ def _write(work: _Work) -> tuple[list[Path], dict[str, float], dict[str, xr.Data
     t0 = time.perf_counter()
     out = work.out
     datasets = {name: parts.dataset() for name, parts in work.parts.items()}
-    jobs: list[_Figure | _NetCDF] = [
+    jobs: list[Job | _NetCDF] = [
         _NetCDF(out / "data" / f"{name}.nc", ds) for name, ds in datasets.items()
     ]
     if work.figures:
@@ -457,29 +497,41 @@ def _write(work: _Work) -> tuple[list[Path], dict[str, float], dict[str, xr.Data
 
 def _prepare(figures: bool) -> None:
     """Import what the outputs need (in the output process, while the engine loads)."""
-    # This process never makes a Dask array: with Dask marked absent here, xarray
-    # imports neither dask.array (to tell Dask arrays apart, about 0.5 s) nor
-    # dask.distributed (to pick a file lock) when it makes and writes the Datasets.
-    if "dask" not in sys.modules:
+    # This process never makes a Dask array: with Dask marked absent here, before
+    # xarray is imported (it remembers whether Dask is there), xarray imports neither
+    # dask.array (to tell Dask arrays apart, about 0.5 s) nor dask.distributed (to
+    # pick a file lock) when it makes and writes the Datasets.
+    if "dask" not in sys.modules and "xarray" not in sys.modules:
         sys.modules["dask"] = None  # type: ignore[assignment]
     names = ["xarray", "h5netcdf", "aacas.sweeps.parts", "aacas.outputs.report"]
     for name in [*names, "aacas.plots"] if figures else names:
         importlib.import_module(name)
 
 
+class _Stopped(BaseException):
+    """SIGTERM in the output process: stop, removing any file half written."""
+
+
+def _stop(signum: int, frame: Any) -> None:
+    raise _Stopped()
+
+
 def _serve(conn: Connection, parent: int, figures: bool) -> None:
-    """The output process: import, wait for the work, write it, send back what it wrote."""
+    """The output process: import, wait for the work, write it, send back what it wrote.
+
+    Ctrl-C is left to the parent, which stops this process with SIGTERM (then the
+    processes it started stop too, and no file is left half written).
+    """
     die_with_parent(parent)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the parent stops this process
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    _prepare(figures)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _stop)
     try:
+        _prepare(figures)
         work = conn.recv()
-    except EOFError:  # the parent stopped before the outputs
-        return
-    try:
         files, timings, _ = _write(work)
         result: tuple[bool, Any] = (True, (files, timings))
+    except (_Stopped, EOFError):  # stopped, or the parent ended before the outputs
+        return
     except BaseException as exc:  # sent to the parent, raised there
         result = (False, exc)
     _send(conn, result)
