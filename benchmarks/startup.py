@@ -6,15 +6,16 @@ Run: ``.venv/bin/python benchmarks/startup.py OLD_SRC NEW_SRC [--rounds 5] [--re
 and ``/tmp/old/src``). Each round runs, for each tree in turn, a fresh process that
 imports ``aacas.cli`` (timing the import inside the process, and the whole process
 from outside), and with ``--reproduce`` a fresh ``python -m aacas.cli reproduce`` into a
-temporary folder (whole process, wall clock). A first, untimed ``reproduce`` per tree
-warms each tree's kernel cache. Prints every round, then the best and the median of
-each. Not part of the test suite.
+temporary folder (whole process, wall clock, and the CPU seconds of its processes
+together). A first, untimed ``reproduce`` per tree warms each tree's kernel cache.
+Prints every round, then the best and the median of each. Not part of the test suite.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -36,8 +37,15 @@ def _import(src: str) -> tuple[float, float]:
     return float(out.stdout.strip().splitlines()[-1]), time.perf_counter() - t
 
 
-def _reproduce(src: str) -> float:
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _reproduce(src: str) -> tuple[float, float]:
+    """Wall seconds of one ``reproduce`` and the CPU seconds of its processes together."""
     with tempfile.TemporaryDirectory() as d:
+        cpu = _children_cpu()
         t = time.perf_counter()
         subprocess.run(
             [sys.executable, "-m", "aacas.cli", "reproduce", "--out", os.path.join(d, "r")],
@@ -45,7 +53,7 @@ def _reproduce(src: str) -> float:
             capture_output=True,
             check=True,
         )
-        return time.perf_counter() - t
+        return time.perf_counter() - t, _children_cpu() - cpu
 
 
 def _line(name: str, values: list[float]) -> str:
@@ -63,6 +71,7 @@ def main() -> None:
     imports: dict[str, list[float]] = {s: [] for s in trees}
     procs: dict[str, list[float]] = {s: [] for s in trees}
     repro: dict[str, list[float]] = {s: [] for s in trees}
+    repro_cpu: dict[str, list[float]] = {s: [] for s in trees}
     if args.reproduce:
         for src in trees:
             _reproduce(src)  # compiles and caches this tree's kernels
@@ -73,14 +82,17 @@ def main() -> None:
             procs[src].append(outer)
             msg = f"round {r + 1}: {src}: import aacas.cli {inner:.3f} s (process {outer:.3f} s)"
             if args.reproduce:
-                repro[src].append(_reproduce(src))
-                msg += f", reproduce {repro[src][-1]:.3f} s"
+                wall, cpu = _reproduce(src)
+                repro[src].append(wall)
+                repro_cpu[src].append(cpu)
+                msg += f", reproduce {wall:.3f} s ({cpu:.2f} CPU-s)"
             print(msg, flush=True)
     for src in trees:
         print(f"{src}: import aacas.cli: {_line('in process', imports[src])}")
         print(f"{src}: python -c 'import aacas.cli': {_line('whole process', procs[src])}")
         if args.reproduce:
             print(f"{src}: aacas reproduce (warm): {_line('whole process', repro[src])}")
+            print(f"{src}: aacas reproduce (warm), CPU: {_line('its processes', repro_cpu[src])}")
 
 
 if __name__ == "__main__":
