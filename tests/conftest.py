@@ -7,8 +7,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 import aacas
+
+# Property tests draw the same examples on every run, so that a run's verdict is the
+# code's and not the draw's; ``HYPOTHESIS_PROFILE=explore`` draws new ones each run.
+settings.register_profile("repeatable", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 # The checkout's root, so that tests import the example components (``examples.*``)
 # as a user running from the checkout does.

@@ -55,7 +55,10 @@ def test_the_first_contact_is_the_sampled_one(
     ts = np.linspace(0.0, 30.0, 300_001)
     inside = np.hypot(dx + vx * ts, dy + vy * ts) < r
     if abs(math.hypot(dx, dy) - r) <= 1e-12 * r:
-        assert t == 0.0 or math.isinf(t) or t <= 1e-9  # on the circle: rounding decides
+        # on the circle, rounding decides: inside now, never, or where the motion
+        # crosses the circle (a slow start takes long to leave a rounding error)
+        on = math.isfinite(t) and abs(math.hypot(dx + vx * t, dy + vy * t) - r) <= 1e-9 * r
+        assert t == 0.0 or math.isinf(t) or on
     elif math.hypot(dx, dy) <= r:
         assert t == 0.0
     elif not inside.any():
