@@ -15,16 +15,26 @@ Python call) and is classed:
 Run from the repository root::
 
     .venv/bin/python benchmarks/bad_inputs.py [--timeout 30] [--show 5]
+
+``--by-class`` instead runs the whole fault corpus of ``tests/`` (each test case one
+input or fault, its test the contract it must meet) and counts, per class of fault,
+the cases that meet it; ``--src DIR`` runs the same cases against another checkout's
+``src`` (cases its code cannot even run count as failing)::
+
+    .venv/bin/python benchmarks/bad_inputs.py --by-class [--src /tmp/prev/src]
 """
 
 from __future__ import annotations
 
 import argparse
 import collections
+import os
 import signal
+import subprocess
 import sys
 import tempfile
 import time
+import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +51,82 @@ CLASSES = (
     "valid, ran",
     "valid, refused",
 )
+
+
+#: The fault corpus by class: the tests (files, or ``file::test`` prefixes) of each.
+FAULT_CLASSES: tuple[tuple[str, tuple[str, ...]], ...] = (
+    (
+        "user components that misbehave",
+        ("tests/test_component_errors.py", "tests/test_user_components_cli.py"),
+    ),
+    ("output paths", ("tests/test_output_paths.py",)),
+    ("damaged or foreign stores and files", ("tests/test_store_faults.py",)),
+    (
+        "the Python API and inputs",
+        ("tests/test_api_inputs.py", "tests/test_bad_inputs.py"),
+    ),
+    ("RL envs", ("tests/test_rl_inputs.py",)),
+    (
+        "filter guarantees",
+        (
+            "tests/test_filters.py::test_the_filter_keeps_its_set",
+            "tests/test_filters.py::test_at_the_default_bound",
+            "tests/test_filters.py::test_the_tie_break",
+            "tests/test_filters.py::test_the_hj_filter",
+            "tests/test_velocity_obstacle.py",
+        ),
+    ),
+)
+
+
+def _pytest(args: list[str], src: Path | None, junit: Path | None = None) -> str:
+    env = dict(os.environ)
+    if src is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(src.resolve()), str(ROOT)])
+    extra = ["--junitxml", str(junit)] if junit is not None else []
+    cmd = [sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q", *extra, *args]
+    return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True).stdout
+
+
+def _collect(selectors: tuple[str, ...]) -> list[str]:
+    """This checkout's test ids under ``selectors``."""
+    files = sorted({s.split("::")[0] for s in selectors if (ROOT / s.split("::")[0]).is_file()})
+    if not files:
+        return []
+    out = _pytest(["--collect-only", "-n", "0", *files], None)
+    ids = [line.strip() for line in out.splitlines() if "::" in line]
+    return [i for i in ids if any(i.startswith(s) for s in selectors)]
+
+
+def _passed(ids: list[str], src: Path | None, workers: int) -> set[str]:
+    """Those of ``ids`` that pass (against ``src`` where given)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        junit = Path(tmp) / "junit.xml"
+        _pytest(["-n", str(workers), *ids], src, junit)
+        if not junit.is_file():
+            return set()
+        passed = set()
+        for case in ET.parse(junit).getroot().iter("testcase"):
+            if any(child.tag in ("failure", "error", "skipped") for child in case):
+                continue
+            path = case.get("classname", "").replace(".", "/") + ".py"
+            passed.add(f"{path}::{case.get('name')}")
+        return passed
+
+
+def count_by_class(src: Path | None, workers: int) -> int:
+    """Print each class's cases and how many meet their contract; 1 if any does not."""
+    where = "this checkout" if src is None else str(src)
+    print(f"the fault corpus of tests/, run against {where}:")
+    total = ok = 0
+    for name, selectors in FAULT_CLASSES:
+        ids = _collect(selectors)
+        passed = _passed(ids, src, workers) if ids else set()
+        good = sum(1 for i in ids if i in passed)
+        total, ok = total + len(ids), ok + good
+        print(f"  {name:<38} {len(ids):>5} cases, {good:>5} clean, {len(ids) - good:>4} not")
+    print(f"  {'all':<38} {total:>5} cases, {ok:>5} clean, {total - ok:>4} not")
+    return 0 if ok == total else 1
 
 
 class Hang(Exception):
@@ -111,7 +197,12 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--timeout", type=float, default=30.0, help="seconds per case (default 30)")
     p.add_argument("--show", type=int, default=5, help="cases to show per failing class")
+    p.add_argument("--by-class", action="store_true", help="the whole corpus, by class")
+    p.add_argument("--src", type=Path, default=None, help="with --by-class: another src")
+    p.add_argument("--workers", type=int, default=2, help="with --by-class: pytest workers")
     args = p.parse_args(argv)
+    if args.by_class:
+        return count_by_class(args.src, args.workers)
     from tests import test_bad_inputs as corpus
 
     start = time.perf_counter()

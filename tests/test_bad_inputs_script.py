@@ -46,3 +46,20 @@ def test_each_class_is_recognised(script: Any, case: Case, want: str) -> None:
 def test_a_case_past_its_time_limit_is_a_hang(script: Any) -> None:
     case = Case("toml", corpus._sweep(), None)  # a valid run, given far too little time
     assert script.classify(case, corpus, timeout=0.01) == "hang"
+
+
+def test_by_class_counts_the_cases_that_meet_their_contract(
+    script: Any, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(
+        script, "FAULT_CLASSES", (("trig", ("tests/test_trig.py::test_atan2",)), ("none", ()))
+    )
+    ids = script._collect(("tests/test_trig.py::test_atan2",))
+    assert ids and all(i.startswith("tests/test_trig.py::test_atan2") for i in ids)
+    assert script.count_by_class(None, 1) == 0
+    out = capsys.readouterr().out
+    assert f"{len(ids)} cases, {len(ids):>5} clean,    0 not" in out
+    # a case that fails is counted as not clean
+    monkeypatch.setattr(script, "_passed", lambda ids, src, workers: set(ids[1:]))
+    assert script.count_by_class(None, 1) == 1
+    assert "1 not" in capsys.readouterr().out
