@@ -521,7 +521,9 @@ def test_a_grid_store_opens_as_a_worst_case_map(tmp_path: Path) -> None:
     assert r.exit_code == 0 and "all 3 finished tiles intact" in r.stdout, r.output
     (out / "best_rho" / "c" / "1" / "0").unlink()  # tile 1's chunk of best_rho is lost
     r = runner.invoke(app, ["summary", str(out)])
-    assert r.exit_code == 2 and "tile 1 is written but 1 tile(s) lack chunk files" in r.stderr
+    assert (
+        r.exit_code == 2 and "is damaged: tile 1: best_rho/c/1/0 (best_rho) is missing" in r.stderr
+    )
     r = runner.invoke(app, ["verify", str(out)])
     assert r.exit_code == 1 and "damaged tile 1: best_rho/c/1/0 (best_rho) is missing" in r.stdout
     r = runner.invoke(app, ["verify", str(out), "--repair", "--workers", "1"])

@@ -162,6 +162,7 @@ def verify(
     s = opened.store
     if not repair:
         bad_meta = s.verify_metadata()
+        bad_coords = s.verify_coordinates()
         try:
             damaged = s.verify()
         except AacasError:
@@ -170,12 +171,15 @@ def verify(
             damaged = {}  # the tiles cannot be read until the metadata is rebuilt
         for line in bad_meta:
             console.print(f"damaged metadata {line}", highlight=False, soft_wrap=True)
+        for line in bad_coords:
+            console.print(f"damaged coordinate {line}", highlight=False, soft_wrap=True)
         for tile, why in damaged.items():
             console.print(f"damaged tile {tile}: {why}", highlight=False, soft_wrap=True)
-        if bad_meta or damaged:
+        if bad_meta or bad_coords or damaged:
+            coords = f", {len(bad_coords)} coordinate files" if bad_coords else ""
             console.print(
-                f"{store}: {len(bad_meta)} metadata files and {len(damaged)} tiles damaged; "
-                f"run 'aacas verify {store} --repair' to recompute them",
+                f"{store}: {len(bad_meta)} metadata files{coords} and {len(damaged)} tiles "
+                f"damaged; run 'aacas verify {store} --repair' to repair them",
                 highlight=False,
                 soft_wrap=True,
             )
@@ -203,13 +207,16 @@ def verify(
         executor = _executor(workers, None, None, engine)
     with s:
         s.lock()
-        fixed_meta, fixed = s.repair(executor)
+        fixed_meta, fixed_coords, fixed = s.repair(executor)
     for line in fixed_meta:
         console.print(f"rebuilt metadata {line}", highlight=False, soft_wrap=True)
+    for line in fixed_coords:
+        console.print(f"rebuilt coordinate {line}", highlight=False, soft_wrap=True)
     for tile, why in fixed.items():
         console.print(f"recomputed tile {tile}: {why}", highlight=False, soft_wrap=True)
+    coords = f", {len(fixed_coords)} coordinate files rebuilt" if fixed_coords else ""
     console.print(
-        f"{store}: {len(fixed_meta)} metadata files rebuilt, {len(fixed)} tiles recomputed",
+        f"{store}: {len(fixed_meta)} metadata files rebuilt{coords}, {len(fixed)} tiles recomputed",
         highlight=False,
         soft_wrap=True,
     )

@@ -19,9 +19,11 @@ module gone, say), its arrays still open and :meth:`Result.sweep_config` says wh
 to a command that needs the config (``report``, ``replay``).
 
 Opening reads only what tells the kind (the store's manifest, the file's
-attributes); :meth:`Result.dataset` opens the arrays lazily (read block by block
-when used), and a store's damaged or lost chunks are one clean error there and in
-:func:`reading`.
+attributes); :meth:`Result.dataset` first checks a store against the checksums it
+records (:meth:`~aacas.sweeps.store.SweepStore.check`: metadata, coordinates, flags,
+every finished tile's chunk files) and refuses a damaged one in one error naming the
+damage and ``aacas verify PATH --repair``, then opens the arrays lazily (read block by
+block when used); what cannot be read even so is one clean error in :func:`reading`.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ import xarray as xr
 from pydantic import ConfigDict
 
 from aacas.components.base import unimportable_component
-from aacas.core.errors import ConfigError, first_line
+from aacas.core.errors import AacasError, ConfigError, first_line
 from aacas.sweeps.analysis import _fmt, wilson_interval
 from aacas.sweeps.store import MANIFEST, StoredArray, StoreError, SweepStore
 from aacas.sweeps.sweep import SweepConfig
@@ -158,23 +160,17 @@ class Result:
         """The result's arrays, lazily (each is read when used, block by block).
 
         Raises:
-            ConfigError: the store's arrays cannot be read, or a written tile's chunk
-                files are gone, or the arrays of its kind are missing.
+            StoreError: the store is damaged (its metadata, coordinates, flags or a
+                finished tile's chunk files differ from their checksums).
+            ConfigError: the store's arrays cannot be read, or the arrays of its kind
+                are missing.
         """
         if self._data is None:
             assert self.store is not None
             store = self.store
+            store.check()
             with reading(self.path):
                 ds = xr.open_zarr(str(store.path), chunks=None)
-                done = store.done()
-                # Cheap: a written tile whose chunk file is gone would read as 'not computed'.
-                lost = [t for t in store.missing() if done[t]]
-            if lost:
-                raise ConfigError(
-                    f"{self.path}: cannot read its results (tile {lost[0]} is written but "
-                    f"{len(lost)} tile(s) lack chunk files); check it with "
-                    f"'aacas verify {self.path}'"
-                )
             _check_arrays(self.path, ds, self.kind, "store")
             self._data = ds
         return self._data
@@ -301,7 +297,7 @@ def reading(path: Path) -> Iterator[None]:
     """Reading a result's arrays: a damaged chunk or metadata file is one clean error."""
     try:
         yield
-    except (ConfigError, KeyboardInterrupt):
+    except (AacasError, KeyboardInterrupt):
         raise
     except Exception as exc:  # noqa: BLE001 - damaged chunks or metadata
         raise ConfigError(

@@ -12,8 +12,9 @@ Layout of a store (a Zarr v3 group, read with plain ``xarray.open_zarr``):
   of a finished tile's chunk files, in the order of :data:`TILE_VARIABLES`;
 - attributes: the sweep config (JSON), the tiling, the engine that computed it, the
   package version;
-- ``aacas.json``: the store's identity (config, tiling, engine) and the SHA-256 of
-  every metadata file, written once at creation;
+- ``aacas.json``: the store's identity (config, tiling, engine), the SHA-256 of
+  every metadata file and of every coordinate's chunk files, and that of a
+  ``tile_done`` chunk holding 1, written once at creation;
 - ``.aacas.lock``: an empty file that a writing process holds a lock on.
 
 The empty store is built in a hidden sibling folder and renamed into place, so a
@@ -24,8 +25,11 @@ running the same command again computes only the unflagged tiles (and flagged on
 whose chunk files are missing) and rewrites them whole, so the finished store is
 the same, bit for bit, as an uninterrupted run's. A store remembers its config and
 its engine: resuming with another one is refused. :meth:`SweepStore.verify` checks
-every finished tile against its checksums; :meth:`SweepStore.repair` recomputes the
-damaged ones.
+every finished tile against its checksums; :meth:`SweepStore.check` (run before every
+read, :meth:`aacas.sweeps.results.Result.dataset`) checks the metadata, coordinates,
+flags and finished tiles and refuses a damaged store in one error;
+:meth:`SweepStore.repair` rebuilds damaged metadata and coordinates and recomputes the
+damaged tiles.
 """
 
 from __future__ import annotations
@@ -109,6 +113,12 @@ def _sha256(path: Path) -> bytes:
 
 def _metadata_files(root: Path) -> list[Path]:
     return sorted(root.rglob("zarr.json"))
+
+
+def _coordinate_files(root: Path) -> list[Path]:
+    """The chunk files of a just-built store: its coordinates' (no tile is written yet)."""
+    files = (f for f in root.rglob("*") if f.is_file())
+    return sorted(f for f in files if f.relative_to(root).parts[1:2] == ("c",))
 
 
 def resolve_store_engine(config: SweepConfig, engine: str) -> str:
@@ -271,8 +281,17 @@ class SweepStore:
                 raise TypeError("not a table")
             str(attrs["config"])
         except (OSError, KeyError, ValueError, TypeError) as exc:
+            if manifest.is_file():
+                raise cls._damaged_manifest(p, exc.__class__.__name__) from None
             raise cls._not_a_store(p, exc) from None
         return attrs
+
+    @staticmethod
+    def _damaged_manifest(p: Path, why: str) -> ConfigError:
+        return ConfigError(
+            f"{p}: its {MANIFEST} is damaged ({why}), so the store cannot be read and cannot "
+            "be repaired; run the sweep again to another --out"
+        )
 
     @classmethod
     def from_identity(cls, path: str | Path, attrs: dict[str, Any]) -> SweepStore:
@@ -296,7 +315,17 @@ class SweepStore:
                 why = unimportable_component(json.loads(str(attrs["config"])))
             if why is not None:
                 raise ConfigError(f"{p}: {why}") from None
+            if (p / MANIFEST).is_file():
+                raise cls._damaged_manifest(p, exc.__class__.__name__) from None
             raise cls._not_a_store(p, exc) from None
+        if tiling.shape != config.shape or not all(
+            1 <= b <= n for n, b in zip(tiling.shape, tiling.block, strict=False)
+        ):
+            why = f"tiles of {list(tiling.block)} over {list(tiling.shape)} for a sweep of "
+            why += f"{list(config.shape)}"
+            if (p / MANIFEST).is_file():
+                raise cls._damaged_manifest(p, why)
+            raise ConfigError(f"{p} is not an aacas sweep store ({why})")
         return cls(p, config, tiling, None if engine is None else str(engine), fmt)
 
     @staticmethod
@@ -483,7 +512,7 @@ class SweepStore:
                     dimension_names=dims + [d for d, _ in spec.extra],
                     attributes=spec.attrs,
                 )
-            group.create_array(
+            flags: Any = group.create_array(
                 "tile_done",
                 shape=(self.tiling.count,),
                 chunks=(1,),
@@ -492,6 +521,12 @@ class SweepStore:
                 dimension_names=["tile"],
                 attributes={"long_name": "1 once the tile's results are written"},
             )
+            # A flag chunk holding 1, as :meth:`write` writes it: its checksum, then gone.
+            with zarr.config.set({"array.write_empty_chunks": True}):
+                flags[0] = 1
+            done_chunk = root / "tile_done" / "c" / "0"
+            done_sha256 = _sha256(done_chunk).hex()
+            done_chunk.unlink()
             group.create_array(
                 "tile_sha256",
                 shape=(self.tiling.count, len(self.tile_variables), 32),
@@ -511,22 +546,67 @@ class SweepStore:
             "metadata_sha256": {
                 str(f.relative_to(root)): _sha256(f).hex() for f in _metadata_files(root)
             },
+            "coordinate_sha256": {
+                str(f.relative_to(root)): _sha256(f).hex() for f in _coordinate_files(root)
+            },
+            "tile_done_sha256": done_sha256,
         }
         (root / MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
 
     # ---- state ---------------------------------------------------------------------------
     def done(self) -> np.ndarray:
-        """Boolean per tile: flagged as written."""
+        """Boolean per tile: flagged as written (a damaged flag counts as not written)."""
+        return self.flags()[0]
+
+    def _flag_file(self, tile: int) -> Path:
+        return self.path / "tile_done" / "c" / str(tile)
+
+    def flags(self) -> tuple[np.ndarray, list[int]]:
+        """Per tile, flagged as written; and the tiles whose flag is damaged.
+
+        A flag is its chunk file of ``tile_done``: none (0), or the chunk that holds 1,
+        whose checksum the manifest records; anything else is damaged. (A store made
+        before that checksum was recorded has its flags decoded instead.)
+
+        Raises:
+            StoreError: the manifest or ``tile_done``'s metadata cannot be read.
+        """
+        want = self._manifest_data().get("tile_done_sha256") if self.format >= 2 else None
+        count = self.tiling.count
+        if isinstance(want, str):
+            done = np.zeros(count, bool)
+            bad = []
+            for t in range(count):
+                try:
+                    data = self._flag_file(t).read_bytes()
+                except FileNotFoundError:
+                    continue
+                except OSError:
+                    bad.append(t)
+                    continue
+                if hashlib.sha256(data).hexdigest() == want:
+                    done[t] = True
+                else:
+                    bad.append(t)
+            return done, bad
         import zarr
 
         try:
-            flags = zarr.open_array(str(self.path / "tile_done"), mode="r")[:]
+            array = zarr.open_array(str(self.path / "tile_done"), mode="r")
         except Exception as exc:  # noqa: BLE001 - missing or damaged metadata
             raise StoreError(
                 f"{self.path}: cannot read tile_done ({exc.__class__.__name__}); "
                 f"check it with 'aacas verify {self.path}'"
             ) from None
-        return np.asarray(flags) == 1
+        try:
+            values = np.asarray(array[:]).astype(np.int64)
+        except Exception:  # noqa: BLE001 - a damaged chunk: read them one by one
+            values = np.full(count, -1, np.int64)
+            for t in range(count):
+                with contextlib.suppress(Exception):
+                    values[t] = int(np.asarray(array[t]))
+        bad = [int(t) for t in np.flatnonzero((values != 0) & (values != 1))]
+        return values == 1, bad
 
     def chunk_files(self, tile: int) -> list[Path]:
         """The chunk files of tile ``tile``, one per :attr:`tile_variables` entry."""
@@ -591,27 +671,88 @@ class SweepStore:
                 f.unlink(missing_ok=True)
 
     # ---- verifying -----------------------------------------------------------------------
-    def _manifest(self) -> dict[str, Any]:
+    def _manifest_data(self) -> dict[str, Any]:
         try:
             data = json.loads((self.path / MANIFEST).read_text())
-            return dict(data["metadata_sha256"])
-        except (OSError, ValueError, KeyError, TypeError):
+            if not isinstance(data, dict):
+                raise TypeError("not a table")
+            return data
+        except (OSError, ValueError, TypeError):
             raise StoreError(
-                f"{self.path}: its {MANIFEST} is missing or damaged, so it cannot be checked"
+                f"{self.path}: its {MANIFEST} is missing or damaged, so it cannot be checked "
+                "and cannot be repaired; run the sweep again to another --out"
             ) from None
 
-    def verify_metadata(self) -> list[str]:
-        """Metadata files (``zarr.json``) that are missing or differ from creation."""
+    def _manifest(self, key: str = "metadata_sha256") -> dict[str, str]:
+        """A table of checksums from the manifest (coordinates': empty for older stores)."""
+        table = self._manifest_data().get(key, {} if key == "coordinate_sha256" else None)
+        if not isinstance(table, dict):
+            raise StoreError(
+                f"{self.path}: its {MANIFEST} is missing or damaged, so it cannot be checked "
+                "and cannot be repaired; run the sweep again to another --out"
+            )
+        return {str(k): str(v) for k, v in table.items()}
+
+    def _changed_files(self, key: str) -> list[str]:
         if self.format < 2:
             raise StoreError(f"{self.path} has no checksums (made by an older aacas)")
         bad = []
-        for rel, digest in sorted(self._manifest().items()):
+        for rel, digest in sorted(self._manifest(key).items()):
             f = self.path / rel
             if not f.is_file():
                 bad.append(f"{rel}: missing")
             elif _sha256(f).hex() != digest:
                 bad.append(f"{rel}: changed")
         return bad
+
+    def verify_metadata(self) -> list[str]:
+        """Metadata files (``zarr.json``) that are missing or differ from creation."""
+        return self._changed_files("metadata_sha256")
+
+    def verify_coordinates(self) -> list[str]:
+        """Coordinates' chunk files that are missing or differ from creation.
+
+        Empty for a store made before their checksums were recorded.
+        """
+        return self._changed_files("coordinate_sha256")
+
+    def check(self) -> None:
+        """Refuse a damaged store, before it is read: one error naming what is damaged.
+
+        Checks the metadata files, the coordinates' chunk files, the ``tile_done``
+        flags and every finished tile's chunk files against the checksums the store
+        records. A store made by an older aacas (format 1) records none and is not
+        checked.
+
+        Raises:
+            StoreError: something is damaged; the message names it and
+                ``aacas verify PATH --repair``.
+        """
+        if self.format < 2:
+            return
+        parts = []
+        meta = self.verify_metadata()
+        if meta:
+            parts.append("metadata " + ", ".join(meta))
+        coords = self.verify_coordinates()
+        if coords:
+            parts.append("coordinate " + ", ".join(coords))
+        if not meta:  # the tiles' checksums are read through the metadata
+            damaged = self.verify()
+            if damaged:
+                tiles = sorted(damaged)
+                first = f"tile {tiles[0]}: {damaged[tiles[0]]}"
+                if len(tiles) == 1:
+                    parts.append(first)
+                else:
+                    shown = ", ".join(map(str, tiles[:10]))
+                    more = f" and {len(tiles) - 10} more" if len(tiles) > 10 else ""
+                    parts.append(f"tiles {shown}{more} ({first})")
+        if parts:
+            raise StoreError(
+                f"{self.path} is damaged: {'; '.join(parts)}; repair it with "
+                f"'aacas verify {self.path} --repair'"
+            )
 
     def verify(self) -> dict[int, str]:
         """Check every flagged tile's chunk files against its checksums.
@@ -627,26 +768,34 @@ class SweepStore:
             raise StoreError(f"{self.path} has no checksums (made by an older aacas)")
         import zarr
 
-        done = self.done()
+        done, bad_flags = self.flags()
         try:
             checksums = zarr.open_array(str(self.path / "tile_sha256"), mode="r")
         except Exception as exc:  # noqa: BLE001 - missing or damaged metadata
             raise StoreError(
                 f"{self.path}: cannot read tile_sha256 ({exc.__class__.__name__})"
             ) from None
-        damaged: dict[int, str] = {}
+        try:
+            every: np.ndarray | None = np.asarray(checksums[:])  # one read where it can
+        except Exception:  # noqa: BLE001 - a damaged checksum chunk: tile by tile
+            every = None
+        damaged: dict[int, str] = {
+            t: f"its tile_done flag ({self._flag_file(t).relative_to(self.path)}) is damaged"
+            for t in bad_flags
+        }
         for tile in np.flatnonzero(done):
             t = int(tile)
-            problem = self._check_tile(t, checksums)
+            problem = self._check_tile(t, checksums, None if every is None else every[t])
             if problem is not None:
                 damaged[t] = problem
-        return damaged
+        return dict(sorted(damaged.items()))
 
-    def _check_tile(self, tile: int, checksums: Any) -> str | None:
+    def _check_tile(self, tile: int, checksums: Any, digests: Any = None) -> str | None:
         if not self._checksum_file(tile).is_file():
             return "its checksums are missing"
         try:
-            digests = np.asarray(checksums[tile])
+            if digests is None:
+                digests = np.asarray(checksums[tile])
         except Exception as exc:  # noqa: BLE001 - a damaged checksum chunk
             return f"its checksums cannot be read ({exc.__class__.__name__})"
         for name, f, want in zip(self.tile_variables, self.chunk_files(tile), digests, strict=True):
@@ -661,11 +810,15 @@ class SweepStore:
         self,
         executor: Executor | None = None,
         progress: Callable[[int], None] | None = None,
-    ) -> tuple[list[str], dict[int, str]]:
-        """Rebuild damaged metadata, recompute damaged tiles; hold the lock meanwhile.
+    ) -> tuple[list[str], list[str], dict[int, str]]:
+        """Rebuild damaged metadata and coordinates, recompute damaged tiles; hold the lock.
+
+        A tile with a damaged chunk file, checksum record or ``tile_done`` flag is
+        recomputed whole; the repaired store is the same, file for file, as a clean run's.
 
         Returns:
-            The repaired metadata files and the recomputed tiles (with what was wrong).
+            The rebuilt metadata files, the rebuilt coordinate chunk files and the
+            recomputed tiles (each with what was wrong).
 
         Raises:
             StoreError: another process writes the store, or damaged metadata cannot
@@ -675,21 +828,22 @@ class SweepStore:
         bad_meta = self.verify_metadata()
         if bad_meta:
             self._rebuild_metadata([m.split(":", 1)[0] for m in bad_meta])
+        bad_coords = self.verify_coordinates()
+        if bad_coords:
+            self._rebuild_metadata([m.split(":", 1)[0] for m in bad_coords], "coordinate_sha256")
         self._remove_partials()
         damaged = self.verify()
         try:
-            import zarr
-
-            flags = zarr.open_array(str(self.path / "tile_done"), mode="r+")
             for tile in damaged:
-                flags[tile] = 0
+                self._flag_file(tile).unlink(missing_ok=True)  # no flag file: 0
         except OSError as exc:
             raise _write_failure(self.path, exc) from None
         self.run(executor, progress)
-        return bad_meta, damaged
+        return bad_meta, bad_coords, damaged
 
-    def _rebuild_metadata(self, names: list[str]) -> None:
-        manifest = self._manifest()
+    def _rebuild_metadata(self, names: list[str], key: str = "metadata_sha256") -> None:
+        """Rebuild the files ``names`` as the store was made (checked against ``key``)."""
+        manifest = self._manifest(key)
         tmp = self.path.parent / f"{self._temp_prefix(self.path)}{os.getpid()}"
         shutil.rmtree(tmp, ignore_errors=True)
         try:
