@@ -118,12 +118,17 @@ DAMAGE: dict[str, tuple[Callable[[Path], None], str]] = {
         lambda s: _garbage(s / "outcome" / "zarr.json"),
         "damaged metadata outcome/zarr.json: changed",
     ),
+    "garbage-checksums": (
+        lambda s: _garbage(s / "tile_sha256" / "c" / "1" / "0" / "0"),
+        "damaged tile 1: its checksums cannot be read",
+    ),
 }
 #: Damage that cannot be repaired: the store's identity itself.
 BROKEN: dict[str, tuple[Callable[[Path], None], str]] = {
     "zero-tiles": (lambda s: _edit_manifest(s, aacas_tile=[0, 0]), "aacas.json is damaged"),
     "empty-shape": (lambda s: _edit_manifest(s, aacas_shape=[0, 0]), "aacas.json is damaged"),
     "garbage-manifest": (lambda s: _garbage(s / "aacas.json"), "aacas.json is damaged"),
+    "deleted-manifest": (lambda s: (s / "aacas.json").unlink(), "aacas.json is missing or damaged"),
 }
 
 
@@ -284,3 +289,29 @@ def test_report_and_replay_refuse_what_is_not_a_result(tmp_path: Path, reader: s
     ]:
         r = runner.invoke(app, READERS[reader](path, tmp_path))
         _one_error_line(r, str(path), needle)
+
+
+# ---- a store made before coordinates and flags had checksums ---------------------------------
+
+
+def _older(tmp_path: Path, clean: Path) -> Path:
+    out = tmp_path / "old.zarr"
+    shutil.copytree(clean, out)
+    f = out / "aacas.json"
+    data = json.loads(f.read_text())
+    del data["coordinate_sha256"], data["tile_done_sha256"]
+    f.write_text(json.dumps(data))
+    return out
+
+
+def test_an_older_store_reads_and_verifies(clean: Path, tmp_path: Path) -> None:
+    out = _older(tmp_path, clean)
+    assert runner.invoke(app, ["summary", str(out)]).exit_code == 0
+    assert runner.invoke(app, ["verify", str(out)]).exit_code == 0
+    _garbage(out / "tile_done" / "c" / "2")  # its flags are decoded, and this one cannot be
+    r = runner.invoke(app, ["summary", str(out)])
+    _one_error_line(r, str(out), "tile 2: its tile_done flag (tile_done/c/2) is damaged")
+    r = runner.invoke(app, ["verify", str(out), "--repair"])
+    assert r.exit_code == 0 and "1 tiles recomputed" in r.stdout, r.output
+    assert runner.invoke(app, ["verify", str(out)]).exit_code == 0
+    assert _files(out) == _files(_older(tmp_path / "again", clean))

@@ -140,17 +140,23 @@ def verify(
         Path, typer.Argument(help="Zarr store written by 'aacas sweep' or 'falsify --grid'.")
     ],
     repair: Annotated[
-        bool, typer.Option(help="Recompute the damaged tiles (and rebuild damaged metadata).")
+        bool,
+        typer.Option(
+            help="Recompute the damaged tiles (and rebuild damaged metadata and coordinates)."
+        ),
     ] = False,
     workers: Annotated[
         int | None, typer.Option(min=1, help="Local processes for --repair, one tile each.")
     ] = None,
 ) -> None:
-    """Check every finished tile of a store against its checksums.
+    """Check a store's metadata, coordinates, flags and finished tiles against its checksums.
 
-    Prints one line per damaged tile or metadata file; exit status 1 if any, 0 if
-    none. With --repair, recomputes only what is damaged (with the store's engine).
-    A falsify --grid map's store is checked and repaired the same way.
+    Prints one line per damaged metadata file, coordinate chunk or tile; exit status
+    1 if any, 0 if none. With --repair, rebuilds damaged metadata and coordinates and
+    recomputes only the damaged tiles (with the store's engine): the store is then the
+    same, byte for byte, as a clean run's. A store whose aacas.json is damaged cannot
+    be repaired (one line, exit status 2). A falsify --grid map's store is checked and
+    repaired the same way.
     """
     from aacas.sweeps.results import FALSIFY_GRID, open_result
 
