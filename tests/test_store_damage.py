@@ -315,3 +315,11 @@ def test_an_older_store_reads_and_verifies(clean: Path, tmp_path: Path) -> None:
     assert r.exit_code == 0 and "1 tiles recomputed" in r.stdout, r.output
     assert runner.invoke(app, ["verify", str(out)]).exit_code == 0
     assert _files(out) == _files(_older(tmp_path / "again", clean))
+
+
+def test_a_resume_recomputes_a_tile_whose_flag_is_damaged(clean: Path, tmp_path: Path) -> None:
+    out = _damaged(tmp_path, clean, "garbage-tile-done")
+    cfg = clean.parent / "grid.toml"
+    r = runner.invoke(app, ["sweep", str(cfg), "--out", str(out)])
+    assert r.exit_code == 0 and "5 of 6 tiles already written" in r.output, r.output
+    assert _files(out) == _files(clean)

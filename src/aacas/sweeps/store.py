@@ -22,14 +22,15 @@ store either exists whole or not at all. A tile's chunks are written first (Zarr
 writes each chunk file atomically), then its checksums, then its ``tile_done``
 flag. A sweep killed at any point therefore leaves every flagged tile complete;
 running the same command again computes only the unflagged tiles (and flagged ones
-whose chunk files are missing) and rewrites them whole, so the finished store is
-the same, bit for bit, as an uninterrupted run's. A store remembers its config and
-its engine: resuming with another one is refused. :meth:`SweepStore.verify` checks
-every finished tile against its checksums; :meth:`SweepStore.check` (run before every
-read, :meth:`aacas.sweeps.results.Result.dataset`) checks the metadata, coordinates,
-flags and finished tiles and refuses a damaged store in one error;
-:meth:`SweepStore.repair` rebuilds damaged metadata and coordinates and recomputes the
-damaged tiles.
+whose chunk files are missing, or whose flag is damaged) and rewrites them whole,
+so the finished store is the same, bit for bit, as an uninterrupted run's. A store
+remembers its config and its engine: resuming with another one is refused.
+:meth:`SweepStore.verify` checks every finished tile against its checksums;
+:meth:`SweepStore.check` (run before every read,
+:meth:`aacas.sweeps.results.Result.dataset`) checks the metadata, coordinates, flags
+and finished tiles and refuses a damaged store in one error;
+:meth:`SweepStore.repair` rebuilds damaged metadata and coordinates and recomputes
+the damaged tiles.
 """
 
 from __future__ import annotations
