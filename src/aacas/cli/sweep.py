@@ -140,17 +140,23 @@ def verify(
         Path, typer.Argument(help="Zarr store written by 'aacas sweep' or 'falsify --grid'.")
     ],
     repair: Annotated[
-        bool, typer.Option(help="Recompute the damaged tiles (and rebuild damaged metadata).")
+        bool,
+        typer.Option(
+            help="Recompute the damaged tiles (and rebuild damaged metadata and coordinates)."
+        ),
     ] = False,
     workers: Annotated[
         int | None, typer.Option(min=1, help="Local processes for --repair, one tile each.")
     ] = None,
 ) -> None:
-    """Check every finished tile of a store against its checksums.
+    """Check a store's metadata, coordinates, flags and finished tiles against its checksums.
 
-    Prints one line per damaged tile or metadata file; exit status 1 if any, 0 if
-    none. With --repair, recomputes only what is damaged (with the store's engine).
-    A falsify --grid map's store is checked and repaired the same way.
+    Prints one line per damaged metadata file, coordinate chunk or tile; exit status
+    1 if any, 0 if none. With --repair, rebuilds damaged metadata and coordinates and
+    recomputes only the damaged tiles (with the store's engine): the store is then the
+    same, byte for byte, as a clean run's. A store whose aacas.json is damaged cannot
+    be repaired (one line, exit status 2). A falsify --grid map's store is checked and
+    repaired the same way.
     """
     from aacas.sweeps.results import FALSIFY_GRID, open_result
 
@@ -162,6 +168,7 @@ def verify(
     s = opened.store
     if not repair:
         bad_meta = s.verify_metadata()
+        bad_coords = s.verify_coordinates()
         try:
             damaged = s.verify()
         except AacasError:
@@ -170,12 +177,15 @@ def verify(
             damaged = {}  # the tiles cannot be read until the metadata is rebuilt
         for line in bad_meta:
             console.print(f"damaged metadata {line}", highlight=False, soft_wrap=True)
+        for line in bad_coords:
+            console.print(f"damaged coordinate {line}", highlight=False, soft_wrap=True)
         for tile, why in damaged.items():
             console.print(f"damaged tile {tile}: {why}", highlight=False, soft_wrap=True)
-        if bad_meta or damaged:
+        if bad_meta or bad_coords or damaged:
+            coords = f", {len(bad_coords)} coordinate files" if bad_coords else ""
             console.print(
-                f"{store}: {len(bad_meta)} metadata files and {len(damaged)} tiles damaged; "
-                f"run 'aacas verify {store} --repair' to recompute them",
+                f"{store}: {len(bad_meta)} metadata files{coords} and {len(damaged)} tiles "
+                f"damaged; run 'aacas verify {store} --repair' to repair them",
                 highlight=False,
                 soft_wrap=True,
             )
@@ -203,13 +213,16 @@ def verify(
         executor = _executor(workers, None, None, engine)
     with s:
         s.lock()
-        fixed_meta, fixed = s.repair(executor)
+        fixed_meta, fixed_coords, fixed = s.repair(executor)
     for line in fixed_meta:
         console.print(f"rebuilt metadata {line}", highlight=False, soft_wrap=True)
+    for line in fixed_coords:
+        console.print(f"rebuilt coordinate {line}", highlight=False, soft_wrap=True)
     for tile, why in fixed.items():
         console.print(f"recomputed tile {tile}: {why}", highlight=False, soft_wrap=True)
+    coords = f", {len(fixed_coords)} coordinate files rebuilt" if fixed_coords else ""
     console.print(
-        f"{store}: {len(fixed_meta)} metadata files rebuilt, {len(fixed)} tiles recomputed",
+        f"{store}: {len(fixed_meta)} metadata files rebuilt{coords}, {len(fixed)} tiles recomputed",
         highlight=False,
         soft_wrap=True,
     )
