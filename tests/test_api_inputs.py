@@ -151,3 +151,33 @@ def test_the_digitiser_without_figures_ends_in_one_line(tmp_path: Path) -> None:
     )
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert r.stderr.strip().count("\n") == 0 and "not a readable PNG" in r.stderr
+
+
+def test_a_preset_name_or_a_scenario_is_one_episode() -> None:
+    by_name = aacas.simulate("paper-v1", engine="numpy")
+    by_scenario = aacas.simulate(preset("paper-v1"), engine="numpy")
+    by_setup = aacas.simulate(aacas.build_setup(preset("paper-v1")), engine="numpy")
+    for out in (by_name, by_scenario):
+        assert len(out.outcome) == 1
+        assert np.array_equal(out.outcome, by_setup.outcome)
+        assert np.array_equal(out.steps, by_setup.steps)
+    assert aacas.build_setup("paper-v2", n=3).n == 3
+    outcomes, traj = aacas.record("paper-v1")
+    assert len(outcomes.outcome) == 1 and traj.t.size > 1
+
+
+def test_scenario_get_reads_every_kind_of_path() -> None:
+    sc = preset("paper-v1").with_values({"evader.filter": {"kind": "hocbf_distance"}})
+    assert sc.get("pursuer.x") == sc.get("pursuers[0].x") == sc.pursuers[0].x
+    assert sc.get("evader.filter.alpha1") == 2.0
+    assert sc.get("evader").speed == sc.get("evader.speed")
+    with pytest.raises(aacas.ConfigError, match=r"did you mean evader\.filter\.gamma"):
+        sc.get("evader.filter.gama")
+
+
+def test_negative_zero_and_one_are_the_same_axis_value() -> None:
+    for values in ([0.0, -0.0], [1, 1.0], [2.0, 3.0, 2]):
+        with pytest.raises(aacas.ConfigError, match="repeat"):
+            aacas.Axis(field="pursuer.x", values=values)
+    aacas.Axis(field="evader.variant", values=["both", "original"])
+    aacas.Axis(field="pursuer.heading", values=[None, 0.0])

@@ -27,6 +27,7 @@ from aacas.cli import app
 from aacas.scenario.fields import scenario_fields
 from aacas.scenario.paths import canonical
 from aacas.scenario.presets import preset
+from aacas.sweeps import analysis
 
 runner = CliRunner()
 SEED = 20_260_521
@@ -208,6 +209,168 @@ def _fake_result() -> xr.Dataset:
     )
 
 
+def _sweep_of(**axis: Any) -> Any:
+    return aacas.SweepConfig(axes=[aacas.Axis(**axis)])
+
+
+def _small() -> Any:
+    return aacas.build_setup(preset("paper-v1"), n=2)
+
+
+#: API calls with a wrong argument, each with the text its ConfigError must contain.
+API_CALLS: dict[str, tuple[Callable[[], Any], str]] = {
+    "simulate(None)": (lambda: aacas.simulate(None), "setup = None"),  # type: ignore[arg-type]
+    "simulate(5)": (lambda: aacas.simulate(5), "setup = 5"),  # type: ignore[arg-type]
+    "simulate(paper-v9)": (lambda: aacas.simulate("paper-v9"), "paper-v9"),  # type: ignore[arg-type]
+    "simulate(progress=5)": (lambda: aacas.simulate(_small(), progress=5), "progress = 5"),  # type: ignore[arg-type]
+    "simulate(progress=str)": (
+        lambda: aacas.simulate(_small(), progress="bar"),  # type: ignore[arg-type]
+        "progress = 'bar'",
+    ),
+    "simulate(engine=5)": (lambda: aacas.simulate(_small(), engine=5), "engine"),  # type: ignore[arg-type]
+    "record(None)": (lambda: aacas.record(None), "setup = None"),  # type: ignore[arg-type]
+    "run_sweep(None)": (lambda: aacas.run_sweep(None), "config = None"),  # type: ignore[arg-type]
+    "run_sweep(progress=1)": (
+        lambda: aacas.run_sweep(
+            _sweep_of(field="pursuer.x", values=[1.0, 2.0]),
+            progress=1,  # type: ignore[arg-type]
+        ),
+        "progress = 1",
+    ),
+    "build_setup(None)": (lambda: aacas.build_setup(None), "scenario = None"),  # type: ignore[arg-type]
+    "build_setup(paper-v9)": (lambda: aacas.build_setup("paper-v9"), "paper-v9"),  # type: ignore[arg-type]
+    "build_setup(n=1e12)": (
+        lambda: aacas.build_setup(preset("paper-v1"), n=10**12),
+        "n = 1,000,000,000,000",
+    ),
+    "build_setup(n=2**62)": (lambda: aacas.build_setup(preset("paper-v1"), n=2**62), "n = "),
+    "build_setup(overrides=5)": (
+        lambda: aacas.build_setup(preset("paper-v1"), 5),  # type: ignore[arg-type]
+        "overrides = 5",
+    ),
+    "build_setup(overrides={5: x})": (
+        lambda: aacas.build_setup(preset("paper-v1"), {5: np.ones(2)}),  # type: ignore[dict-item]
+        "overrides: key 5",
+    ),
+    "build_setup(episodes=-1)": (
+        lambda: aacas.build_setup(preset("paper-v1"), n=2, episodes=np.array([-1, 2])),
+        "episodes: -1",
+    ),
+    "build_setup(episodes=0.5)": (
+        lambda: aacas.build_setup(preset("paper-v1"), n=2, episodes=np.array([0.5, 1.0])),
+        "episodes: 0.5",
+    ),
+    "build_setup(episodes=2d)": (
+        lambda: aacas.build_setup(preset("paper-v1"), n=2, episodes=np.zeros((1, 2))),
+        "episodes",
+    ),
+    "with_values({5: 1})": (lambda: preset("paper-v1").with_values({5: 1.0}), "key 5"),  # type: ignore[dict-item]
+    "with_values(list)": (lambda: preset("paper-v1").with_values([1.0]), "values = [1.0]"),  # type: ignore[arg-type]
+    "with_values(None)": (lambda: preset("paper-v1").with_values(None), "values = None"),  # type: ignore[arg-type]
+    "get(nope)": (lambda: preset("paper-v1").get("nope"), "unknown scenario field 'nope'"),
+    "get(evader.sped)": (
+        lambda: preset("paper-v1").get("evader.sped"),
+        "did you mean evader.speed",
+    ),
+    "get(pursuers[9].x)": (lambda: preset("paper-v1").get("pursuers[9].x"), "pursuers[9].x: no"),
+    "get(filter.alpha1)": (
+        lambda: preset("paper-v1").get("evader.filter.alpha1"),
+        "evader.filter.alpha1: the scenario has no evader.filter",
+    ),
+    "get(obstacles[0])": (lambda: preset("paper-v1").get("obstacles[0].coeffs_x[0]"), "obstacles"),
+    "get(evader.speed.x)": (lambda: preset("paper-v1").get("evader.speed.x"), "evader.speed.x"),
+    "get(5)": (lambda: preset("paper-v1").get(5), "5"),  # type: ignore[arg-type]
+    "SweepConfig(axes=[5])": (lambda: aacas.SweepConfig(axes=[5]), "axes"),  # type: ignore[list-item]
+    "SweepConfig(repeats='2')": (
+        lambda: aacas.SweepConfig(
+            axes=[aacas.Axis(field="pursuer.x", values=[1.0, 2.0])],
+            repeats="2",  # type: ignore[arg-type]
+        ),
+        "repeats",
+    ),
+    "SweepConfig(sampling=5)": (
+        lambda: aacas.SweepConfig(
+            axes=[aacas.Axis(field="pursuer.x", range=[1.0, 2.0])],
+            sampling=5,  # type: ignore[arg-type]
+        ),
+        "sampling",
+    ),
+    "SweepConfig(name='')": (
+        lambda: aacas.SweepConfig(axes=[aacas.Axis(field="pursuer.x", values=[1.0, 2.0])], name=""),
+        "name",
+    ),
+    "SweepConfig(name=two lines)": (
+        lambda: aacas.SweepConfig(
+            axes=[aacas.Axis(field="pursuer.x", values=[1.0, 2.0])], name="a\nb"
+        ),
+        "name",
+    ),
+    "SweepConfig.with_values(5)": (
+        lambda: _sweep_of(field="pursuer.x", values=[1.0, 2.0]).with_values(5),  # type: ignore[arg-type]
+        "values = 5",
+    ),
+    "SweepConfig.from_toml(None)": (
+        lambda: aacas.SweepConfig.from_toml(None),  # type: ignore[arg-type]
+        "path = None",
+    ),
+    "from_dict({5: 1})": (lambda: aacas.Scenario.from_dict({5: 1}), "key 5"),  # type: ignore[dict-item]
+    "from_dict(base=5)": (lambda: aacas.Scenario.from_dict({}, base=5), "base = 5"),  # type: ignore[arg-type]
+    "Axis(field=5)": (lambda: aacas.Axis(field=5, values=[1.0, 2.0]), "field"),  # type: ignore[arg-type]
+    "Axis(values=[0.0, -0.0])": (
+        lambda: _sweep_of(field="pursuer.x", values=[0.0, -0.0]),
+        "values repeat",
+    ),
+    "Axis(values=[1, 1.0])": (lambda: _sweep_of(field="pursuer.x", values=[1, 1.0]), "repeat"),
+    "Axis(also=self)": (
+        lambda: aacas.Axis(field="pursuer.x", values=[1.0, 2.0], also=["pursuer.x"]),
+        "also",
+    ),
+    "Axis(also=self long)": (
+        lambda: aacas.Axis(field="pursuer.x", values=[1.0, 2.0], also=["pursuers[0].x"]),
+        "also",
+    ),
+    "Axis(also=twice)": (
+        lambda: aacas.Axis(field="pursuer.x", values=[1.0, 2.0], also=["evader.x", "evader.x"]),
+        "also",
+    ),
+    **{
+        f"Axis(name={name!r})": (
+            lambda name=name: aacas.Axis(field="pursuer.x", values=[1.0, 2.0], name=name),
+            "axis name",
+        )
+        for name in ("a\x00b", "x\ny", " x", "x ", ".hidden", "C:", "a*b", "x" * 300)
+    },
+    "wilson(5, 3)": (lambda: analysis.wilson_interval(5, 3), "successes = 5"),
+    "wilson(-1, 3)": (lambda: analysis.wilson_interval(-1, 3), "successes = -1"),
+    "wilson(1.5, 3)": (lambda: analysis.wilson_interval(1.5, 3), "successes = 1.5"),  # type: ignore[arg-type]
+    "wilson(1, -3)": (lambda: analysis.wilson_interval(1, -3), "n = -3"),
+    "wilson(1, 0)": (lambda: analysis.wilson_interval(1, 0), "successes = 1"),
+    "wilson(z=-1)": (lambda: analysis.wilson_interval(1, 3, -1.0), "z = -1.0"),
+    "wilson(z=nan)": (lambda: analysis.wilson_interval(1, 3, math.nan), "z = nan"),
+    "ds.wilson(z=str)": (lambda: _fake_result().aacas.wilson("a"), "z = 'a'"),  # type: ignore[arg-type]
+    "rates(z=0)": (lambda: analysis.rates(_fake_result(), z=0.0), "z = 0.0"),
+    "rates(None)": (lambda: analysis.rates(None), "ds = None"),  # type: ignore[arg-type]
+    "statistics(None)": (lambda: analysis.statistics(None), "ds = None"),  # type: ignore[arg-type]
+    "success_rate(5)": (lambda: analysis.success_rate(5), "ds = 5"),  # type: ignore[arg-type]
+    "counts(empty)": (lambda: analysis.outcome_counts(xr.Dataset()), "outcome"),
+    "rate_table(list)": (lambda: analysis.rate_table([]), "ds = []"),  # type: ignore[arg-type]
+    "rate_table(by=nope)": (lambda: analysis.rate_table(_fake_result(), by="nope"), "'nope'"),
+    "rate_table(bins=0)": (lambda: analysis.rate_table(_fake_result(), bins=0), "bins = 0"),
+    "check_component(episodes=-1)": (
+        lambda: aacas.check_component(aacas.Evader, episodes=-1),
+        "episodes = -1",
+    ),
+    "check_component(episodes=2.5)": (
+        lambda: aacas.check_component(aacas.Evader, episodes=2.5),  # type: ignore[arg-type]
+        "episodes = 2.5",
+    ),
+    "check_component(tolerance=2)": (
+        lambda: aacas.check_component(aacas.Evader, tolerance=2.0),
+        "tolerance = 2.0",
+    ),
+}
+
+
 def _api_cases(rng: random.Random) -> list[Case]:
     cases: list[Case] = []
     for spec in rng.sample(NUMERIC, 14):
@@ -278,6 +441,7 @@ def _api_cases(rng: random.Random) -> list[Case]:
         cases.append(Case("simulate", kw, next(iter(kw))))
     for dim in ("varient", "pursuer.x", "sample"):
         cases.append(Case("rate", dim, dim))
+    cases += [Case("api", label, needle) for label, (_, needle) in API_CALLS.items()]
     # Valid values: they validate and build a batch (no simulation).
     for spec in rng.sample(NUMERIC, 20):
         cases.append(Case("with_values", {spec.path: _good_number(spec, rng)}, None))
@@ -365,6 +529,8 @@ def _call(case: Case) -> Any:
         return aacas.simulate(aacas.build_setup(sc), **case.payload)
     if case.door == "rate":
         return _fake_result().aacas.success_rate(case.payload)
+    if case.door == "api":
+        return API_CALLS[case.payload][0]()
     raise AssertionError(case.door)
 
 

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from aacas.components.base import _instances, _registry, component, role_of
+from aacas.core import args
 from aacas.core.errors import ConfigError
 from aacas.core.schema import Outcomes
 from aacas.engines import simulate
@@ -180,7 +181,17 @@ def check_component(
 
     Returns:
         The report (also when every check passed).
+
+    Raises:
+        ConfigError: ``episodes`` not a whole number >= 1, ``seed`` not one >= 0, or
+            ``tolerance`` not a number from 0 to 1.
     """
+    args.whole("episodes", episodes, 1)
+    args.whole("seed", seed, 0)
+    if args.number("tolerance", tolerance) < 0 or tolerance > 1:
+        raise ConfigError(f"tolerance = {tolerance!r}: must be a fraction from 0 to 1")
+    if overrides is not None:
+        args.field_values("overrides", overrides)
     role = role_of(cls)
     if role is None:
         raise ComponentCheckError(

@@ -11,16 +11,20 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from aacas.core import args
 from aacas.core.errors import ComponentError, ConfigError
 from aacas.core.kinematics import Array, Unicycle
 from aacas.core.lazy import submodule as _submodule
 from aacas.core.schema import Outcomes
 from aacas.scenario.setup import GameSetup
+
+if TYPE_CHECKING:
+    from aacas.scenario.models import Scenario
 
 #: Engine names a user can ask for.
 ENGINES = ("auto", "numpy", "numba")
@@ -91,9 +95,34 @@ class Choice:
     reason: str | None = None
 
 
+def as_setup(setup: Any, name: str = "setup") -> GameSetup:
+    """``setup`` as a batch: a :class:`GameSetup` as it is, else one episode of a game.
+
+    A :class:`~aacas.scenario.models.Scenario` or a preset name (``"paper-v1"``) is
+    one episode of that game (``build_setup(scenario)``).
+
+    Raises:
+        ConfigError: anything else, or an unknown preset name.
+    """
+    from aacas.scenario.build import build_setup
+    from aacas.scenario.models import Scenario
+    from aacas.scenario.presets import preset
+
+    if isinstance(setup, GameSetup):
+        return setup
+    if isinstance(setup, str):
+        return build_setup(preset(setup))
+    if isinstance(setup, Scenario):
+        return build_setup(setup)
+    raise ConfigError(
+        f"{name} = {setup!r:.60}: expected a GameSetup (from aacas.build_setup), a Scenario "
+        "or a preset name"
+    )
+
+
 def check_engine_name(engine: str) -> None:
     """Raise :class:`ConfigError` for an unknown engine name."""
-    if engine not in ENGINES:
+    if not isinstance(engine, str) or engine not in ENGINES:
         raise ConfigError(f"engine: unknown engine {engine!r}; choose from {', '.join(ENGINES)}")
 
 
@@ -124,7 +153,7 @@ def resolve(engine: str, setup: GameSetup) -> str:
 
 
 def simulate(
-    setup: GameSetup,
+    setup: GameSetup | Scenario | str,
     *,
     chunk_size: int | None = None,
     workers: int = 1,
@@ -134,7 +163,8 @@ def simulate(
     """Roll out every episode of ``setup`` to its end and return the outcomes.
 
     Args:
-        setup: the batch.
+        setup: the batch (:func:`aacas.build_setup`); a scenario or a preset name
+            (``"paper-v1"``) runs one episode of it.
         chunk_size: rows of the working batch (episodes simulated together); the
             engine's default if ``None`` (8,192 for numpy; 128 per thread, also the
             most, for the compiled engine).
@@ -145,10 +175,12 @@ def simulate(
         engine: ``"numpy"``, ``"numba"`` (the compiled engine) or ``"auto"`` (numba
             where it is installed and supports every component of the game).
     """
-    if chunk_size is not None and (not _whole(chunk_size) or chunk_size < 1):
-        raise ConfigError(f"chunk_size = {chunk_size!r}: must be a whole number >= 1")
-    if not _whole(workers) or workers < 1:
-        raise ConfigError(f"workers = {workers!r}: must be a whole number >= 1")
+    if chunk_size is not None:
+        args.whole("chunk_size", chunk_size, 1)
+    args.whole("workers", workers, 1)
+    args.callback("progress", progress)
+    check_engine_name(engine)
+    setup = as_setup(setup)
     check_size(setup)
     name = resolve(engine, setup)
     if name == "numba":
@@ -188,8 +220,7 @@ def _finite(setup: GameSetup, out: Outcomes, engine: str) -> Outcomes:
     )
 
 
-def _whole(value: Any) -> bool:
-    return isinstance(value, int | np.integer) and not isinstance(value, bool)
+_whole = args.is_whole
 
 
 @dataclass(frozen=True)
@@ -232,11 +263,13 @@ def record_stride(setup: GameSetup, frames: int | None = None) -> int:
     return max(1, math.ceil((episode_steps(setup) + 1) / most))
 
 
-def record(setup: GameSetup, stride: int | None = None) -> tuple[Outcomes, Trajectories]:
+def record(
+    setup: GameSetup | Scenario | str, stride: int | None = None
+) -> tuple[Outcomes, Trajectories]:
     """Roll out a (small) batch on the numpy engine and keep its states; for plots.
 
     Args:
-        setup: the batch.
+        setup: the batch; a scenario or a preset name records one episode of it.
         stride: keep the states every ``stride`` steps (and at step 0 and the last
             step); default :func:`record_stride`: every step for episodes of up to
             :data:`RECORD_FRAMES` steps, else at most that many frames, so memory is
@@ -251,6 +284,7 @@ def record(setup: GameSetup, stride: int | None = None) -> tuple[Outcomes, Traje
 
     if stride is not None and (not _whole(stride) or stride < 1):
         raise ConfigError(f"stride = {stride!r}: must be a whole number >= 1")
+    setup = as_setup(setup)
     check_size(setup, frames=True)
     stride = record_stride(setup) if stride is None else int(stride)
     frames: list[tuple[Any, ...]] = []
@@ -288,6 +322,7 @@ def record(setup: GameSetup, stride: int | None = None) -> tuple[Outcomes, Traje
 __all__ = [
     "ENGINES",
     "Choice",
+    "as_setup",
     "Trajectories",
     "check_engine_name",
     "check_size",

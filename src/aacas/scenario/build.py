@@ -26,6 +26,7 @@ from aacas.components.disturbances.base import (
 from aacas.components.filters.base import FilterContext, filter_setup
 from aacas.components.monitors import FIELDS as WELL_CLEAR_FIELDS
 from aacas.components.sensors.base import SensorContext, sensor_setup
+from aacas.core import args
 from aacas.core.errors import ConfigError
 from aacas.core.kinematics import Unicycle, wrap_angle
 from aacas.core.obstacles import PolynomialPaths
@@ -34,8 +35,11 @@ from aacas.scenario.models import Scenario
 from aacas.scenario.paths import canonical
 from aacas.scenario.setup import GameSetup
 
-
 # ---- batches -------------------------------------------------------------------------------
+#: Float columns of a batch beyond its per-episode fields (states, keys, working arrays).
+_WORKING_COLUMNS = 32
+
+
 def _optional(value: Any, none: float) -> float:
     return none if value is None or value == "aim" else float(value)
 
@@ -153,7 +157,7 @@ def _number(value: Any) -> bool:
 
 
 def build_setup(
-    scenario: Scenario,
+    scenario: Scenario | str,
     overrides: Mapping[str, np.ndarray] | None = None,
     n: int | None = None,
     episodes: NDArray[np.integer[Any]] | None = None,
@@ -161,16 +165,30 @@ def build_setup(
     """Arrays for a batch of ``n`` episodes of ``scenario``, fields overridden per episode.
 
     Args:
-        scenario: the base scenario (its static fields apply to the whole batch).
+        scenario: the base scenario (its static fields apply to the whole batch), or a
+            preset name (``"paper-v1"``).
         overrides: per-episode values, ``(n,)`` arrays keyed by per-episode field paths;
             NaN in a pursuer's ``heading`` means 'aim', ``inf`` in a ``u_max`` means
             unbounded; names and flags as object arrays.
         n: batch size (default: the overrides' length, else 1).
         episodes: each episode's index in its sweep (keys its random stream; default
-            ``0..n-1``).
+            ``0..n-1``), whole numbers >= 0.
+
+    Raises:
+        ConfigError: a bad field path or value, a batch whose arrays cannot fit in this
+            machine's memory, or ``episodes`` that are not ``n`` whole numbers >= 0.
     """
+    if isinstance(scenario, str):
+        from aacas.scenario.presets import preset
+
+        scenario = preset(scenario)
+    if not isinstance(scenario, Scenario):
+        raise ConfigError(
+            f"scenario = {scenario!r:.60}: expected a Scenario (aacas.preset, "
+            "Scenario.from_dict) or a preset name"
+        )
     specs = {s.path: s for s in scenario_fields(scenario)}
-    given = dict(overrides or {})
+    given = dict(args.field_values("overrides", overrides) if overrides is not None else {})
     over: dict[str, np.ndarray] = {}
     for path, values in given.items():
         key = canonical(path)
@@ -187,6 +205,10 @@ def build_setup(
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 0:
         raise ConfigError(f"n = {n!r}: the batch size must be a whole number >= 0")
     n = int(n)
+    # Every per-episode field is a float64 column, plus the states, keys and the
+    # engines' working arrays: refuse a batch that cannot fit before allocating it.
+    args.check_fits("n", n, 8 * (len(specs) + _WORKING_COLUMNS))
+    ids = np.arange(n) if episodes is None else args.indices("episodes", episodes, n)
     for key, length in lengths.items():
         if length != n:
             raise ConfigError(f"{key}: {length} values for a batch of {n} episodes")
@@ -252,9 +274,6 @@ def build_setup(
         )
         flt = filter_setup(component("filter", fcfg.kind), fcfg, fcols, context)
     seeds = col("seed").astype(np.int64)
-    ids = np.arange(n) if episodes is None else np.asarray(episodes, dtype=np.int64)
-    if len(ids) != n:
-        raise ConfigError(f"episodes: {len(ids)} indices for {n} episodes")
     return GameSetup(
         evader=evader,
         goal_x=np.asarray(cols["goal_x"], dtype=float),

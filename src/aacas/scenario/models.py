@@ -45,8 +45,9 @@ from aacas.components.disturbances.base import (
 from aacas.components.filters.base import FilterConfig
 from aacas.components.monitors import WellClear
 from aacas.components.sensors.base import SensorConfig
+from aacas.core import args
 from aacas.core.errors import ConfigError
-from aacas.scenario.paths import _get, _set, canonical, format_path, parse_path
+from aacas.scenario.paths import _did_you_mean, _get, _set, canonical, format_path, parse_path
 
 VARIANTS: tuple[str, ...] = ("original", "convergence", "radius", "both")
 DEFAULT_EVADER = "aacas"
@@ -274,6 +275,11 @@ class Scenario(BaseModel):
         """Validate ``data`` (nested dict) on top of ``base``; errors raise :class:`ConfigError`."""
         if not isinstance(data, Mapping):
             raise ConfigError(f"scenario = {data!r}: expected a table of fields")
+        for key in data:
+            if not isinstance(key, str):
+                raise ConfigError(f"scenario: key {key!r:.60} is not a field name (a string)")
+        if base is not None and not isinstance(base, Scenario):
+            raise ConfigError(f"base = {base!r:.60}: expected a Scenario or None")
         merged = _merge_scenario(base.model_dump() if base is not None else {}, data)
         try:
             return cls.model_validate(merged)
@@ -283,7 +289,7 @@ class Scenario(BaseModel):
     def with_values(self, values: Mapping[str, Any]) -> Scenario:
         """A copy with fields set by path, e.g. ``{"pursuer.x": 3.0}``, validated."""
         data = self.model_dump()
-        for path, value in values.items():
+        for path, value in args.field_values("values", values).items():
             parts = parse_path(canonical(path))
             if parts[-1] == "kind" and parts[0] in ("evader", "pursuers") and "filter" not in parts:
                 # A new kind keeps only the fields its model has, and brings its own
@@ -307,10 +313,32 @@ class Scenario(BaseModel):
         return Scenario.from_dict(data)
 
     def get(self, path: str) -> Any:
-        """The value at a field path, e.g. ``"evader.speed"`` or ``"pursuers[1].x"``."""
+        """The value at a field path, e.g. ``"evader.speed"`` or ``"pursuers[1].x"``.
+
+        Raises:
+            ConfigError: no such field (naming the nearest), no such entry of a list,
+                or a path into an optional table the scenario does not have.
+        """
+        parts = parse_path(canonical(path))
         obj: Any = self
-        for part in parse_path(canonical(path)):
-            obj = obj[part] if isinstance(part, int) else getattr(obj, part)
+        for i, part in enumerate(parts):
+            where = format_path(parts[:i])
+            if isinstance(part, int):
+                if not isinstance(obj, list):
+                    raise ConfigError(f"{path}: {where} is not a list")
+                if part >= len(obj):
+                    raise ConfigError(f"{path}: no entry {part} ({where} has {len(obj)})")
+                obj = obj[part]
+            elif obj is None:
+                raise ConfigError(f"{path}: the scenario has no {where} table")
+            elif isinstance(obj, BaseModel) and part in type(obj).model_fields:
+                obj = getattr(obj, part)
+            else:
+                keys = list(type(obj).model_fields) if isinstance(obj, BaseModel) else []
+                hint = _did_you_mean(dict.fromkeys(keys), parts, i) if keys else ""
+                if not keys:
+                    hint = f"; {where} is a value, not a table"
+                raise ConfigError(f"unknown scenario field {path!r}{hint}")
         return obj
 
 

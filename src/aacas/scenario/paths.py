@@ -17,6 +17,7 @@ _PART = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)")
 
 def parse_path(path: str) -> list[str | int]:
     """``"pursuers[1].x"`` -> ``["pursuers", 1, "x"]``."""
+    canonical(path)  # a string
     parts: list[str | int] = []
     for chunk in path.split("."):
         m = _PART.fullmatch(chunk)
@@ -39,7 +40,15 @@ def format_path(parts: list[Any]) -> str:
 
 
 def canonical(path: str) -> str:
-    """The path with the ``pursuer.`` short form spelled out (``pursuers[0].``)."""
+    """The path with the ``pursuer.`` short form spelled out (``pursuers[0].``).
+
+    Raises:
+        ConfigError: ``path`` is not a string.
+    """
+    if not isinstance(path, str):
+        raise ConfigError(
+            f"{path!r:.60} is not a field path (a string like evader.speed or pursuers[1].x)"
+        )
     if path.startswith("pursuer."):
         return "pursuers[0]." + path[len("pursuer.") :]
     return path

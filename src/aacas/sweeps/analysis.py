@@ -13,20 +13,45 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from aacas.core import args
 from aacas.core.errors import ConfigError
 from aacas.core.schema import Outcome
 from aacas.sweeps.maps import map_differences as map_differences  # its former home
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval for a binomial proportion (default 95 %)."""
-    if n <= 0:
+    """Wilson score interval for a binomial proportion (default 95 %).
+
+    ``(nan, nan)`` for ``n = 0`` (no episodes: no estimate).
+
+    Raises:
+        ConfigError: ``n`` or ``successes`` not whole numbers with ``0 <= successes <= n``,
+            or ``z`` not a finite number > 0.
+    """
+    n = args.whole("n", n)
+    successes = args.whole("successes", successes)
+    if successes > n:
+        raise ConfigError(f"successes = {successes}: more than n = {n}")
+    z = args.number("z", z, positive=True)
+    if n == 0:
         return (math.nan, math.nan)
     p = successes / n
     denom = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
     return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def _check_result(ds: Any, *needs: str) -> xr.Dataset:
+    """``ds`` if a sweep result with the variables ``needs`` (default ``outcome``)."""
+    if not isinstance(ds, xr.Dataset):
+        raise ConfigError(
+            f"ds = {ds!r:.60}: expected a sweep result (an xarray Dataset from aacas.run_sweep)"
+        )
+    for name in needs or ("outcome",):
+        if name not in ds:
+            raise ConfigError(f"ds: not a sweep result, it has no {name!r} variable")
+    return ds
 
 
 def _check_dims(ds: xr.Dataset, keep: tuple[Hashable, ...]) -> None:
@@ -45,7 +70,7 @@ def success_rate(ds: xr.Dataset, *keep: Hashable) -> xr.DataArray:
     Raises:
         ConfigError: a name in ``keep`` is not a dim of the result.
     """
-    _check_dims(ds, keep)
+    _check_dims(_check_result(ds, "outcome", "collided"), keep)
     over = [d for d in ds["collided"].dims if d not in keep]
     done = ds["outcome"] >= 0
     rate = (done & ~ds["collided"]).sum(dim=over) / done.sum(dim=over)
@@ -56,7 +81,7 @@ def success_rate(ds: xr.Dataset, *keep: Hashable) -> xr.DataArray:
 
 def outcome_counts(ds: xr.Dataset, *keep: Hashable) -> xr.Dataset:
     """Counts of collisions, goals and time-outs, summed over every dim not in ``keep``."""
-    _check_dims(ds, keep)
+    _check_dims(_check_result(ds), keep)
     over = [d for d in ds["outcome"].dims if d not in keep]
     return xr.Dataset(
         {
@@ -87,6 +112,7 @@ class AacasAccessor:
 
     def wilson(self, z: float = 1.96) -> tuple[float, float]:
         """Wilson interval of the overall success fraction (computed cells only)."""
+        z = args.number("z", z, positive=True)
         outcome = np.asarray(self._ds["outcome"].values)
         done = outcome >= 0
         return wilson_interval(int((outcome[done] != Outcome.COLLISION).sum()), int(done.sum()), z)
@@ -109,6 +135,8 @@ def rate_table(
     ``lowc`` and ``nmac`` (episodes with a loss of well clear, with a near collision)
     with their rates and 95 % Wilson intervals (``lowc_rate``, ``lowc_low``, ...).
     """
+    _check_result(ds)
+    args.whole("bins", bins, 1)
     outcome = ds["outcome"].values
     # Per episode: the outcome, then the event flags of the DAA metrics, stacked last.
     events = [outcome]
@@ -138,7 +166,10 @@ def rate_table(
             row(f"[{edges[b]:.4g}, {edges[b + 1]:.4g})", np.compress(which == b, stack, axis=axis))
             for b in range(bins)
         ]
-    raise ValueError(f"{by!r} is neither a dim nor a sampled coordinate of the result")
+    have = ", ".join(map(str, dims)) or "none"
+    raise ConfigError(
+        f"by = {by!r}: neither a dim nor a sampled coordinate of the result; its dims are: {have}"
+    )
 
 
 def _fmt(value: object) -> str:
@@ -209,6 +240,8 @@ def rates(ds: xr.Dataset, z: float = 1.96) -> list[dict[str, Any]]:
     Returns:
         Rows with ``event``, ``episodes``, ``count``, ``rate``, ``low``, ``high``.
     """
+    _check_result(ds)
+    z = args.number("z", z, positive=True)
     outcome = ds["outcome"].values
     done = outcome >= 0
     n = int(done.sum())
@@ -249,7 +282,7 @@ def statistics(ds: xr.Dataset) -> list[dict[str, Any]]:
     Returns:
         Rows with ``variable``, ``units``, ``values``, ``mean``, ``p5``, ``p50``, ``p95``.
     """
-    done = ds["outcome"].values >= 0
+    done = _check_result(ds)["outcome"].values >= 0
     out = []
     for name in STATISTIC_VARIABLES:
         if name not in ds:

@@ -29,10 +29,11 @@ from pydantic import (
     model_validator,
 )
 
+from aacas.core import args
 from aacas.core.errors import ConfigError
 from aacas.core.sampling import Method, unit_points
 from aacas.core.schema import AGENT_DIM, VARIABLES, result_variables
-from aacas.engines import MAX_STEPS, Choice, choose, simulate
+from aacas.engines import MAX_STEPS, Choice, check_engine_name, choose, simulate
 from aacas.scenario.build import build_setup
 from aacas.scenario.fields import field_spec
 from aacas.scenario.models import Scenario, format_validation_error
@@ -124,6 +125,15 @@ class Axis(BaseModel):
         return value
 
     @model_validator(mode="after")
+    def _also_distinct(self) -> Axis:
+        seen = {canonical(self.field)}
+        for path in self.also:
+            if canonical(path) in seen:
+                raise ValueError(f"also: {path} is set twice by this axis")
+            seen.add(canonical(path))
+        return self
+
+    @model_validator(mode="after")
     def _one_source(self) -> Axis:
         given = [k for k in ("values", "linspace", "range") if getattr(self, k) is not None]
         if len(given) != 1:
@@ -142,8 +152,8 @@ class Axis(BaseModel):
             _check_dim(self.dim)
         if self.values is not None and len(self.values) < 2:
             raise ValueError(f"an axis needs at least 2 values, got {len(self.values)}")
-        if self.values is not None and len(set(map(repr, self.values))) != len(self.values):
-            raise ValueError("axis values repeat")
+        if self.values is not None and len(set(map(_value_key, self.values))) != len(self.values):
+            raise ValueError("axis values repeat (0.0 and -0.0, or 1 and 1.0, are one value)")
         return self
 
     @property
@@ -232,6 +242,13 @@ class SweepConfig(BaseModel):
             super().__init__(**data)
         except ValidationError as exc:
             raise ConfigError(format_validation_error(exc, model=type(self))) from None
+
+    @field_validator("name")
+    @classmethod
+    def _one_line(cls, value: str) -> str:
+        if not value.strip() or not value.isprintable():
+            raise ValueError(f"{value!r}: a sweep's name is one line of printable text")
+        return value
 
     @model_validator(mode="after")
     def _distinct(self) -> SweepConfig:
@@ -380,7 +397,7 @@ class SweepConfig(BaseModel):
     def with_values(self, values: Mapping[str, Any]) -> SweepConfig:
         """A copy with scenario fields set (e.g. from ``--set``); a swept field is refused."""
         swept = {canonical(f) for a in self.axes for f in a.fields}
-        for path in values:
+        for path in args.field_values("values", values):
             if canonical(path) in swept:
                 raise ConfigError(f"{path}: an axis sweeps this field; drop the axis or the value")
         return self.model_copy(update={"scenario": self.scenario.with_values(values)})
@@ -405,6 +422,8 @@ class SweepConfig(BaseModel):
 
 def load_toml(path: str | Path) -> dict[str, Any]:
     """Read a TOML file; a missing, unreadable or malformed file raises :class:`ConfigError`."""
+    if not isinstance(path, str | Path):
+        raise ConfigError(f"path = {path!r:.60}: expected a file path (a str or Path)")
     p = Path(path)
     if p.is_dir():
         raise ConfigError(f"config file {p} is a folder, not a TOML file")
@@ -432,12 +451,39 @@ def load_toml(path: str | Path) -> dict[str, Any]:
 MAX_CONFIG_BYTES = 10_000_000
 
 
+def _value_key(value: AxisValue) -> tuple[str, Any]:
+    """An axis value as a key: equal numbers (``0.0``, ``-0.0``; ``1``, ``1.0``) are one."""
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return (type(value).__name__, value)
+    return ("number", float(value) + 0.0)
+
+
+#: Characters an axis name may not hold: it names a folder of a Zarr store.
+_PATH_CHARS = frozenset('/\\:*?"<>|')
+#: The longest axis name (bytes of UTF-8): a file name's limit.
+MAX_NAME_BYTES = 255
+
+
 def _check_dim(name: str) -> None:
-    """Raise ``ValueError`` for a name a result dimension cannot take."""
+    r"""Raise ``ValueError`` for a name a result dimension cannot take.
+
+    A dimension names a folder of a Zarr store: it must not be blank, start or end
+    with a space, start with ``.``, hold a control character or one of ``/ \ : * ? "
+    < > |``, or be longer than 255 bytes.
+    """
     if not name.strip():
         raise ValueError("an axis name cannot be blank")
     if "/" in name or "\\" in name:
         raise ValueError(f"axis name {name!r}: no '/' or '\\' allowed")
+    bad = sorted({c for c in name if c in _PATH_CHARS or not c.isprintable()})
+    if bad:
+        raise ValueError(f"axis name {name!r}: no {', '.join(map(repr, bad))} allowed")
+    if name != name.strip():
+        raise ValueError(f"axis name {name!r}: no leading or trailing space allowed")
+    if name.startswith(".") and name not in RESERVED_NAMES:
+        raise ValueError(f"axis name {name!r}: cannot start with '.' (a hidden file)")
+    if len(name.encode()) > MAX_NAME_BYTES:
+        raise ValueError(f"axis name of {len(name.encode())} bytes: at most {MAX_NAME_BYTES}")
     if name in RESERVED_NAMES:
         names = ", ".join(sorted(RESERVED_NAMES))
         raise ValueError(f"axis name {name!r} is reserved (reserved: {names})")
@@ -681,6 +727,20 @@ def simulate_sweeps(
     engine: str = "auto",
 ) -> list[DatasetParts]:
     """:func:`run_sweeps`, each result as the parts of its Dataset (xarray not imported)."""
+    if not isinstance(configs, list | tuple):
+        raise ConfigError(f"configs = {configs!r:.60}: expected a list of SweepConfig")
+    for i, config in enumerate(configs):
+        if not isinstance(config, SweepConfig):
+            name = "config" if len(configs) == 1 else f"configs[{i}]"
+            raise ConfigError(
+                f"{name} = {config!r:.60}: expected a SweepConfig "
+                "(SweepConfig.from_toml, aacas.experiments)"
+            )
+    args.whole("workers", workers, 1)
+    args.callback("progress", progress)
+    if chunk_size is not None:
+        args.whole("chunk_size", chunk_size, 1)
+    check_engine_name(engine)
     for config in configs:
         config.check_values()
         config.check_size(config.size)
