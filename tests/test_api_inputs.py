@@ -175,6 +175,18 @@ def test_scenario_get_reads_every_kind_of_path() -> None:
         sc.get("evader.filter.gama")
 
 
+def test_the_slowest_speed_still_moves_and_presets_validate() -> None:
+    from aacas.core.units import MIN_SPEED
+
+    for name in ("paper-v1", "paper-v2"):
+        preset(name)  # validates
+    sc = preset("paper-v1").with_values({"evader.speed": MIN_SPEED, "dt": 1e-5, "t_max": 1e-3})
+    sc = sc.with_values({"evader.x": 1e6 - 1.0, "evader.goal_x": 1e6, "pursuer.x": -1e6})
+    _, traj = aacas.record(sc)
+    assert traj.evader.x[-1, 0] > traj.evader.x[0, 0]  # every step moved it
+    assert np.all(np.diff(traj.evader.x[:, 0]) > 0)
+
+
 def test_negative_zero_and_one_are_the_same_axis_value() -> None:
     for values in ([0.0, -0.0], [1, 1.0], [2.0, 3.0, 2]):
         with pytest.raises(aacas.ConfigError, match="repeat"):

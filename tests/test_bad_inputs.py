@@ -102,6 +102,10 @@ def _cli_set_cases(rng: random.Random) -> list[Case]:
     cases.append(Case("set", ["dt=0.5", "t_max=0.1"], "t_max"))
     for path in ("evader.speeed", "pursuers[3].x", "wind", "evader.goal.x", "pursuers[0].lead_"):
         cases.append(Case("set", [f"{path}=1"], path))
+    # A speed too slow to move an aircraft.
+    for path in ("evader.speed", "pursuer.speed"):
+        for value in ("1e-300", "5e-324", "0.0009"):
+            cases.append(Case("set", [f"{path}={value}"], canonical(path)))
     return cases
 
 
@@ -548,7 +552,7 @@ def test_list_fields_shows_ranges() -> None:
     names = (["evader.speed"], ["evader.speed:"])
     # a table row where it fits, else a line a field ("evader.speed: ...")
     row = next(line for line in r.stdout.splitlines() if line.split()[:1] in names)
-    assert "(0, 1000]" in row
+    assert "[0.001, 1000]" in row
 
 
 @pytest.mark.parametrize("what", ["folder", "/dev/null"])

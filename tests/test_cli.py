@@ -127,7 +127,10 @@ def test_real_process_exit_status_and_no_traceback(tmp_path: Path) -> None:
         cwd=tmp_path,
     )
     assert p.returncode == 2
-    assert p.stderr.strip() == "error: evader.speed = -1: Input should be greater than 0"
+    assert (
+        p.stderr.strip()
+        == "error: evader.speed = -1: Input should be greater than or equal to 0.001"
+    )
 
 
 def test_sweep_writes_dataset_and_figure(tmp_path: Path) -> None:

@@ -111,7 +111,7 @@ def test_list_fields_table_has_a_description_column() -> None:
     header = next(line for line in out.splitlines() if line.strip().startswith("field"))
     assert header.split()[-1] == "description", out
     row = next(line for line in out.splitlines() if line.strip().startswith("evader.speed "))
-    assert "constant speed (m/s)" in row and "(0, 1000]" in row
+    assert "constant speed (m/s)" in row and "[0.001, 1000]" in row
 
 
 def _records_by_path(fmt: str, args: list[str]) -> list[dict[str, Any]]:
@@ -134,7 +134,7 @@ def test_list_fields_machine_formats(fmt: str, tmp_path: Path) -> None:
         by_path = {r["path"]: r for r in records}
         speed, kind = by_path["evader.speed"], by_path["pursuers[0].kind"]
         assert speed["description"] == "constant speed (m/s)"
-        assert speed["bounds"] == "(0, 1000]"
+        assert speed["bounds"] == "[0.001, 1000]"
         if fmt == "json":
             assert speed["value"] == 4.0 and speed["per_episode"] is True
             assert kind["value"] == "lead_point" and kind["categorical"] is True

@@ -61,6 +61,7 @@ from aacas.core.units import (
     Position,
     Positive,
     Rate,
+    Speed,
 )
 
 Memory = dict[str, Array]
@@ -76,7 +77,7 @@ class AgentConfig(BaseModel):
     kind: str = Field(description="which component steers this agent")
     x: Position = Field(0.0, description="start x (m)")
     y: Position = Field(0.0, description="start y (m)")
-    speed: Rate = Field(4.0, description="constant speed (m/s)")
+    speed: Speed = Field(4.0, description="constant speed (m/s)")
     gain: Rate = Field(
         2.0, description="heading-controller gain (1/s), for kinds that steer by heading"
     )

@@ -16,6 +16,12 @@ NonNegative = Annotated[float, Field(ge=0, le=MAX_LENGTH)]
 Position = Annotated[float, Field(ge=-MAX_LENGTH, le=MAX_LENGTH)]
 #: A speed (m/s), gain (1/s) or turn-rate bound (rad/s): in (0, 1e3].
 Rate = Annotated[float, Field(gt=0, le=MAX_RATE)]
+#: The slowest speed of an aircraft (m/s): 1 mm/s. Slower, a step of the shortest
+#: ``dt`` (1e-5 s) would move less than a position's float resolution far from the
+#: origin (1.2e-10 m at 1e6 m), and the aircraft would not move at all.
+MIN_SPEED = 1e-3
+#: An aircraft's speed (m/s): in [1e-3, 1e3].
+Speed = Annotated[float, Field(ge=MIN_SPEED, le=MAX_RATE)]
 #: An angle (rad): finite, at most 1e6 in magnitude (wrapped to (-pi, pi]).
 Angle = Annotated[float, Field(ge=-MAX_LENGTH, le=MAX_LENGTH)]
 #: The model settings of every config: unknown keys, NaN and infinities are errors, and
@@ -37,9 +43,11 @@ __all__ = [
     "MAX_ENTRIES",
     "MAX_LENGTH",
     "MAX_RATE",
+    "MIN_SPEED",
     "NonNegative",
     "Position",
     "Positive",
     "Rate",
     "STRICT",
+    "Speed",
 ]

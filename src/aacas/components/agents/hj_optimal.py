@@ -59,6 +59,7 @@ from aacas.core.hj import (
 )
 from aacas.core.kinematics import Array, heading_rate
 from aacas.core.tables import grid_names, grid_tables, interp3
+from aacas.core.units import Speed
 
 Accuracy = Literal["low", "medium", "high", "very_high"]
 _X0, _X1, _Y0, _Y1 = DEFAULT_DOMAIN
@@ -275,7 +276,7 @@ class HjOptimalPursuerConfig(_TableFields, PursuerConfig):
 
     kind: str = Field("hj_optimal", description="which component steers this agent")
     u_max: Rate | None = _U_MAX
-    evader_speed: Rate = Field(4.0, description="the table's evader speed v_e (m/s)")
+    evader_speed: Speed = Field(4.0, description="the table's evader speed v_e (m/s)")
     evader_u_max: float = Field(
         TWO_PI, gt=0, le=MAX_RATE, description="the table's evader turn-rate bound ue_max (rad/s)"
     )
@@ -364,7 +365,7 @@ class HjOptimalEvaderConfig(_TableFields, EvaderConfig):
 
     kind: str = Field("hj_optimal", description="which component steers this agent")
     u_max: Rate | None = _U_MAX
-    pursuer_speed: Rate = Field(4.0, description="the table's pursuer speed v_p (m/s)")
+    pursuer_speed: Speed = Field(4.0, description="the table's pursuer speed v_p (m/s)")
     pursuer_u_max: float = Field(
         TWO_PI,
         gt=0,

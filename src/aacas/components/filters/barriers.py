@@ -42,7 +42,7 @@ from aacas.components.rows import agent_velocity, obstacle_velocity
 from aacas.core.errors import ConfigError
 from aacas.core.hj import ACCURACIES, DEFAULT_DOMAIN, TWO_PI, ReachKey
 from aacas.core.kinematics import Array
-from aacas.core.units import NonNegative, Rate
+from aacas.core.units import NonNegative, Rate, Speed
 
 FilterKind = Literal["hocbf_distance", "collision_cone", "hj"]
 #: Without an evader ``u_max``, a barrier filter's bound is this turn per step (rad) over dt.
@@ -101,7 +101,7 @@ class BuiltinFilterConfig(FilterConfig):
             "instead of taking it as 0"
         ),
     )
-    pursuer_speed: Rate = Field(4.0, description="hj: the table's pursuer speed v_p (m/s)")
+    pursuer_speed: Speed = Field(4.0, description="hj: the table's pursuer speed v_p (m/s)")
     pursuer_u_max: float = Field(
         TWO_PI, gt=0, le=1e3, description="hj: the table's pursuer turn-rate bound (rad/s)"
     )
