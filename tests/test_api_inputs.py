@@ -6,11 +6,14 @@ import re
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
 import aacas
+from aacas.cli import app
 from aacas.scenario.presets import preset
 from aacas.studies import experiments
 from aacas.sweeps.sweep import field_units
@@ -151,6 +154,77 @@ def test_the_digitiser_without_figures_ends_in_one_line(tmp_path: Path) -> None:
     )
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert r.stderr.strip().count("\n") == 0 and "not a readable PNG" in r.stderr
+
+
+def _one_error_line(r: Any) -> str:
+    assert r.exit_code == 2, (r.exit_code, r.output)
+    assert "Traceback" not in r.output and "Usage" not in r.output, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr
+    return str(lines[0])
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["sweep", "CONFIG", "--workers", "0"], "--workers"),
+        (["sweep", "CONFIG", "--workers", "many"], "--workers"),
+        (["sweep", "CONFIG", "--tile-size", "0"], "--tile-size"),
+        (["sweep", "CONFIG", "--nope"], "--nope"),
+        (["sweep"], "config"),
+        (["simulate", "--workers", "x"], "--workers"),
+        (["no-such-command"], "no-such-command"),
+        (["study", "no-such-study"], "no-such-study"),
+    ],
+)
+def test_a_usage_error_is_one_line(args: list[str], needle: str, tmp_path: Path) -> None:
+    config = tmp_path / "s.toml"
+    config.write_text(_TWO_AXES)
+    out = tmp_path / "out.zarr"
+    args = [str(config) if a == "CONFIG" else a for a in args]
+    r = CliRunner().invoke(app, [*args, "--out", str(out)] if args[0] == "sweep" else args)
+    assert needle in _one_error_line(r)
+    assert not out.exists()
+
+
+_TWO_AXES = """preset = "paper-v1"
+[scenario]
+t_max = 0.2
+[[axes]]
+field = "pursuer.x"
+values = [5.0, 8.0]
+[[axes]]
+field = "pursuer.y"
+values = [1.0, 2.0]
+"""
+
+
+@pytest.mark.parametrize("suffix", [".gif", ".jpg", ".webp", ".txt", ".PNG.bak"])
+def test_an_image_of_an_unsupported_format_is_refused_before_any_work(
+    suffix: str, tmp_path: Path
+) -> None:
+    image = tmp_path / f"fields{suffix}"
+    line = _one_error_line(CliRunner().invoke(app, ["fields-plot", "--out", str(image)]))
+    assert ".png, .pdf or .svg" in line and str(image) in line
+    assert list(tmp_path.iterdir()) == []
+    config = tmp_path / "s.toml"
+    config.write_text(_TWO_AXES)
+    out = tmp_path / "out.zarr"
+    figure = tmp_path / f"map{suffix}"
+    sweep = ["sweep", str(config), "--out", str(out), "--engine", "numpy", "--workers", "1"]
+    line = _one_error_line(CliRunner().invoke(app, [*sweep, "--figure", str(figure)]))
+    assert "--figure" in line and ".png, .pdf or .svg" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_a_figure_a_sweep_cannot_draw_is_refused_before_the_sweep(tmp_path: Path) -> None:
+    config = tmp_path / "s.toml"
+    config.write_text(_TWO_AXES.split('[[axes]]\nfield = "pursuer.y"')[0])  # one axis
+    for out in (tmp_path / "out.zarr", tmp_path / "out.nc"):
+        args = ["sweep", str(config), "--out", str(out), "--engine", "numpy", "--workers", "1"]
+        r = CliRunner().invoke(app, [*args, "--figure", str(tmp_path / "map.png")])
+        assert "two grid axes" in _one_error_line(r)
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
 
 
 def test_a_preset_name_or_a_scenario_is_one_episode() -> None:

@@ -102,6 +102,10 @@ def _cli_set_cases(rng: random.Random) -> list[Case]:
     cases.append(Case("set", ["dt=0.5", "t_max=0.1"], "t_max"))
     for path in ("evader.speeed", "pursuers[3].x", "wind", "evader.goal.x", "pursuers[0].lead_"):
         cases.append(Case("set", [f"{path}=1"], path))
+    # A line break inside a value would set a second field.
+    for value in ("1\nt_max=3", "1\r\nt_max=3", "1\x00", "'a\nb'"):
+        cases.append(Case("set", [f"evader.x={value}"], "evader.x"))
+    cases.append(Case("set", ["evader.x\n=1"], "--set"))
     # A speed too slow to move an aircraft.
     for path in ("evader.speed", "pursuer.speed"):
         for value in ("1e-300", "5e-324", "0.0009"):

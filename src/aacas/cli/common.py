@@ -19,6 +19,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
+from typer._click.exceptions import NoArgsIsHelpError, UsageError
 from typer.core import TyperCommand, TyperGroup, TyperOption
 
 from aacas.core.atomic import write_file
@@ -52,6 +53,11 @@ class _PlainHelp:
                 if text:
                     setattr(owner, attr, escape(text))
 
+    def make_context(self, *args: Any, **kwargs: Any) -> Any:
+        """Parse the arguments; a usage error is one line ``error: ...``, exit status 2."""
+        with _usage_errors():
+            return super().make_context(*args, **kwargs)  # type: ignore[misc]
+
     def get_params(self, ctx: Any) -> list[Any]:
         params: list[Any] = super().get_params(ctx)  # type: ignore[misc]
         for param in params:
@@ -74,6 +80,32 @@ class PlainGroup(_PlainHelp, TyperGroup):
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self._plain_help()
+
+    def resolve_command(self, ctx: Any, args: list[str]) -> Any:
+        """The command ``args`` name; an unknown one is one line ``error: ...``, status 2."""
+        with _usage_errors():
+            return super().resolve_command(ctx, args)
+
+
+@contextmanager
+def _usage_errors() -> Iterator[None]:
+    """A usage error as one line ``error: ...`` on stderr, exit status 2, no usage box.
+
+    A bad option value, an unknown option or command, a missing argument.
+    """
+    try:
+        yield
+    except UsageError as exc:
+        if isinstance(exc, NoArgsIsHelpError):
+            raise
+        where = exc.ctx.command_path if exc.ctx is not None else "aacas"
+        message = " ".join(exc.format_message().split()).rstrip(".")
+        err_console.print(
+            f"[bold red]error:[/] {escape(message)} (see '{escape(where)} --help')",
+            highlight=False,
+            soft_wrap=True,
+        )
+        raise typer.Exit(2) from None
 
 
 class Terminated(KeyboardInterrupt):
@@ -188,6 +220,13 @@ def _parse_sets(sets: list[str] | None) -> dict[str, Any]:
         if "=" not in item:
             raise ConfigError(f"--set expects FIELD=VALUE, got {item!r}")
         key, raw = item.split("=", 1)
+        if not key.isprintable():
+            raise ConfigError(f"--set {item!r}: the field holds a line break or control character")
+        if not raw.isprintable():
+            raise ConfigError(
+                f"--set {key.strip()}={raw!r}: the value holds a line break or control "
+                "character; give one FIELD=VALUE per --set"
+            )
         try:
             value = tomllib.loads(f"v = {raw}")["v"]
         except tomllib.TOMLDecodeError:
@@ -296,12 +335,27 @@ def _executor(workers: int | None, dask: str | None, dask_local: int | None, eng
     return InProcess(engine, default_workers() if workers is None else 1)
 
 
+#: The formats a figure is written in, by the file's suffix (none: PNG).
+IMAGE_FORMATS = ("png", "pdf", "svg")
+
+
+def check_image(out: Path, option: str = "--out") -> str:
+    """The image format of ``out`` by its suffix (none: ``png``), before any work.
+
+    Raises:
+        ConfigError: a suffix other than ``.png``, ``.pdf`` or ``.svg``.
+    """
+    fmt = out.suffix.lstrip(".").lower() or "png"
+    if fmt not in IMAGE_FORMATS:
+        raise ConfigError(
+            f"{option} {out}: cannot write a figure as .{fmt}; use .png, .pdf or .svg"
+        )
+    return fmt
+
+
 def _save_figure(fig: Any, out: Path, option: str = "--out", palette: bool = False) -> None:
     """Save ``fig`` by its suffix; ``palette``: a PNG of 256 colours (a third of the size)."""
-    fmt = out.suffix.lstrip(".").lower() or "png"
-    supported = fig.canvas.get_supported_filetypes()
-    if fmt not in supported:
-        raise ConfigError(f"{option} {out}: unknown image format {fmt!r}; use .png, .pdf or .svg")
+    fmt = check_image(out, option)
     if palette and fmt == "png":
         write_file(out, lambda tmp: _save_palette_png(fig, tmp), option)
     else:

@@ -8,7 +8,7 @@ from typing import Annotated, Any
 
 import typer
 
-from aacas.cli.common import _guarded, _marks, _save_figure, console
+from aacas.cli.common import _guarded, _marks, _save_figure, check_image, console
 from aacas.core.atomic import check_output_file
 from aacas.core.errors import ConfigError, first_line
 
@@ -65,6 +65,7 @@ def plot(
     by whether it collided and whether capture was unavoidable there. Of a worst-case
     map (falsify --grid): a per-cell result, the title the cells falsified.
     """
+    check_image(out)
     check_output_file(out)
     from aacas.sweeps.results import MAP_VARIABLES, reading
 
@@ -259,6 +260,7 @@ def fields_plot(
     """
     from aacas.plots import ORBIT_DIRECTIONS, vector_field
 
+    check_image(out)
     if direction not in ORBIT_DIRECTIONS:
         raise ConfigError(f"--direction {direction}: choose from {', '.join(ORBIT_DIRECTIONS)}")
     if not (0 < r_safe < math.inf):

@@ -24,6 +24,7 @@ from aacas.cli.common import (
     _save_figure,
     _study_workers,
     _writes,
+    check_image,
     console,
     err_console,
 )
@@ -75,6 +76,10 @@ def sweep(
     if "falsify" in load_toml(config):  # a worst-case map: one search per cell
         from aacas.studies.falsify import DEFAULT_TILE_CELLS, FalsifySweep, load
 
+        if figure is not None:
+            raise ConfigError(
+                f"--figure {figure}: a worst-case map ([falsify]) is drawn by 'aacas plot'"
+            )
         target = load(config, None, _parse_sets(sets))
         if not isinstance(target, FalsifySweep):
             raise ConfigError(f"{config}: a [falsify] table needs [[axes]] for a sweep")
@@ -91,7 +96,10 @@ def sweep(
     _check_engine(engine, cfg.scenario)
     if out.suffix == ".nc":
         check_output_file(out)
-    if figure is not None:
+    if figure is not None:  # before the sweep runs: a refused figure leaves no store
+        check_image(figure, "--figure")
+        if len(cfg.grid_axes) < 2:
+            raise ConfigError("--figure needs two grid axes; use 'aacas plot' for samples")
         check_output_file(figure, "--figure")
     if dask is not None or dask_local is not None:
         from aacas.sweeps.executors import DaskExecutor
@@ -126,8 +134,6 @@ def sweep(
     info.print(f"wrote {out}", highlight=False)
     if figure is not None:
         dims = [a.dim for a in cfg.grid_axes][-2:]
-        if len(dims) < 2:
-            raise ConfigError("--figure needs two grid axes; use 'aacas plot' for samples")
         fig = failure_map(ds, dims[0], dims[1], title=cfg.name, marks=_marks(cfg, *dims))
         _save_figure(fig, figure, "--figure")
         info.print(f"wrote {figure}", highlight=False)
