@@ -364,6 +364,18 @@ API_CALLS: dict[str, tuple[Callable[[], Any], str]] = {
     "rate_table(list)": (lambda: analysis.rate_table([]), "ds = []"),  # type: ignore[arg-type]
     "rate_table(by=nope)": (lambda: analysis.rate_table(_fake_result(), by="nope"), "'nope'"),
     "rate_table(bins=0)": (lambda: analysis.rate_table(_fake_result(), bins=0), "bins = 0"),
+    "map_differences(Dataset)": (
+        lambda: analysis.map_differences(_fake_result(), _fake_result()),  # type: ignore[arg-type]
+        "a: not an array of flags",
+    ),
+    "map_differences(None)": (
+        lambda: analysis.map_differences(None, np.zeros(2)),  # type: ignore[arg-type]
+        "a = None",
+    ),
+    "map_differences(shapes)": (
+        lambda: analysis.map_differences(np.zeros(2), np.zeros(3)),
+        "maps differ in shape",
+    ),
     "check_component(episodes=-1)": (
         lambda: aacas.check_component(aacas.Evader, episodes=-1),
         "episodes = -1",
