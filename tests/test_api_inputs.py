@@ -6,11 +6,14 @@ import re
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
 import aacas
+from aacas.cli import app
 from aacas.scenario.presets import preset
 from aacas.studies import experiments
 from aacas.sweeps.sweep import field_units
@@ -151,3 +154,116 @@ def test_the_digitiser_without_figures_ends_in_one_line(tmp_path: Path) -> None:
     )
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert r.stderr.strip().count("\n") == 0 and "not a readable PNG" in r.stderr
+
+
+def _one_error_line(r: Any) -> str:
+    assert r.exit_code == 2, (r.exit_code, r.output)
+    assert "Traceback" not in r.output and "Usage" not in r.output, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr
+    return str(lines[0])
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["sweep", "CONFIG", "--workers", "0"], "--workers"),
+        (["sweep", "CONFIG", "--workers", "many"], "--workers"),
+        (["sweep", "CONFIG", "--tile-size", "0"], "--tile-size"),
+        (["sweep", "CONFIG", "--nope"], "--nope"),
+        (["sweep"], "config"),
+        (["simulate", "--workers", "x"], "--workers"),
+        (["no-such-command"], "no-such-command"),
+        (["study", "no-such-study"], "no-such-study"),
+    ],
+)
+def test_a_usage_error_is_one_line(args: list[str], needle: str, tmp_path: Path) -> None:
+    config = tmp_path / "s.toml"
+    config.write_text(_TWO_AXES)
+    out = tmp_path / "out.zarr"
+    args = [str(config) if a == "CONFIG" else a for a in args]
+    r = CliRunner().invoke(app, [*args, "--out", str(out)] if args[0] == "sweep" else args)
+    assert needle in _one_error_line(r)
+    assert not out.exists()
+
+
+_TWO_AXES = """preset = "paper-v1"
+[scenario]
+t_max = 0.2
+[[axes]]
+field = "pursuer.x"
+values = [5.0, 8.0]
+[[axes]]
+field = "pursuer.y"
+values = [1.0, 2.0]
+"""
+
+
+@pytest.mark.parametrize("suffix", [".gif", ".jpg", ".webp", ".txt", ".PNG.bak"])
+def test_an_image_of_an_unsupported_format_is_refused_before_any_work(
+    suffix: str, tmp_path: Path
+) -> None:
+    image = tmp_path / f"fields{suffix}"
+    line = _one_error_line(CliRunner().invoke(app, ["fields-plot", "--out", str(image)]))
+    assert ".png, .pdf or .svg" in line and str(image) in line
+    assert list(tmp_path.iterdir()) == []
+    config = tmp_path / "s.toml"
+    config.write_text(_TWO_AXES)
+    out = tmp_path / "out.zarr"
+    figure = tmp_path / f"map{suffix}"
+    sweep = ["sweep", str(config), "--out", str(out), "--engine", "numpy", "--workers", "1"]
+    line = _one_error_line(CliRunner().invoke(app, [*sweep, "--figure", str(figure)]))
+    assert "--figure" in line and ".png, .pdf or .svg" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_a_figure_a_sweep_cannot_draw_is_refused_before_the_sweep(tmp_path: Path) -> None:
+    config = tmp_path / "s.toml"
+    config.write_text(_TWO_AXES.split('[[axes]]\nfield = "pursuer.y"')[0])  # one axis
+    for out in (tmp_path / "out.zarr", tmp_path / "out.nc"):
+        args = ["sweep", str(config), "--out", str(out), "--engine", "numpy", "--workers", "1"]
+        r = CliRunner().invoke(app, [*args, "--figure", str(tmp_path / "map.png")])
+        assert "two grid axes" in _one_error_line(r)
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_a_preset_name_or_a_scenario_is_one_episode() -> None:
+    by_name = aacas.simulate("paper-v1", engine="numpy")
+    by_scenario = aacas.simulate(preset("paper-v1"), engine="numpy")
+    by_setup = aacas.simulate(aacas.build_setup(preset("paper-v1")), engine="numpy")
+    for out in (by_name, by_scenario):
+        assert len(out.outcome) == 1
+        assert np.array_equal(out.outcome, by_setup.outcome)
+        assert np.array_equal(out.steps, by_setup.steps)
+    assert aacas.build_setup("paper-v2", n=3).n == 3
+    outcomes, traj = aacas.record("paper-v1")
+    assert len(outcomes.outcome) == 1 and traj.t.size > 1
+
+
+def test_scenario_get_reads_every_kind_of_path() -> None:
+    sc = preset("paper-v1").with_values({"evader.filter": {"kind": "hocbf_distance"}})
+    assert sc.get("pursuer.x") == sc.get("pursuers[0].x") == sc.pursuers[0].x
+    assert sc.get("evader.filter.alpha1") == 2.0
+    assert sc.get("evader").speed == sc.get("evader.speed")
+    with pytest.raises(aacas.ConfigError, match=r"did you mean evader\.filter\.gamma"):
+        sc.get("evader.filter.gama")
+
+
+def test_the_slowest_speed_still_moves_and_presets_validate() -> None:
+    from aacas.core.units import MIN_SPEED
+
+    for name in ("paper-v1", "paper-v2"):
+        preset(name)  # validates
+    sc = preset("paper-v1").with_values({"evader.speed": MIN_SPEED, "dt": 1e-5, "t_max": 1e-3})
+    sc = sc.with_values({"evader.x": 1e6 - 1.0, "evader.goal_x": 1e6, "pursuer.x": -1e6})
+    _, traj = aacas.record(sc)
+    assert traj.evader.x[-1, 0] > traj.evader.x[0, 0]  # every step moved it
+    assert np.all(np.diff(traj.evader.x[:, 0]) > 0)
+
+
+def test_negative_zero_and_one_are_the_same_axis_value() -> None:
+    for values in ([0.0, -0.0], [1, 1.0], [2.0, 3.0, 2]):
+        with pytest.raises(aacas.ConfigError, match="repeat"):
+            aacas.Axis(field="pursuer.x", values=values)
+    aacas.Axis(field="evader.variant", values=["both", "original"])
+    aacas.Axis(field="pursuer.heading", values=[None, 0.0])
