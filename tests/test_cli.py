@@ -535,7 +535,7 @@ def test_outputs_are_checked_before_any_work(tmp_path: Path) -> None:
     plain.write_text("x")
     cases: list[tuple[Callable[[Path, str], None], Path, str]] = [
         (check_output, tmp_path / "no" / "s.zarr", f"--out {tmp_path}/no/s.zarr: no such folder"),
-        (check_output, plain / "s.zarr", f"--out {plain}/s.zarr: not a folder: {plain}"),
+        (check_output, plain / "s.zarr", f"--out {plain}/s.zarr: {plain} is a file, not a folder"),
         (check_output_file, tmp_path, f"--out {tmp_path}: a folder, not a file"),
         (check_output_folder, plain, f"--out {plain}: a file, not a folder"),
     ]

@@ -11,7 +11,7 @@ from typing import Annotated
 import typer
 
 from aacas.cli.common import SetOption, _guarded, _load_sweep, _parse_sets, _writes, console
-from aacas.core.atomic import check_output_file, write_file
+from aacas.core.atomic import check_output_file, write_netcdf
 from aacas.core.errors import ConfigError
 
 
@@ -86,7 +86,7 @@ def reach(
         ds = hj_reach.closed_loop_readout(cfg, ds, evader_policy, horizon=horizon, nodes=nodes)
         label = f"the closed-loop set of {evader_policy!r} ({horizon:g} s)"
     seconds = time.perf_counter() - t0
-    write_file(out, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"), "--out")
+    write_netcdf(out, ds, "--out")
     count = int(ds["unavoidable"].sum())
     outside = int((~ds["inside"]).sum())
     tables = json.loads(ds.attrs["reach_tables"])

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from aacas.cli.common import _animate, _guarded, _save_figure, console, err_console
-from aacas.core.atomic import write_text
+from aacas.core.atomic import atomic_folder, check_output_file, check_output_folder, write_text
 from aacas.core.errors import ConfigError
 
 
@@ -23,6 +23,7 @@ def report(
     """Write one self-contained HTML report (tables, maps, config) of a result."""
     from aacas.outputs.report import write
 
+    check_output_file(out, parents=True)
     path = write(results, out, display=str(results))
     size = path.stat().st_size / 1e6
     console.print(f"wrote {path} ({size:.1f} MB)", highlight=False)
@@ -52,9 +53,10 @@ def replay(
     from aacas.outputs.replay import replay as run_replay
     from aacas.sweeps.results import FALSIFY_GRID, open_result
 
-    for path in (gif, mp4):
+    check_output_folder(out)
+    for option, path in (("--gif", gif), ("--mp4", mp4)):
         if path is not None:
-            check_animation_path(path)
+            check_animation_path(path, option)
     opened = open_result(store)
     if opened.kind == FALSIFY_GRID:
         raise ConfigError(
@@ -77,10 +79,10 @@ def replay(
         )
     else:
         console.print(f"replayed: {title} (as stored)", highlight=False)
-    out.mkdir(parents=True, exist_ok=True)
-    write_text(out / "scenario.json", result.scenario.model_dump_json(indent=2), "--out")
     fig = draw(result.scenario, result.outcomes, result.trajectories, title)
-    _save_figure(fig, out / "trajectory.png")
+    with atomic_folder(out, "--out") as stage:
+        write_text(stage / "scenario.json", result.scenario.model_dump_json(indent=2), "--out")
+        _save_figure(fig, stage / "trajectory.png")
     wrote = [out / "trajectory.png", out / "scenario.json"]
     for path in (gif, mp4):
         if path is not None:

@@ -34,8 +34,10 @@ def reproduce(
     engine: EngineOption = "auto",
 ) -> None:
     """Run the paper's 12 sweeps; write Table I, the figures and the Datasets under OUT."""
+    from aacas.core.atomic import check_output_folder
     from aacas.outputs.reproduce import episode_steps, output_process, reproduce, sweeps
 
+    check_output_folder(out)
     # The output process first: its imports (xarray, matplotlib) overlap the engine's.
     with output_process(workers, figures=figures) as outputs:
         _check_engine(engine)
@@ -124,12 +126,14 @@ def simulate(
     Memory is bounded: an episode longer than 10,000 steps is kept at a stride
     (--stride 1 keeps every step).
     """
+    from aacas.core.atomic import check_output_folder
     from aacas.outputs.episode import run_episode
 
+    check_output_folder(out)
     if gif is not None:
         from aacas.outputs.replay import check_animation_path
 
-        check_animation_path(gif)
+        check_animation_path(gif, "--gif")
     scenario = _load_scenario(config, preset_name, sets)
     episode = run_episode(scenario, stride=stride)
     written = episode.write(out)

@@ -29,7 +29,7 @@ from aacas.cli.common import (
 )
 from aacas.cli.falsify import _falsify_grid
 from aacas.cli.summary import _print_rates
-from aacas.core.atomic import check_output, check_output_file, write_file
+from aacas.core.atomic import check_output, check_output_file, write_netcdf
 from aacas.core.errors import AacasError, ConfigError
 
 
@@ -102,7 +102,7 @@ def sweep(
             ds = run_sweep(
                 cfg, progress=advance, workers=workers or default_workers(), engine=engine
             )
-        write_file(out, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"), "--out")
+        write_netcdf(out, ds, "--out")
     else:
         check_output(out)
         executor = _executor(workers, dask, dask_local, engine)  # Dask connects here

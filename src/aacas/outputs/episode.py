@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aacas.core.atomic import write_file, write_text
+from aacas.core.atomic import atomic_folder, placed, write_file, write_text
 from aacas.core.schema import Outcome, Outcomes
 from aacas.engines import Trajectories, record
 from aacas.scenario.build import build_setup
@@ -65,10 +65,21 @@ class Episode:
         )
 
     def write(self, out: Path) -> list[Path]:
-        """Write ``trajectory.csv``, ``scenario.json`` and ``trajectory.png`` under ``out``."""
+        """Write ``trajectory.csv``, ``scenario.json`` and ``trajectory.png`` under ``out``.
+
+        All or none of them (:func:`~aacas.core.atomic.atomic_folder`).
+
+        Raises:
+            ConfigError: ``out`` cannot be written (a file in its way, no space left, ...).
+        """
+        out = Path(out)
+        with atomic_folder(out) as stage:
+            files = self._write(stage)
+        return placed(files, stage, out)
+
+    def _write(self, out: Path) -> list[Path]:
         from aacas.plots import trajectories
 
-        out.mkdir(parents=True, exist_ok=True)
         cols = self.columns()
         csv = out / "trajectory.csv"
         table = np.column_stack(list(cols.values()))

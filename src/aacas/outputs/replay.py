@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from aacas.core.atomic import write_file
+from aacas.core.atomic import check_output_file, write_file
 from aacas.core.errors import ConfigError
 from aacas.engines.game import Outcome, Outcomes, Trajectories, record
 from aacas.scenario.build import build_setup
@@ -189,8 +189,11 @@ def replay(config: SweepConfig, ds: Any, spec: Mapping[str, str]) -> Replay:
     return Replay(cell, scenario, stored, outcomes, traj)
 
 
-def check_animation_path(path: Path) -> None:
-    """Fail early (before simulating) where an animation cannot be written."""
+def check_animation_path(path: Path, option: str | None = None) -> None:
+    """Fail early (before simulating) where an animation cannot be written.
+
+    Its missing folders may be made (:func:`~aacas.core.atomic.check_output_file`).
+    """
     from matplotlib.animation import FFMpegWriter
 
     suffix = path.suffix.lower()
@@ -198,6 +201,7 @@ def check_animation_path(path: Path) -> None:
         raise ConfigError(f"--mp4 {path}: ffmpeg is not installed (not on PATH); use --gif")
     if suffix not in (".gif", ".mp4"):
         raise ConfigError(f"{path}: an animation is written as .gif or .mp4")
+    check_output_file(path, option, parents=True)
 
 
 def episode_title(outcomes: Outcomes) -> str:
@@ -239,9 +243,8 @@ def animate(
         collision_radius=scenario.collision_radius,
         max_frames=max_frames,
     )
-    path.parent.mkdir(parents=True, exist_ok=True)
     try:
-        write_file(path, lambda tmp: save_animation(anim, tmp, fps=fps))
+        write_file(path, lambda tmp: save_animation(anim, tmp, fps=fps), parents=True)
     except RuntimeError as exc:
         raise ConfigError(str(exc)) from None
     finally:

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from aacas.core.atomic import write_text
+from aacas.core.atomic import check_output_file, write_file, write_text
 from aacas.core.errors import ConfigError
 
 #: Written by ``aacas reproduce`` next to ``table1.csv``: version, timings, steps, configs.
@@ -634,7 +634,14 @@ def build(source: Path, display: str | None = None) -> str:
 
 
 def write(source: Path, out: Path, display: str | None = None) -> Path:
-    """Write the report of ``source`` to ``out``; return ``out``."""
+    """Write the report of ``source`` to ``out``; return ``out``.
+
+    Its missing folders are made (and removed again if it cannot be written).
+
+    Raises:
+        ConfigError: ``out`` cannot be written (checked before the report is built).
+    """
+    out = Path(out)
+    check_output_file(out, None, parents=True)
     text = build(source, display)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    return write_text(out, text, encoding="utf-8")
+    return write_file(out, lambda tmp: tmp.write_text(text, encoding="utf-8"), parents=True)

@@ -25,7 +25,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from aacas.core.atomic import atomic_open, write_file, write_text
+from aacas.core.atomic import (
+    atomic_folder,
+    atomic_open,
+    check_output_folder,
+    placed,
+    write_file,
+    write_netcdf,
+    write_text,
+)
 from aacas.core.processes import default_workers, die_with_parent, process_context
 
 if TYPE_CHECKING:
@@ -347,7 +355,7 @@ def _output(job: Job | _NetCDF) -> tuple[list[Path], str, float]:
     """Write one output; return its paths, kind ('figures' or 'io') and CPU seconds."""
     t0 = time.process_time()
     if isinstance(job, _NetCDF):
-        write_file(job.path, lambda tmp: job.data.to_netcdf(tmp, engine="h5netcdf"))
+        write_netcdf(job.path, job.data)
         return [job.path], "io", time.process_time() - t0
     paths = _draw_maps(job) if isinstance(job, _Maps) else [_draw(job)]
     return paths, "figures", time.process_time() - t0
@@ -622,9 +630,13 @@ def reproduce(
         engine: simulation engine (``"auto"``, ``"numpy"`` or ``"numba"``).
         outputs: the output process (:func:`output_process`); by default, with more
             than one CPU, one is started here.
+
+    Raises:
+        ConfigError: ``out`` cannot be written: checked before any work; its files
+            are written all or none (:func:`~aacas.core.atomic.atomic_folder`).
     """
     out = Path(out)
-    (out / "data").mkdir(parents=True, exist_ok=True)
+    check_output_folder(out, None)
     workers = default_workers() if workers is None else workers
     with ExitStack() as stack:
         if outputs is None:
@@ -647,15 +659,17 @@ def reproduce(
 
         t0 = time.perf_counter()
         rows = [row for name, p in parts.items() for row in _rows(name, p)]
-        files = write_tables(rows, out)
-        work = _Work(out, parts, rows, figures, workers, timings, time.perf_counter() - t0)
-        if outputs is not None:
-            written, timings = outputs.write(work)
-            datasets = _Datasets(parts)
-        else:
-            written, timings, made = _write(work)
-            datasets = _Datasets(parts, made)
-    return Reproduction(datasets, rows, timings, files + written)
+        with atomic_folder(out) as stage:
+            (stage / "data").mkdir()
+            files = write_tables(rows, stage)
+            work = _Work(stage, parts, rows, figures, workers, timings, time.perf_counter() - t0)
+            if outputs is not None:
+                written, timings = outputs.write(work)
+                datasets = _Datasets(parts)
+            else:
+                written, timings, made = _write(work)
+                datasets = _Datasets(parts, made)
+    return Reproduction(datasets, rows, timings, placed(files + written, stage, out))
 
 
 def _write_report(

@@ -31,7 +31,15 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from aacas.core.atomic import atomic_open, write_file, write_text
+from aacas.core.atomic import (
+    atomic_folder,
+    atomic_open,
+    check_output_folder,
+    placed,
+    write_file,
+    write_netcdf,
+    write_text,
+)
 from aacas.core.errors import ConfigError
 from aacas.scenario.presets import preset
 from aacas.sweeps.analysis import wilson_interval
@@ -243,7 +251,13 @@ def robustness(
         engine: the simulation engine.
         workers: CPUs.
         log: called with a line per finished column.
+
+    Raises:
+        ConfigError: a bad argument, or ``out`` cannot be written (checked before any
+            work; its files are written all or none).
     """
+    if out is not None:
+        check_output_folder(Path(out), None)
     if n < 2:
         raise ConfigError(f"n = {n}: the grid needs at least 2 points per axis")
     if repeats is not None and repeats < 1:
@@ -260,10 +274,10 @@ def robustness(
         rates = ", ".join(f"{r.name} {table.cells[r.name, column.name].success:.2f}" for r in rows)
         log(f"{column.label}: {rates} ({seconds:.1f} s)")
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        table.files += write_tables(table, out)
-        table.files += write_data(table, out)
-        table.files += write_figure(table, out)
+        with atomic_folder(out) as stage:
+            files = write_tables(table, stage) + write_data(table, stage)
+            files += write_figure(table, stage)
+        table.files += placed(files, stage, Path(out))
     return table
 
 
@@ -370,7 +384,7 @@ def write_data(table: Table, out: Path) -> list[Path]:
         attrs={"long_name": "share of the start's episodes that collided", "units": "1"},
     )
     path = out / "robustness.nc"
-    write_file(path, lambda tmp: da.to_dataset().to_netcdf(tmp))
+    write_netcdf(path, da.to_dataset())
     return [path]
 
 

@@ -37,7 +37,15 @@ from typing import Any
 
 import xarray as xr
 
-from aacas.core.atomic import atomic_open, write_file, write_text
+from aacas.core.atomic import (
+    atomic_folder,
+    atomic_open,
+    check_output_folder,
+    placed,
+    write_file,
+    write_netcdf,
+    write_text,
+)
 from aacas.core.errors import ConfigError
 from aacas.scenario.models import VARIANTS, Scenario
 from aacas.scenario.presets import preset
@@ -229,7 +237,13 @@ def worst_case(
         engine: the simulation engine.
         workers: CPUs.
         log: called with a line per finished column.
+
+    Raises:
+        ConfigError: a bad argument, or ``out`` cannot be written (checked before any
+            work; its files are written all or none).
     """
+    if out is not None:
+        check_output_folder(Path(out), None)
     for test in tests:
         test_sweep(test, 2, VARIANTS)  # an unknown test fails before any work
     study = Study(tuple(variants))
@@ -262,10 +276,10 @@ def worst_case(
             cols.append(_any(cols))
         study.columns[test] = cols
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        study.files += write_tables(study, out)
-        study.files += write_data(study, out)
-        study.files += write_figures(study, out)
+        with atomic_folder(out) as stage:
+            files = write_tables(study, stage) + write_data(study, stage)
+            files += write_figures(study, stage)
+        study.files += placed(files, stage, Path(out))
     return study
 
 
@@ -354,7 +368,7 @@ def write_data(study: Study, out: Path) -> list[Path]:
             ds["unavoidable"].attrs["long_name"] = f"start state in U({HORIZON:g} s)"
         ds.attrs["title"] = f"{test} test against each adversary"
         path = out / f"worst-case-{test}.nc"
-        write_file(path, ds.to_netcdf)
+        write_netcdf(path, ds)
         paths.append(path)
     return paths
 

@@ -7,7 +7,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from aacas.core.atomic import write_file, write_text
+from aacas.core.atomic import atomic_folder, placed, write_netcdf, write_text
 from aacas.core.errors import AacasError, ConfigError
 from aacas.scenario.models import Scenario
 from aacas.scenario.presets import preset
@@ -117,8 +117,20 @@ def _toml_value(value: Any) -> str:
 
 
 def write_outputs(result: FalsifyResult, out: Path) -> list[Path]:
-    """Write ``counterexample.toml`` and ``history.nc`` under ``out``; return the paths."""
-    out.mkdir(parents=True, exist_ok=True)
+    """Write ``counterexample.toml`` and ``history.nc`` under ``out``; return the paths.
+
+    Both or neither (:func:`~aacas.core.atomic.atomic_folder`).
+
+    Raises:
+        ConfigError: ``out`` cannot be written (a file in its way, no space left, ...).
+    """
+    out = Path(out)
+    with atomic_folder(out) as stage:
+        files = _write_outputs(result, stage)
+    return placed(files, stage, out)
+
+
+def _write_outputs(result: FalsifyResult, out: Path) -> list[Path]:
     toml = out / "counterexample.toml"
     header = (
         f"# aacas falsify: best rho = {result.best_rho!r} m "
@@ -126,7 +138,5 @@ def write_outputs(result: FalsifyResult, out: Path) -> list[Path]:
         f"{result.simulations} simulations; replay with: aacas simulate {toml.name}\n"
     )
     write_text(toml, header + scenario_toml(result.counterexample))
-    nc = write_file(
-        out / "history.nc", lambda tmp: result.history.to_netcdf(tmp, engine="h5netcdf")
-    )
+    nc = write_netcdf(out / "history.nc", result.history)
     return [toml, nc]
