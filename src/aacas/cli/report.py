@@ -84,7 +84,7 @@ def replay(
         write_text(stage / "scenario.json", result.scenario.model_dump_json(indent=2), "--out")
         _save_figure(fig, stage / "trajectory.png")
     wrote = [out / "trajectory.png", out / "scenario.json"]
-    for path in (gif, mp4):
+    for option, path in (("--gif", gif), ("--mp4", mp4)):
         if path is not None:
-            _animate(result.scenario, result.trajectories, path, title)
+            _animate(result.scenario, result.trajectories, path, title, option)
     console.print("wrote " + ", ".join(map(str, wrote)), highlight=False)

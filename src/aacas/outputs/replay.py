@@ -229,13 +229,21 @@ def animate(
     title: str | None = None,
     max_frames: int = MAX_FRAMES,
     fps: int = 15,
+    option: str | None = None,
 ) -> int:
-    """Write an animation of one episode (``.gif`` or ``.mp4``); return its frame count."""
+    """Write an animation of one episode (``.gif`` or ``.mp4``); return its frame count.
+
+    Whole or not at all, its missing folders made (and removed again on failure).
+
+    Raises:
+        ConfigError: ``path`` cannot be written; ``option`` (the command-line option
+            that named it) starts the message.
+    """
     import matplotlib.pyplot as plt
 
     from aacas.plots import animation, save_animation
 
-    check_animation_path(path)
+    check_animation_path(path, option)
     anim = animation(
         traj,
         title=title,
@@ -244,7 +252,7 @@ def animate(
         max_frames=max_frames,
     )
     try:
-        write_file(path, lambda tmp: save_animation(anim, tmp, fps=fps), parents=True)
+        write_file(path, lambda tmp: save_animation(anim, tmp, fps=fps), option, parents=True)
     except RuntimeError as exc:
         raise ConfigError(str(exc)) from None
     finally:
