@@ -34,6 +34,9 @@ GRID = (
     '[[axes]]\nfield = "pursuer.x"\nlinspace = [0, 20, 4]\n'
     '[[axes]]\nfield = "pursuer.y"\nlinspace = [-10, 10, 3]\n'
 )
+FALSIFY_GRID = GRID.replace('name = "g"', 'name = "fg"') + (
+    "[falsify]\nbudget = 10\npopulation = 5\nturns = { segments = 2, u_max = 3.0 }\n"
+)
 FALSIFY = (
     '[evader]\nvariant = "both"\n[pursuer]\nx = 12.0\ny = 5.0\n'
     "[falsify]\nbudget = 20\npopulation = 10\nturns = { segments = 3, u_max = 3.0 }\n"
@@ -56,6 +59,7 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> Inputs:
     root = tmp_path_factory.mktemp("inputs")
     (root / "grid.toml").write_text(GRID)
     (root / "falsify.toml").write_text(FALSIFY)
+    (root / "falsify-grid.toml").write_text(FALSIFY_GRID)
     (root / "episode.toml").write_text(EPISODE)
     store = root / "sweep.nc"
     r = runner.invoke(app, ["sweep", str(root / "grid.toml"), "--out", str(store)])
@@ -76,6 +80,11 @@ class Writer:
     suffix: str = ""
     #: ``ulimit -f`` in bytes: small enough for the output, large enough for the rest.
     limit: int = 2000
+    #: What the error says of a file where the folder goes (a store says more).
+    in_the_way: str = "a file, not a folder"
+    #: A Zarr store is written by its own protocol (tests/test_store_faults.py fills
+    #: its disk), not through the flush to disk that the full-disk test fails.
+    zarr: bool = False
 
 
 CELL = ["--cell", "pursuer_x=20,pursuer_y=10"]  # an episode of 150 frames: a large GIF
@@ -132,6 +141,22 @@ WRITERS: dict[str, Writer] = {
         limit=10_000,  # the store's files fit, the map does not
     ),
     "falsify --out": Writer(lambda i, o: ["falsify", str(i.falsify), "--out", str(o)], True),
+    "sweep --out .zarr": Writer(
+        lambda i, o: ["sweep", str(i.grid), "--out", str(o)],
+        folder=True,
+        suffix=".zarr",
+        limit=1000,
+        in_the_way="a file that is not an aacas sweep store",
+        zarr=True,
+    ),
+    "falsify --grid --out": Writer(
+        lambda i, o: ["falsify", str(i.root / "falsify-grid.toml"), "--grid", "--out", str(o)],
+        folder=True,
+        suffix=".zarr",
+        limit=1000,
+        in_the_way="a file that is not an aacas sweep store",
+        zarr=True,
+    ),
     "plot --out": Writer(
         lambda i, o: ["plot", str(i.store), *XY, "--out", str(o)], folder=False, suffix=".png"
     ),
@@ -209,7 +234,7 @@ def test_something_in_the_way(name: str, inputs: Inputs, tmp_path: Path) -> None
     out = _out(tmp_path, writer)
     if writer.folder:
         out.write_text("a file where the folder goes")
-        needle = "a file, not a folder"
+        needle = writer.in_the_way
     else:
         out.mkdir()
         (out / "inside").write_text("kept")
@@ -263,6 +288,8 @@ def test_a_full_disk_leaves_the_earlier_output(
 ) -> None:
     """Every file is flushed to disk before it is renamed into place: fail that as ENOSPC."""
     writer = WRITERS[name]
+    if writer.zarr:
+        pytest.skip("a store's own writes: tests/test_store_faults.py fills its disk")
     out = _out(tmp_path, writer)
     if writer.folder:  # an earlier output folder
         out.mkdir()
