@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aacas.core import capture, hj
+from aacas.core import capture, hj, reach_tables
 from aacas.core.errors import ConfigError
 
 TWO_PI = 2.0 * math.pi
@@ -203,3 +203,73 @@ def test_bad_parameters_name_themselves(options: dict[str, float], match: str) -
 def test_unknown_options_are_refused() -> None:
     with pytest.raises(ConfigError, match="accuracy"):
         capture.capture_table(4.0, 4.0, accuracy="low")
+
+
+def test_unavoidable_set_takes_the_capture_solver_by_name(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    monkeypatch.setenv("AACAS_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(reach_tables, "_MEMORY", {})
+    default = hj.game_key(4.0, 4.0, nodes=21, horizon=1.0)
+    assert default.solver == "hj_reachability" and "solver" not in default.describe()
+    key = hj.game_key(4.0, 4.0, nodes=21, horizon=1.0, solver="capture")
+    assert hj.cache_path(key) != hj.cache_path(default)
+    table = hj.unavoidable_set(key=key)
+    direct = capture.capture_table(key=capture.CaptureKey.from_reach_key(key), cache=False)
+    np.testing.assert_array_equal(table.unavoidable, direct.unavoidable())
+    assert table.s_e.shape == table.dv_dpsi.shape == key.shape
+    assert hj.cache_path(key).is_file()
+    with pytest.raises(ConfigError, match="solver"):
+        hj.game_key(4.0, 4.0, solver="fast")
+    with pytest.raises(ConfigError, match="closed-loop"):
+        hj.ReachKey(4.0, 4.0, policy="flee", solver="capture")
+
+
+def test_the_hj_filter_and_pursuer_on_capture_tables_keep_aacas_outside_the_tube(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    # The hj filter's guarantee with tables of the capture-time solver (no JAX): from
+    # every start beyond a band of U(T) the filtered evader escapes the HJ-optimal
+    # pursuer, where AACAS alone is caught; both engines agree.
+    import aacas
+    from aacas.studies import reach
+
+    monkeypatch.setenv("AACAS_CACHE_DIR", str(tmp_path))
+    table = {"nodes": 41, "horizon": 2.5, "solver": "capture"}
+    margin = 1.0  # above this table's grid error (41 nodes over 36 m, 0.9 m spacing)
+    sc = aacas.Scenario.from_dict(
+        {
+            "t_max": table["horizon"],
+            "evader": {"variant": "both", "filter": {"kind": "hj", "margin": margin, **table}},
+            "pursuers": [{"kind": "hj_optimal", **table}],
+        },
+        base=aacas.preset("paper-v1"),
+    )
+    cfg = aacas.SweepConfig(
+        name="hj-filter, capture tables",
+        scenario=sc,
+        axes=[
+            aacas.Axis(field="pursuer.x", linspace=(0.0, 20.0, 24)),
+            aacas.Axis(field="pursuer.y", linspace=(-10.0, 10.0, 24)),
+            aacas.Axis(field="pursuer.heading", linspace=(-3.0, 3.0, 6)),
+        ],
+    )
+    got = reach.readout(cfg, **table)
+    assert got.attrs["reach_solver"] == "capture"
+    outside = got["value"].values > margin + 0.5  # plus a band for the grid error
+    assert outside.sum() > 1500
+    ds = aacas.run_sweep(cfg, engine="numba")
+    assert not ds["collided"].values[outside].any()
+    bare = aacas.run_sweep(
+        cfg.model_copy(update={"scenario": sc.with_values({"evader.filter": None})}),
+        engine="numba",
+    )
+    assert bare["collided"].values[outside].sum() > 20
+    small = cfg.model_copy(
+        update={"axes": [aacas.Axis(field="pursuer.x", linspace=(2.0, 18.0, 8)), *cfg.axes[1:2]]}
+    )
+    a = aacas.run_sweep(small, engine="numpy")
+    b = aacas.run_sweep(small, engine="numba")
+    assert np.array_equal(a["outcome"].values, b["outcome"].values)
+    assert np.array_equal(a["steps"].values, b["steps"].values)
+    assert list(tmp_path.glob("reach/unavoidable-*.npz"))  # cached under the solver's key

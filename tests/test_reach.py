@@ -24,7 +24,7 @@ from aacas.components.agents.hj_optimal import (
     pursuer_turn_rate,
 )
 from aacas.components.base import Agent, PursuerView, component
-from aacas.core import hj
+from aacas.core import reach_tables
 from aacas.core.kinematics import Unicycle
 from aacas.core.schema import Outcome
 from aacas.studies import reach
@@ -111,13 +111,13 @@ def test_the_grid_is_hj_reachabilitys() -> None:
 
 def test_tables_are_cached_by_their_key(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     monkeypatch.setenv("AACAS_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(hj, "_MEMORY", {})
+    monkeypatch.setattr(reach_tables, "_MEMORY", {})
     key = reach.game_key(4.0, 4.0, 2.0, 2.0, nodes=21, horizon=0.5)
     first = reach.unavoidable_set(key=key)
     assert not first.cached
     path = reach.cache_path(key)
     assert path.parent == tmp_path / "reach" and path.is_file()
-    monkeypatch.setattr(hj, "_MEMORY", {})
+    monkeypatch.setattr(reach_tables, "_MEMORY", {})
     second = reach.unavoidable_set(key=key)
     assert second.cached and second.seconds < 1.0
     for name in ("value", "dv_dpsi", "s_e"):
@@ -130,7 +130,7 @@ def test_tables_are_cached_by_their_key(monkeypatch: pytest.MonkeyPatch, tmp_pat
     assert len(list((tmp_path / "reach").glob("*.npz"))) == 2
     # a damaged file is not trusted (it is recomputed and overwritten)
     path.write_bytes(b"not a table")
-    assert hj._load(key) is None
+    assert reach_tables._load(key) is None
 
 
 def test_world_and_air3d_coordinates_round_trip() -> None:
@@ -340,7 +340,7 @@ def test_without_the_extra_a_one_line_error(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
     monkeypatch.setitem(sys.modules, "hj_reachability", None)  # import fails
-    monkeypatch.setattr(hj, "_MEMORY", {})
+    monkeypatch.setattr(reach_tables, "_MEMORY", {})
     monkeypatch.setenv("AACAS_CACHE_DIR", str(tmp_path))
     with pytest.raises(aacas.ConfigError, match=r"pip install 'aacas\[reach\]'"):
         reach.unavoidable_set(4.0, 4.0, nodes=21, horizon=0.5)

@@ -29,6 +29,13 @@ def reach(
     accuracy: Annotated[
         str, typer.Option(help="Solver accuracy: low, medium, high, very_high.")
     ] = "medium",
+    solver: Annotated[
+        str,
+        typer.Option(
+            help="U(T)'s solver: hj_reachability (JAX, the reach extra), or capture (the "
+            "compiled capture-time solver, no JAX)."
+        ),
+    ] = "hj_reachability",
     domain: Annotated[
         str | None,
         typer.Option(help="X_MIN,X_MAX,Y_MIN,Y_MAX of the relative positions (m)."),
@@ -59,7 +66,7 @@ def reach(
     sweep's speeds and turn bounds, reads it at every start state and writes the map
     (value, unavoidable) as netCDF. With --evader-policy, the tube of that fixed
     evader instead (where the optimal pursuer catches it within T). Needs the reach
-    extra (JAX, hj-reachability).
+    extra (JAX, hj-reachability), except with --solver capture.
     """
     from aacas.studies import reach as hj_reach
 
@@ -77,6 +84,7 @@ def reach(
         nodes=nodes,
         domain=_parse_domain(domain) or hj_reach.DEFAULT_DOMAIN,
         accuracy=accuracy,
+        solver=solver,
         evader_u_max=evader_u_max,
         pursuer_u_max=pursuer_u_max,
         max_tables=max_tables,

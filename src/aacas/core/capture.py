@@ -81,12 +81,10 @@ from numpy.typing import NDArray
 
 from aacas.core.atomic import write_file
 from aacas.core.errors import ConfigError
-from aacas.core.hj import DEFAULT_DOMAIN, TWO_PI, ReachKey, cache_dir
 from aacas.core.kinematics import Array
+from aacas.core.reach_tables import DEFAULT_DOMAIN, SCHEME_VERSION, TWO_PI, ReachKey, cache_dir
 from aacas.core.tables import Grid3, interpolate
 
-#: Bumped when the scheme changes what it computes (part of the cache key).
-SCHEME_VERSION = 1
 #: The most evader turns tried per step.
 MAX_EVADER_LEVELS = 17
 

@@ -119,6 +119,7 @@ def readout(
     nodes: int | tuple[int, int, int] = 51,
     domain: tuple[float, float, float, float] = DEFAULT_DOMAIN,
     accuracy: str = "medium",
+    solver: str = "hj_reachability",
     evader_u_max: float | None = None,
     pursuer_u_max: float | None = None,
     max_tables: int = 8,
@@ -159,7 +160,16 @@ def readout(
     def _read_key(row: NDArray[np.float64]) -> ReachKey:
         ve, vp, ue_, up_, radius = (float(v) for v in row)
         return ReachKey(
-            ve, vp, ue_, up_, radius, horizon, nodes=nodes, domain=domain, accuracy=accuracy
+            ve,
+            vp,
+            ue_,
+            up_,
+            radius,
+            horizon,
+            nodes=nodes,
+            domain=domain,
+            accuracy=accuracy,
+            solver=solver,
         )
 
     x, y, psi = to_relative(
@@ -205,6 +215,7 @@ def readout(
             "reach_nodes": list(first.shape),
             "reach_domain": list(first.domain),
             "reach_accuracy": first.accuracy,
+            "reach_solver": first.solver,
             "reach_hj_reachability": hj_version(),
             "reach_tables": json.dumps([t.key.describe() for t in tables]),
         }
@@ -245,6 +256,11 @@ def closed_loop_readout(
             "is one game's"
         )
     t = tables[0]
+    if "solver" in t:
+        raise ConfigError(
+            "--evader-policy: a closed-loop set needs the hj_reachability solver "
+            "(--solver hj_reachability)"
+        )
     key = game_key(
         t["evader_speed"],
         t["pursuer_speed"],

@@ -51,6 +51,7 @@ from aacas.core.errors import ConfigError
 from aacas.core.hj import (
     ACCURACIES,
     DEFAULT_DOMAIN,
+    SOLVERS,
     TWO_PI,
     ReachKey,
     ValueTable,
@@ -61,6 +62,7 @@ from aacas.core.kinematics import Array, heading_rate
 from aacas.core.tables import grid_names, grid_tables, interp3
 
 Accuracy = Literal["low", "medium", "high", "very_high"]
+Solver = Literal["hj_reachability", "capture"]
 _X0, _X1, _Y0, _Y1 = DEFAULT_DOMAIN
 
 
@@ -95,6 +97,7 @@ KEY_COLUMNS = (
     "hj_y_min",
     "hj_y_max",
     "hj_accuracy",
+    "hj_solver",
 )
 
 
@@ -109,6 +112,7 @@ def _key(row: NDArray[np.float64]) -> ReachKey:
         nodes=int(row[6]),
         domain=(float(row[7]), float(row[8]), float(row[9]), float(row[10])),
         accuracy=ACCURACIES[int(row[11])],
+        solver=SOLVERS[int(row[12])],
     )
 
 
@@ -152,6 +156,7 @@ def _table_columns(
     up: NDArray[Any],
 ) -> dict[str, Array]:
     accuracy = np.array([ACCURACIES.index(str(a)) for a in columns["accuracy"]], dtype=float)
+    solver = np.array([SOLVERS.index(str(a)) for a in columns["solver"]], dtype=float)
     values = (
         ve,
         vp,
@@ -165,6 +170,7 @@ def _table_columns(
         columns["table_y_min"],
         columns["table_y_max"],
         accuracy,
+        solver,
     )
     out = {c: np.asarray(v, dtype=float) for c, v in zip(KEY_COLUMNS, values, strict=True)}
     out["hj_gain"] = np.asarray(columns["gain"], dtype=float)
@@ -176,6 +182,10 @@ _HORIZON = Field(4.75, gt=0, le=1e4, description="the table's horizon T (s)")
 _NODES = Field(51, ge=5, le=301, description="the table's nodes per axis (-)")
 _ACCURACY: Any = Field(
     "medium", description="the table's solver accuracy: low, medium, high, very_high"
+)
+_SOLVER: Any = Field(
+    "hj_reachability",
+    description="the table's solver: hj_reachability (JAX), or capture (compiled, no JAX)",
 )
 _U_MAX = Field(
     TWO_PI, description="turn-rate bound (rad/s), also the table's; none = 2 pi for this kind"
@@ -190,6 +200,7 @@ _TABLE_FIELDS = frozenset(
         "table_y_min",
         "table_y_max",
         "accuracy",
+        "solver",
         "speed",
         "u_max",
     }
@@ -209,6 +220,7 @@ class _TableFields(BaseModel):
     table_y_min: Position = Field(_Y0, description="the table's domain: least y (m)")
     table_y_max: Position = Field(_Y1, description="the table's domain: largest y (m)")
     accuracy: Accuracy = _ACCURACY
+    solver: Solver = _SOLVER
 
     def _check_key(self, ve: float, vp: float, ue: float, up: float) -> None:
         try:
@@ -222,6 +234,7 @@ class _TableFields(BaseModel):
                 nodes=self.nodes,
                 domain=(self.table_x_min, self.table_x_max, self.table_y_min, self.table_y_max),
                 accuracy=self.accuracy,
+                solver=self.solver,
             )
         except ConfigError as exc:
             raise ValueError(f"the value table: {exc}") from None
@@ -267,6 +280,7 @@ def _static_key(static: Mapping[str, Any], ve: float, vp: float, ue: Any, up: An
             float(static["table_y_max"]),
         ),
         accuracy=str(static["accuracy"]),
+        solver=str(static["solver"]),
     )
 
 

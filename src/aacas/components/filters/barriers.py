@@ -110,6 +110,10 @@ class BuiltinFilterConfig(FilterConfig):
     accuracy: Literal["low", "medium", "high", "very_high"] = Field(
         "medium", description="hj: the table's solver accuracy"
     )
+    solver: Literal["hj_reachability", "capture"] = Field(
+        "hj_reachability",
+        description="hj: the table's solver: hj_reachability (JAX), or capture (compiled, no JAX)",
+    )
 
     @model_validator(mode="after")
     def _hj_table(self) -> BuiltinFilterConfig:
@@ -124,6 +128,7 @@ class BuiltinFilterConfig(FilterConfig):
                     horizon=self.horizon,
                     nodes=self.nodes,
                     accuracy=self.accuracy,
+                    solver=self.solver,
                 )
             except ConfigError as exc:
                 raise ValueError(f"the value table: {exc}") from None
@@ -132,7 +137,16 @@ class BuiltinFilterConfig(FilterConfig):
 
 #: Filter fields that change the code path or the tables: one batch per value.
 STATIC_FILTER_FIELDS = frozenset(
-    {"kind", "robust", "pursuer_speed", "pursuer_u_max", "horizon", "nodes", "accuracy"}
+    {
+        "kind",
+        "robust",
+        "pursuer_speed",
+        "pursuer_u_max",
+        "horizon",
+        "nodes",
+        "accuracy",
+        "solver",
+    }
 )
 #: Per-episode fields of each kind (others keep their values but do nothing).
 PER_EPISODE = ("radius", "margin", "alpha1", "alpha2", "gamma")

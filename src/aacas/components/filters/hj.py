@@ -92,6 +92,7 @@ class HjFilter(SafetyFilter):
             nodes=config.nodes,
             domain=DEFAULT_DOMAIN,
             accuracy=config.accuracy,
+            solver=config.solver,
         )
         return {"margin": margin, "bound": bound}, {"table": table}
 
