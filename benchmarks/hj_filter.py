@@ -78,6 +78,7 @@ def main() -> None:
             "horizon": args.horizon,
             "solver": args.solver,
             "margin": margin,
+            "small_margin": True,  # below the validated margin too: this is the check
         }
         if args.u_max is not None:
             flt["pursuer_u_max"] = args.u_max

@@ -240,7 +240,10 @@ def test_the_hj_filter_and_pursuer_on_capture_tables_keep_aacas_outside_the_tube
     sc = aacas.Scenario.from_dict(
         {
             "t_max": table["horizon"],
-            "evader": {"variant": "both", "filter": {"kind": "hj", "margin": margin, **table}},
+            "evader": {
+                "variant": "both",
+                "filter": {"kind": "hj", "margin": margin, "small_margin": True, **table},
+            },
             "pursuers": [{"kind": "hj_optimal", **table}],
         },
         base=aacas.preset("paper-v1"),

@@ -531,7 +531,10 @@ def test_the_hj_filter_keeps_aacas_outside_the_tube() -> None:
     sc = aacas.Scenario.from_dict(
         {
             "t_max": HJ["horizon"],
-            "evader": {"variant": "both", "filter": {"kind": "hj", "margin": margin, **HJ}},
+            "evader": {
+                "variant": "both",
+                "filter": {"kind": "hj", "margin": margin, "small_margin": True, **HJ},
+            },
             "pursuers": [{"kind": "hj_optimal", **HJ}],
         },
         base=aacas.preset("paper-v1"),
@@ -577,6 +580,25 @@ def test_the_hj_filter_needs_one_table_per_batch() -> None:
         build_setup(sc, {"evader.speed": np.array([4.0, 5.0])})
     with pytest.raises(aacas.ConfigError, match="value table"):
         aacas.Scenario.from_dict({"evader": {"filter": {"kind": "hj", "nodes": 301}}})
+
+
+def test_an_hj_margin_below_the_validated_one_needs_asking_for() -> None:
+    from aacas.components.filters.barriers import HJ_MARGIN_CELLS, hj_margin
+
+    least = hj_margin(51)
+    assert least == pytest.approx(HJ_MARGIN_CELLS * 36.0 / 50)  # 1.5 cells of 0.72 m
+    with pytest.raises(aacas.ConfigError, match=r"margin = 0\.5 m: below 1\.08 m.*small_margin"):
+        aacas.Scenario.from_dict({"evader": {"filter": {"kind": "hj", "margin": 0.5}}})
+    aacas.Scenario.from_dict({"evader": {"filter": {"kind": "hj", "margin": least}}})
+    aacas.Scenario.from_dict({"evader": {"filter": {"kind": "hj", "margin": 0.6, "nodes": 91}}})
+    ok = {"kind": "hj", "margin": 0.5, "small_margin": True}
+    aacas.Scenario.from_dict({"evader": {"filter": ok}})
+    # a per-episode margin is checked when the batch is built
+    sc = aacas.Scenario.from_dict({"evader": {"filter": {"kind": "hj"}}})
+    with pytest.raises(aacas.ConfigError, match=r"evader\.filter\.margin = 0\.3 m"):
+        build_setup(sc, {"evader.filter.margin": np.array([1.0, 0.3])})
+    # the barrier kinds take any margin
+    aacas.Scenario.from_dict({"evader": {"filter": {"kind": "hocbf_distance", "margin": 0.1}}})
 
 
 @pytest.mark.parametrize("kind", ["hocbf_distance", "velocity_obstacle"])

@@ -47,20 +47,42 @@ from aacas.core.units import NonNegative, Rate
 FilterKind = Literal["hocbf_distance", "collision_cone", "hj"]
 #: Without an evader ``u_max``, a barrier filter's bound is this turn per step (rad) over dt.
 CBF_TURN_PER_STEP = 0.5
-#: The ``hj`` filter's default value margin, in cells of its table's position grid.
-HJ_MARGIN_CELLS = 1.25
+#: The ``hj`` filter's default value margin, in cells of its table's position grid; also
+#: the least margin validated against the HJ-optimal pursuer (51^3, 71^3 and 91^3 tables).
+HJ_MARGIN_CELLS = 1.5
 
 
 def hj_margin(nodes: int, domain: tuple[float, float, float, float] = DEFAULT_DOMAIN) -> float:
     """The ``hj`` filter's default margin (m): :data:`HJ_MARGIN_CELLS` grid cells.
 
-    The value read from a table is off by up to about a cell's width, and the error
-    adds up along a filtered trajectory; on the 91^3 table of the position test (0.4 m
-    cells) half a metre keeps every start outside ``U(T)`` free of collisions within
-    ``T`` (``docs/safety-filters.md``), where 0.25 m does not.
+    The value read from a table is off by up to about a cell's width (trilinear
+    interpolation of a value whose position gradient is at most 1), and the error adds
+    up along a filtered trajectory that switches at ``V = margin`` many times. On the
+    position test with eight pursuer headings against the HJ-optimal pursuer
+    (``benchmarks/hj_filter.py --headings 8``), 1.5 cells keeps every start beyond a
+    band of ``U(T)``'s boundary free of collisions within ``T`` on 51^3, 71^3 and 91^3
+    tables, where 1.25 cells does not on 51^3 (``docs/safety-filters.md``).
     """
     spacing = max((domain[1] - domain[0]), (domain[3] - domain[2])) / (nodes - 1)
     return HJ_MARGIN_CELLS * spacing
+
+
+def check_hj_margin(margin: Array, nodes: int, allowed: bool) -> None:
+    """Refuse an ``hj`` margin below the validated :func:`hj_margin` unless ``allowed``.
+
+    Raises:
+        ConfigError: naming ``evader.filter.margin``, the least validated value and the
+            switch that accepts a smaller one.
+    """
+    least = hj_margin(nodes)
+    m = np.asarray(margin, dtype=float)
+    low = m[np.isfinite(m) & (m < least * (1.0 - 1e-9))]
+    if len(low) and not allowed:
+        raise ConfigError(
+            f"evader.filter.margin = {float(low.min()):g} m: below {least:.4g} m, the least "
+            f"margin validated for a {nodes}^3 table ({HJ_MARGIN_CELLS:g} cells of its "
+            "grid); set evader.filter.small_margin = true to use it anyway"
+        )
 
 
 #: Guards divisions in the cone barrier (m, m/s): inside the disc, or no relative motion.
@@ -80,7 +102,14 @@ class BuiltinFilterConfig(FilterConfig):
         None,
         description=(
             "barrier kinds: added to the radius, none = 0; hj: the value margin epsilon, "
-            "none = 1.25 cells of the table's position grid (m)"
+            "none = 1.5 cells of the table's position grid, also the least accepted (m)"
+        ),
+    )
+    small_margin: bool = Field(
+        False,
+        description=(
+            "hj: accept a margin below 1.5 cells of the table's grid, the least validated "
+            "against the HJ-optimal pursuer"
         ),
     )
     alpha1: Rate = Field(2.0, description="hocbf_distance: class-K gain of h (1/s)")
@@ -132,6 +161,11 @@ class BuiltinFilterConfig(FilterConfig):
                 )
             except ConfigError as exc:
                 raise ValueError(f"the value table: {exc}") from None
+            if self.margin is not None:
+                try:
+                    check_hj_margin(np.asarray([self.margin]), self.nodes, self.small_margin)
+                except ConfigError as exc:
+                    raise ValueError(str(exc).removeprefix("evader.filter.")) from None
         return self
 
 
@@ -146,6 +180,7 @@ STATIC_FILTER_FIELDS = frozenset(
         "nodes",
         "accuracy",
         "solver",
+        "small_margin",
     }
 )
 #: Per-episode fields of each kind (others keep their values but do nothing).
@@ -469,6 +504,7 @@ __all__ = [
     "cone_constraint",
     "cone_row",
     "cone_value",
+    "check_hj_margin",
     "hj_margin",
     "hocbf_constraint",
     "hocbf_row",

@@ -18,7 +18,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aacas.components.base import register
-from aacas.components.filters.barriers import BuiltinFilterConfig, hj_margin, nearest_row
+from aacas.components.filters.barriers import (
+    BuiltinFilterConfig,
+    check_hj_margin,
+    hj_margin,
+    nearest_row,
+)
 from aacas.components.filters.base import FilterRule, FilterView, Mask, SafetyFilter
 from aacas.components.filters.hocbf_distance import STATIC
 from aacas.core.errors import ConfigError
@@ -71,6 +76,7 @@ class HjFilter(SafetyFilter):
         n = context.n
         margin = np.asarray(columns["margin"], dtype=float)
         margin = np.where(np.isnan(margin), hj_margin(config.nodes, DEFAULT_DOMAIN), margin)
+        check_hj_margin(margin, config.nodes, config.small_margin)
         u_max = np.asarray(context.evader.u_max, dtype=float)
         bound = np.where(np.isfinite(u_max), u_max, TWO_PI)
         speed = np.asarray(context.evader.state.speed, dtype=float)
