@@ -60,9 +60,12 @@ FAULT_CLASSES: tuple[tuple[str, tuple[str, ...]], ...] = (
         ("tests/test_component_errors.py", "tests/test_user_components_cli.py"),
     ),
     ("output paths", ("tests/test_output_paths.py",)),
-    ("damaged or foreign stores and files", ("tests/test_store_faults.py",)),
     (
-        "the Python API and inputs",
+        "damaged or foreign stores and files",
+        ("tests/test_store_faults.py", "tests/test_store_damage.py"),
+    ),
+    (
+        "the Python API and small CLI inputs",
         ("tests/test_api_inputs.py", "tests/test_bad_inputs.py"),
     ),
     ("RL envs", ("tests/test_rl_inputs.py",)),
