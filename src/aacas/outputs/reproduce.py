@@ -542,6 +542,10 @@ def _serve(conn: Connection, parent: int, figures: bool) -> None:
         return
     except BaseException as exc:  # sent to the parent, raised there
         result = (False, exc)
+    finally:
+        # The work is over: a SIGTERM from now on (the parent stopping this process
+        # while it exits) just ends it, without a traceback from its exit handlers.
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _send(conn, result)
 
 
