@@ -384,7 +384,10 @@ def test_not_a_store_and_unwritable_outputs(tmp_path: Path, reference: Path) -> 
         (["sweep", cfg, "--out", str(plain / "s.zarr")], "not a folder"),
         (["plot", str(reference), *plot, "--out", str(tmp_path / "no" / "m.png")], "no such"),
         (["plot", str(reference), *plot, "--out", str(folder)], "a folder, not a file"),
-        (["plot", str(reference), *plot, "--out", str(tmp_path / "m.xyz")], "image format"),
+        (
+            ["plot", str(reference), *plot, "--out", str(tmp_path / "m.xyz")],
+            "cannot write a figure as .xyz",
+        ),
     ]
     for args, needle in cases:
         r = runner.invoke(app, args)
