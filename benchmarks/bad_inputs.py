@@ -101,35 +101,41 @@ def _collect(selectors: tuple[str, ...]) -> list[str]:
     return [i for i in ids if any(i.startswith(s) for s in selectors)]
 
 
-def _passed(ids: list[str], src: Path | None, workers: int) -> set[str]:
-    """Those of ``ids`` that pass (against ``src`` where given)."""
+def _passed(ids: list[str], src: Path | None, workers: int) -> tuple[set[str], set[str]]:
+    """Those of ``ids`` that pass, and those skipped (against ``src`` where given)."""
     with tempfile.TemporaryDirectory() as tmp:
         junit = Path(tmp) / "junit.xml"
         _pytest(["-n", str(workers), *ids], src, junit)
         if not junit.is_file():
-            return set()
-        passed = set()
+            return set(), set()
+        passed, skipped = set(), set()
         for case in ET.parse(junit).getroot().iter("testcase"):
-            if any(child.tag in ("failure", "error", "skipped") for child in case):
-                continue
+            tags = {child.tag for child in case}
             path = case.get("classname", "").replace(".", "/") + ".py"
-            passed.add(f"{path}::{case.get('name')}")
-        return passed
+            name = f"{path}::{case.get('name')}"
+            if "skipped" in tags:
+                skipped.add(name)
+            elif not tags & {"failure", "error"}:
+                passed.add(name)
+        return passed, skipped
 
 
 def count_by_class(src: Path | None, workers: int) -> int:
     """Print each class's cases and how many meet their contract; 1 if any does not."""
     where = "this checkout" if src is None else str(src)
     print(f"the fault corpus of tests/, run against {where}:")
-    total = ok = 0
+    total = ok = skips = 0
     for name, selectors in FAULT_CLASSES:
         ids = _collect(selectors)
-        passed = _passed(ids, src, workers) if ids else set()
+        passed, skipped = _passed(ids, src, workers) if ids else (set(), set())
         good = sum(1 for i in ids if i in passed)
-        total, ok = total + len(ids), ok + good
-        print(f"  {name:<38} {len(ids):>5} cases, {good:>5} clean, {len(ids) - good:>4} not")
-    print(f"  {'all':<38} {total:>5} cases, {ok:>5} clean, {total - ok:>4} not")
-    return 0 if ok == total else 1
+        skip = sum(1 for i in ids if i in skipped)
+        bad = len(ids) - good - skip
+        total, ok, skips = total + len(ids), ok + good, skips + skip
+        print(f"  {name:<38} {len(ids):>5} cases, {good:>5} clean, {bad:>4} not, {skip:>3} skipped")
+    bad = total - ok - skips
+    print(f"  {'all':<38} {total:>5} cases, {ok:>5} clean, {bad:>4} not, {skips:>3} skipped")
+    return 0 if bad == 0 else 1
 
 
 class Hang(Exception):

@@ -58,8 +58,8 @@ def test_by_class_counts_the_cases_that_meet_their_contract(
     assert ids and all(i.startswith("tests/test_trig.py::test_atan2") for i in ids)
     assert script.count_by_class(None, 1) == 0
     out = capsys.readouterr().out
-    assert f"{len(ids)} cases, {len(ids):>5} clean,    0 not" in out
+    assert f"{len(ids)} cases, {len(ids):>5} clean,    0 not,   0 skipped" in out
     # a case that fails is counted as not clean
-    monkeypatch.setattr(script, "_passed", lambda ids, src, workers: set(ids[1:]))
+    monkeypatch.setattr(script, "_passed", lambda ids, src, workers: (set(ids[1:]), set()))
     assert script.count_by_class(None, 1) == 1
     assert "1 not" in capsys.readouterr().out
