@@ -367,3 +367,48 @@ def test_a_folder_output_is_moved_in_whole(tmp_path: Path) -> None:
         atomic.write_text(stage / "sub" / "z.txt", "z")
         atomic.write_text(stage / "y.txt", "new")
     assert _tree(out) == {"sub": None, "sub/z.txt": b"z", "y.txt": b"new"}
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="/proc: Linux")
+def test_sigterm_to_reproduce_leaves_no_process_and_no_output(tmp_path: Path) -> None:
+    # SIGTERM while the output process is up (it starts first, within a second or
+    # so): the run stops, every process it started is gone, and nothing is left.
+    import signal
+    import time
+
+    out = tmp_path / "results"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "aacas.cli", "reproduce", "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
+
+    def children() -> list[int]:
+        found = []
+        for entry in Path("/proc").iterdir():
+            try:
+                stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except (OSError, IndexError):
+                continue
+            if entry.name.isdigit() and int(stat[3]) == proc.pid:  # its session
+                found.append(int(entry.name))
+        return found
+
+    try:
+        deadline = time.monotonic() + 60
+        while not [c for c in children() if c != proc.pid] and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None, "reproduce ended before it could be stopped"
+        os.kill(proc.pid, signal.SIGTERM)
+        _, stderr = proc.communicate(timeout=60)
+        assert "Traceback" not in stderr.decode(), stderr.decode()
+        for _ in range(100):  # the children go within moments of the parent
+            if not children():
+                break
+            time.sleep(0.05)
+        assert children() == []
+    finally:
+        for pid in children():  # whatever a failure left: gone, not left running
+            os.kill(pid, signal.SIGKILL)
+    assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
