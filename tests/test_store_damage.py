@@ -323,3 +323,15 @@ def test_a_resume_recomputes_a_tile_whose_flag_is_damaged(clean: Path, tmp_path:
     r = runner.invoke(app, ["sweep", str(cfg), "--out", str(out)])
     assert r.exit_code == 0 and "5 of 6 tiles already written" in r.output, r.output
     assert _files(out) == _files(clean)
+
+
+@pytest.mark.parametrize("kind", ["garbage-chunk", "swapped-chunks", "garbage-coordinate"])
+def test_running_the_sweep_again_does_not_print_a_damaged_stores_rates(
+    clean: Path, tmp_path: Path, kind: str
+) -> None:
+    # The same sweep command on a finished store reads it back to print its rates:
+    # a damaged one is refused as every other reader refuses it.
+    out = _damaged(tmp_path, clean, kind)
+    cfg = clean.parent / "grid.toml"
+    r = runner.invoke(app, ["sweep", str(cfg), "--out", str(out)])
+    _one_error_line(r, str(out), "is damaged", "--repair")

@@ -126,6 +126,7 @@ def sweep(
                         f"{store.tiling.count} tiles already written"
                     )
                 _run_store(store, executor if todo else None, todo, cfg.name, str(out))
+                store.check()  # the rates below read it back: never from a damaged store
                 ds = store.dataset()
         finally:
             if hasattr(executor, "close"):
