@@ -79,10 +79,17 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from aacas.core.atomic import write_file
 from aacas.core.errors import ConfigError
 from aacas.core.kinematics import Array
-from aacas.core.reach_tables import DEFAULT_DOMAIN, SCHEME_VERSION, TWO_PI, ReachKey, cache_dir
+from aacas.core.reach_tables import (
+    DEFAULT_DOMAIN,
+    SCHEME_VERSION,
+    TWO_PI,
+    ReachKey,
+    cache_dir,
+    load_npz,
+    save_npz,
+)
 from aacas.core.tables import Grid3, interpolate
 
 #: The most evader turns tried per step.
@@ -585,34 +592,16 @@ _ARRAYS = ("capture_time", "value")
 
 
 def _load(key: CaptureKey) -> CaptureTable | None:
-    path = cache_path(key)
-    if not path.is_file():
+    got = load_npz(cache_path(key), key.describe(), _ARRAYS, key.shape)
+    if got is None:
         return None
-    t0 = time.perf_counter()
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            stored = json.loads(str(data["key"]))
-            arrays = {k: np.ascontiguousarray(data[k], dtype=np.float32) for k in _ARRAYS}
-    except (OSError, ValueError, KeyError):
-        return None  # damaged or foreign: recompute and overwrite
-    if stored != key.describe() or any(a.shape != key.shape for a in arrays.values()):
-        return None
-    return CaptureTable(key, key.grid, seconds=time.perf_counter() - t0, cached=True, **arrays)
+    arrays, seconds = got
+    return CaptureTable(key, key.grid, seconds=seconds, cached=True, **arrays)
 
 
 def _save(table: CaptureTable) -> Path:
-    path = cache_path(table.key)
-    path.parent.mkdir(parents=True, exist_ok=True)
-
-    def write(tmp: Path) -> None:
-        with open(tmp, "wb") as f:  # a file object: savez adds no suffix
-            np.savez(
-                f,
-                key=np.array(json.dumps(table.key.describe(), sort_keys=True)),
-                **{k: getattr(table, k) for k in _ARRAYS},
-            )
-
-    return write_file(path, write)
+    arrays = {k: getattr(table, k) for k in _ARRAYS}
+    return save_npz(cache_path(table.key), table.key.describe(), arrays)
 
 
 def capture_tables(keys: Sequence[CaptureKey], *, cache: bool = True) -> list[CaptureTable]:

@@ -269,38 +269,53 @@ def cache_path(key: ReachKey) -> Path:
 _MEMORY: dict[ReachKey, ValueTable] = {}
 
 
-def _load(key: ReachKey) -> ValueTable | None:
-    path = cache_path(key)
+def load_npz(
+    path: Path, describe: dict[str, Any], names: tuple[str, ...], shape: tuple[int, ...]
+) -> tuple[dict[str, NDArray[np.float32]], float] | None:
+    """A table cache file's float32 arrays ``names`` and the seconds to load them.
+
+    ``None`` where there is no file, or it is damaged or foreign: written for another
+    key than ``describe``, or an array of another shape (the caller recomputes it).
+    """
     if not path.is_file():
         return None
     t0 = time.perf_counter()
     try:
         with np.load(path, allow_pickle=False) as data:
             stored = json.loads(str(data["key"]))
-            arrays = {k: np.ascontiguousarray(data[k], dtype=np.float32) for k in _ARRAYS}
+            arrays = {k: np.ascontiguousarray(data[k], dtype=np.float32) for k in names}
     except (OSError, ValueError, KeyError):
-        return None  # damaged or foreign: recompute and overwrite
-    if stored != key.describe() or any(a.shape != key.shape for a in arrays.values()):
         return None
-    return ValueTable(key, key.grid, seconds=time.perf_counter() - t0, cached=True, **arrays)
+    if stored != describe or any(a.shape != shape for a in arrays.values()):
+        return None
+    return arrays, time.perf_counter() - t0
+
+
+def save_npz(path: Path, describe: dict[str, Any], arrays: dict[str, Any]) -> Path:
+    """Write a table cache file: its key ``describe`` (JSON) and ``arrays``, atomically."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:  # a file object: savez adds no suffix
+            np.savez(f, key=np.array(json.dumps(describe, sort_keys=True)), **arrays)
+
+    return write_file(path, write)
+
+
+def _load(key: ReachKey) -> ValueTable | None:
+    got = load_npz(cache_path(key), key.describe(), _ARRAYS, key.shape)
+    if got is None:
+        return None
+    arrays, seconds = got
+    return ValueTable(key, key.grid, seconds=seconds, cached=True, **arrays)
 
 
 _ARRAYS = ("value", "dv_dpsi", "s_e")
 
 
 def _save(table: ValueTable) -> Path:
-    path = cache_path(table.key)
-    path.parent.mkdir(parents=True, exist_ok=True)
-
-    def write(tmp: Path) -> None:
-        with open(tmp, "wb") as f:  # a file object: savez adds no suffix
-            np.savez(
-                f,
-                key=np.array(json.dumps(table.key.describe(), sort_keys=True)),
-                **{k: getattr(table, k) for k in _ARRAYS},
-            )
-
-    return write_file(path, write)
+    arrays = {k: getattr(table, k) for k in _ARRAYS}
+    return save_npz(cache_path(table.key), table.key.describe(), arrays)
 
 
 def _cached(key: ReachKey, compute: Callable[[], ValueTable], cache: bool) -> ValueTable:
@@ -346,6 +361,8 @@ __all__ = [
     "cache_path",
     "game_key",
     "hj_version",
+    "load_npz",
+    "save_npz",
     "to_relative",
     "to_world",
 ]
