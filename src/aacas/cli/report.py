@@ -42,7 +42,13 @@ def replay(
         Path | None, typer.Option(help="Also write an animation (MP4; needs ffmpeg).")
     ] = None,
 ) -> None:
-    """Re-simulate one cell of a sweep; check its outcome; draw (and animate) it."""
+    """Re-simulate one cell of a sweep; check its outcome; draw (and animate) it.
+
+    Writes OUT/trajectory.csv (one row per time: t, then x, y and heading of each
+    agent, as 'aacas simulate --out' writes it), OUT/trajectory.png and
+    OUT/scenario.json.
+    """
+    from aacas.outputs.episode import Episode
     from aacas.outputs.replay import (
         check_animation_path,
         draw,
@@ -80,10 +86,12 @@ def replay(
     else:
         console.print(f"replayed: {title} (as stored)", highlight=False)
     fig = draw(result.scenario, result.outcomes, result.trajectories, title)
+    episode = Episode(result.scenario, result.outcomes, result.trajectories)
     with atomic_folder(out, "--out") as stage:
+        episode.write_csv(stage / "trajectory.csv", "--out")
         write_text(stage / "scenario.json", result.scenario.model_dump_json(indent=2), "--out")
         _save_figure(fig, stage / "trajectory.png")
-    wrote = [out / "trajectory.png", out / "scenario.json"]
+    wrote = [out / "trajectory.csv", out / "trajectory.png", out / "scenario.json"]
     for option, path in (("--gif", gif), ("--mp4", mp4)):
         if path is not None:
             _animate(result.scenario, result.trajectories, path, title, option)

@@ -64,6 +64,22 @@ class Episode:
             f"min separation {float(o.min_separation[0]):.3f} m"
         )
 
+    def write_csv(self, path: Path, option: str | None = None) -> Path:
+        """Write :meth:`columns` as a CSV file (a header line, then one row per time).
+
+        Raises:
+            ConfigError: the file cannot be written.
+        """
+        cols = self.columns()
+        table = np.column_stack(list(cols.values()))
+        return write_file(
+            path,
+            lambda tmp: np.savetxt(
+                tmp, table, delimiter=",", header=",".join(cols), comments="", fmt="%.9g"
+            ),
+            option,
+        )
+
     def write(self, out: Path) -> list[Path]:
         """Write ``trajectory.csv``, ``scenario.json`` and ``trajectory.png`` under ``out``.
 
@@ -80,15 +96,7 @@ class Episode:
     def _write(self, out: Path) -> list[Path]:
         from aacas.plots import trajectories
 
-        cols = self.columns()
-        csv = out / "trajectory.csv"
-        table = np.column_stack(list(cols.values()))
-        write_file(
-            csv,
-            lambda tmp: np.savetxt(
-                tmp, table, delimiter=",", header=",".join(cols), comments="", fmt="%.9g"
-            ),
-        )
+        csv = self.write_csv(out / "trajectory.csv")
         config = write_text(out / "scenario.json", self.scenario.model_dump_json(indent=2))
         sc = self.scenario
         fig = trajectories(
