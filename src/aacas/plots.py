@@ -918,3 +918,81 @@ def vector_field(
         ax.set_ylabel("y (m)")
     left.legend(loc="lower left", fontsize="small", framealpha=0.9)
     return fig
+
+
+def many_trajectories(
+    batches: Sequence[Trajectories],
+    *,
+    title: str | None = None,
+    goal: tuple[float, float] | None = None,
+    alpha: float | None = None,
+    ax: Axes | None = None,
+) -> Figure:
+    """The paths of many episodes on one axes: evaders blue, pursuers red, thin and faint.
+
+    Each episode of each batch (``(F, B)`` arrays, NaN after its end) is one evader
+    line and one line per pursuer (``Line2D`` artists with ``gid`` ``"evader"`` and
+    ``"pursuer"``); starts are circles, ends crosses. ``alpha`` defaults to a value
+    that falls as the episodes grow in number. The key sits inside the axes; y
+    points up.
+    """
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7.0, 6.0), layout="constrained")
+    else:
+        fig = ax.get_figure()  # type: ignore[assignment]
+    count = sum(int(t.evader.x.shape[1]) for t in batches)
+    if alpha is None:
+        alpha = float(np.clip(8.0 / max(count, 1) ** 0.5, 0.08, 0.8))
+    width = 0.7
+    agents = ("evader", "pursuer")
+    colours = {"evader": "tab:blue", "pursuer": "tab:red"}
+    for traj in batches:
+        paths = [("evader", traj.evader)] + [("pursuer", p) for p in traj.pursuers]
+        for gid, states in paths:
+            x, y = states.x, states.y
+            for b in range(x.shape[1]):
+                ax.plot(x[:, b], y[:, b], color=colours[gid], lw=width, alpha=alpha, gid=gid)
+            alive = ~np.isnan(x)
+            last = np.maximum(alive.sum(axis=0) - 1, 0)
+            cols = np.arange(x.shape[1])
+            ax.scatter(x[0], y[0], s=10, marker="o", color=colours[gid], alpha=min(1.0, 2 * alpha))
+            ax.scatter(
+                x[last, cols],
+                y[last, cols],
+                s=14,
+                marker="x",
+                color=colours[gid],
+                alpha=min(1.0, 2 * alpha),
+                linewidths=0.8,
+            )
+    handles: list[Any] = [
+        Line2D([], [], color=colours[a], lw=1.5, label=f"{a} paths") for a in agents
+    ]
+    handles += [
+        Line2D([], [], color="0.3", marker="o", ls="", markersize=4, label="start"),
+        Line2D([], [], color="0.3", marker="x", ls="", markersize=5, label="end"),
+    ]
+    if goal is not None:
+        ax.plot(*goal, "*", color="gold", markersize=14, markeredgecolor="k", gid="goal")
+        handles.append(
+            Line2D(
+                [],
+                [],
+                marker="*",
+                color="gold",
+                markeredgecolor="k",
+                ls="",
+                markersize=10,
+                label="goal",
+            )
+        )
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.margins(0.05)
+    if ax.yaxis_inverted():
+        ax.invert_yaxis()
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.legend(handles=handles, loc="best", fontsize="small", framealpha=0.85)
+    if title:
+        ax.set_title(title)
+    return fig

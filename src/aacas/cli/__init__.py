@@ -3,9 +3,10 @@
 The commands are in this package's modules (:mod:`~aacas.cli.run`, :mod:`~aacas.cli.sweep`,
 :mod:`~aacas.cli.falsify`, :mod:`~aacas.cli.summary`, :mod:`~aacas.cli.plot`,
 :mod:`~aacas.cli.fields`, :mod:`~aacas.cli.report`, :mod:`~aacas.cli.reach`,
-:mod:`~aacas.cli.study`), what they share in :mod:`~aacas.cli.common`; ``app`` registers
-them in the order ``aacas --help`` lists them, each with :class:`~aacas.cli.common.PlainCommand`
-(help printed as written, flags shown as flags).
+:mod:`~aacas.cli.study`, :mod:`~aacas.cli.export`), what they share in
+:mod:`~aacas.cli.common`; ``app`` registers them in the order ``aacas --help`` lists them,
+each with :class:`~aacas.cli.common.PlainCommand` (help printed as written, flags shown as
+flags).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from typing import Annotated
 
 import typer
 
-from aacas.cli import falsify, fields, plot, reach, report, run, study, summary, sweep
+from aacas.cli import export, falsify, fields, plot, reach, report, run, study, summary, sweep
 from aacas.cli.common import PlainCommand, PlainGroup, console
 
 app = typer.Typer(
@@ -62,6 +63,8 @@ app.command("fields", cls=PlainCommand, hidden=True, help="Alias of 'list-fields
 )
 app.command(cls=PlainCommand)(report.report)
 app.command(cls=PlainCommand)(report.replay)
+app.command(cls=PlainCommand)(export.export)
+app.command(cls=PlainCommand)(export.trajectories)
 app.command(cls=PlainCommand)(reach.reach)
 app.add_typer(study.study_app, name="study")
 
