@@ -54,7 +54,7 @@ def test_y_points_up_by_default_ticks_at_the_ends_marks_unclipped(small: xr.Data
     assert {0.0, 20.0} <= set(ax.get_xticks()) and {-10.0, 10.0} <= set(ax.get_yticks())
     step = 20 / 8
     assert ax.get_xlim() == pytest.approx((-step / 2, 20 + step / 2))  # the grid's cells
-    dots = [line for line in ax.get_lines() if line.get_marker() == "o"]
+    dots = [line for line in ax.get_lines() if line.get_marker() in ("o", "*")]
     assert len(dots) == 2 and not any(d.get_clip_on() for d in dots)
     plt.close(fig)
     fig = failure_map(one, "pursuer_x", "pursuer_y", y_down=True)
@@ -64,7 +64,7 @@ def test_y_points_up_by_default_ticks_at_the_ends_marks_unclipped(small: xr.Data
 
 def test_averaged_maps_say_over_what_and_variables_have_units(small: xr.Dataset) -> None:
     fig = failure_map(small, "pursuer_x", "pursuer_y")  # averaged over variant
-    assert fig.axes[-1].get_ylabel() == "collision fraction over variant"
+    assert fig.axes[-1].get_ylabel() == "collision fraction over variant (no unit)"
     plt.close(fig)
     with pytest.raises(ValueError, match="outcome needs one episode per cell"):
         failure_map(small, "pursuer_x", "pursuer_y", var="outcome")
@@ -203,7 +203,7 @@ def test_reproduce_figures_show_the_data_cell_for_cell(
     shown = np.asarray(ax.collections[0].get_array()).reshape(50, 50)
     assert np.array_equal(shown, both["outcome"].transpose("pursuer_y", "pursuer_x").values)
     assert np.array_equal(shown == 0, both["collided"].values.T)
-    assert ax.yaxis_inverted()  # the paper's orientation
+    assert not ax.yaxis_inverted()  # y up, as every figure draws it
     plt.close(drawn[0])
 
 

@@ -391,7 +391,9 @@ def test_render_marks_follow_the_trajectory_figures() -> None:
     fig = trajectories(traj, goal=(20.0, 0.0), collision_radius=2.0)
     lines = {line.get_label(): line for line in fig.axes[0].get_lines()}
     assert to_hex(lines["evader"].get_color()) == to_hex(render.EVADER_COLOUR)
-    assert to_hex(lines["pursuer"].get_color()) == to_hex(render.pursuer_colour(0))
+    assert to_hex(lines["pursuer 0"].get_color()) == to_hex(render.pursuer_colour(0))
+    assert to_hex(lines["pursuer 1"].get_color()) == to_hex(render.pursuer_colour(1))
+    assert render.pursuer_colour(0) != render.pursuer_colour(1)  # one colour per pursuer
     assert to_hex(lines["obstacle"].get_color()) == to_hex(render.OBSTACLE_COLOUR)
     goal = lines["goal"]
     assert goal.get_marker() == render.GOAL_STYLE["marker"]

@@ -7,6 +7,7 @@ when one is given); nothing here runs a simulation.
 from __future__ import annotations
 
 import os
+import textwrap
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +27,8 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Circle, Patch  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
+from aacas import style  # noqa: E402
+
 if TYPE_CHECKING:
     from aacas.engines import Trajectories
 
@@ -37,6 +40,8 @@ _LABELS = {
     "pursuer_heading": "pursuer start heading",
     "u_max": "evader turn-rate bound",
 }
+#: Written after a label whose quantity has no unit (a fraction, a name).
+NO_UNIT = "(no unit)"
 
 
 def _edges(centres: np.ndarray) -> np.ndarray:
@@ -49,7 +54,48 @@ def _edges(centres: np.ndarray) -> np.ndarray:
 def _label(ds: xr.Dataset, dim: str) -> str:
     units = ds[dim].attrs.get("units", "")
     name = _LABELS.get(dim, dim.replace("_", " "))
-    return f"{name} ({units})" if units else name
+    return f"{name} ({units})" if units else f"{name} {NO_UNIT}"
+
+
+def _wrap(text: str, width_in: float, fontsize: float) -> str:
+    """``text`` with each line broken to fit ``width_in`` inches at ``fontsize`` points."""
+    chars = max(20, int(width_in * 72 / (0.55 * fontsize)))
+    return "\n".join(
+        textwrap.fill(line, chars, break_long_words=False) for line in text.split("\n")
+    )
+
+
+def _set_title(ax: Axes, title: str, room: float | None = None) -> None:
+    """The axes' title, its lines broken where they would run past the figure's edge.
+
+    ``room``: the fraction of the figure's width a line may take (default: from the
+    axes' position, centred on them).
+    """
+    fig = ax.get_figure()
+    assert isinstance(fig, Figure)
+    box = ax.get_position()
+    if room is None:
+        room = 2 * min(box.x0 + box.width / 2, 1 - box.x0 - box.width / 2) - 0.02
+    ax.set_title(_wrap(title, room * fig.get_figwidth(), 11.0))  # about "large", 12 pt
+
+
+def _colorbar(fig: Figure, mesh: Any, ax: Axes, label: str) -> None:
+    """A colour bar beside ``ax``, its label broken to fit the axes' height."""
+    height = ax.get_position().height * fig.get_figheight()
+    fig.colorbar(mesh, ax=ax, label=_wrap(label, height, 10.0))
+
+
+def _tick_labels(ticks: np.ndarray) -> list[str]:
+    """Tick labels: round values as they are, the grid's ends to the ticks' precision.
+
+    An end that is not a round number (``0.004689``, ``-9.998``: the extremes of drawn
+    samples) is rounded to one decimal place finer than the step between ticks.
+    """
+    if len(ticks) < 2:
+        return [f"{t:.4g}" for t in ticks]
+    step = float(np.min(np.abs(np.diff(ticks))))
+    decimals = max(0, 1 - int(np.floor(np.log10(step)))) if step > 0 else 3
+    return [f"{round(float(t), decimals) + 0.0:.4g}" for t in ticks]
 
 
 def select(data: Any, where: Mapping[str, Any] | None) -> Any:
@@ -112,33 +158,48 @@ def _axis_values(ds: xr.Dataset, dim: str) -> tuple[np.ndarray, list[str] | None
 def _mark_handles(marks: Mapping[str, Any]) -> list[Any]:
     handles: list[Any] = []
     if "evader" in marks:
-        handles.append(Line2D([], [], marker="o", ls="", color="tab:orange", label="evader start"))
+        handles.append(
+            Line2D(
+                [], [], ls="", color=style.EVADER_COLOUR, label="evader start", **style.START_STYLE
+            )
+        )
     if "goal" in marks:
-        handles.append(Line2D([], [], marker="o", ls="", color="tab:blue", label="goal"))
+        handles.append(Line2D([], [], ls="", label="goal", **style.GOAL_STYLE))
     if "collision_radius" in marks and "evader" in marks:
         r = float(marks["collision_radius"])
-        handles.append(Line2D([], [], color="red", ls=":", lw=2, label=f"collision radius {r:g} m"))
+        handles.append(
+            Line2D(
+                [],
+                [],
+                color=style.COLLISION_COLOUR,
+                ls=style.COLLISION_STYLE["linestyle"],
+                lw=style.COLLISION_STYLE["linewidth"],
+                label=f"collision radius {r:g} m",
+            )
+        )
     return handles
+
+
+def _draw_points(ax: Axes, marks: Mapping[str, Any]) -> None:
+    """The evader start and the goal, unclipped: a mark on the grid's edge is drawn whole."""
+    if "evader" in marks:
+        ax.plot(
+            *marks["evader"],
+            ls="",
+            color=style.EVADER_COLOUR,
+            clip_on=False,
+            zorder=5,
+            **style.START_STYLE,
+        )
+    if "goal" in marks:
+        ax.plot(*marks["goal"], ls="", clip_on=False, zorder=5, **style.GOAL_STYLE)
 
 
 def _draw_marks(ax: Axes, marks: Mapping[str, Any]) -> list[Any]:
     """Draw the evader start, goal and collision circle; their legend handles."""
     if "collision_radius" in marks and "evader" in marks:
-        ax.add_patch(
-            Circle(
-                marks["evader"],
-                marks["collision_radius"],
-                fill=False,
-                color="red",
-                linestyle=":",
-                linewidth=2,
-            )
-        )
-    # Unclipped: a mark on the grid's edge is drawn whole.
-    if "evader" in marks:
-        ax.plot(*marks["evader"], "o", color="tab:orange", clip_on=False, zorder=5)
-    if "goal" in marks:
-        ax.plot(*marks["goal"], "o", color="tab:blue", clip_on=False, zorder=5)
+        ax.add_patch(Circle(marks["evader"], marks["collision_radius"], **style.COLLISION_STYLE))
+    _draw_points(ax, marks)
     return _mark_handles(marks)
 
 
@@ -193,7 +254,8 @@ def failure_map(
         ax: axes to draw into (a new figure otherwise).
         title: axes title.
         marks: ``{"evader": (x, y), "goal": (x, y), "collision_radius": r}`` to mark
-            the evader start (orange), goal (blue) and collision circle (red dotted),
+            the evader start (hollow blue circle), goal (gold star) and collision circle
+            (red dotted; :mod:`aacas.style`),
             for maps over the pursuer's start position.
         var: ``"collided"`` (collision or not; the fraction when averaged),
             ``"outcome"`` (the three classes; needs one episode per cell), any other
@@ -219,11 +281,14 @@ def failure_map(
     done = sel["outcome"] >= 0 if has_outcome else xr.ones_like(sel["collided"], dtype=bool)
     da = sel[var].where(done)  # NaN where not computed yet
     values = da.mean(dim=rest).transpose(y, x).values if rest else da.transpose(y, x).values
+    new = ax is None
     if ax is None:
         # Fixed margins: a layout engine would cost more than drawing the map.
+        bar = var not in ("outcome", "collided") or bool(rest)  # a colour bar at the right
         new_fig, ax = plt.subplots(figsize=(5.6, 5.6 if legend else 5.0))
         bottom = 0.22 if legend else 0.11
-        new_fig.subplots_adjust(left=0.14, right=0.97, bottom=bottom, top=0.92)
+        right = 0.93 if bar else 0.97
+        new_fig.subplots_adjust(left=0.14, right=right, bottom=bottom, top=0.88)
     fig = ax.get_figure()
     assert isinstance(fig, Figure)
     xs, xnames = _axis_values(sel, x)
@@ -244,9 +309,9 @@ def failure_map(
         )
         if rest == ["repeat"]:
             n = sel.sizes["repeat"]
-            fig.colorbar(mesh, ax=ax, label=f"collision probability (fraction of {n} repeats)")
+            _colorbar(fig, mesh, ax, f"collision probability over {n} repeats {NO_UNIT}")
         elif rest:
-            fig.colorbar(mesh, ax=ax, label=f"collision fraction over {', '.join(rest)}")
+            _colorbar(fig, mesh, ax, f"collision fraction over {', '.join(rest)} {NO_UNIT}")
         else:
             hit = int(np.nansum(values))
             free = int(np.sum(values == 0))
@@ -261,11 +326,10 @@ def failure_map(
         mesh = ax.pcolormesh(_edges(xs), _edges(ys), values, cmap=cmap, rasterized=True)
         attrs = ds[var].attrs
         label = str(attrs.get("long_name", var))
-        if attrs.get("units"):
-            label += f" ({attrs['units']})"
         if rest:
             label = f"mean {label} over {', '.join(rest)}"
-        fig.colorbar(mesh, ax=ax, label=label)
+        label += f" ({attrs['units']})" if attrs.get("units") else f" {NO_UNIT}"
+        _colorbar(fig, mesh, ax, label)
         if np.isnan(values).any():
             handles = [Patch(facecolor="white", edgecolor="0.4", label="no value (NaN)")]
     if marks:
@@ -277,13 +341,22 @@ def failure_map(
     for set_ticks, centres, names in ((ax.set_xticks, xs, xnames), (ax.set_yticks, ys, ynames)):
         if names is None:
             ticks = _ticks(centres)
-            set_ticks(ticks, [f"{t:.4g}" for t in ticks])
+            set_ticks(ticks, _tick_labels(ticks))
         else:
             set_ticks(centres, names)
     if legend and handles:
         _map_key(ax, handles)
     _finish(ax, ds, x, y, title, y_down)
+    if new:
+        _room_for_title(fig, ax)
     return fig
+
+
+def _room_for_title(fig: Figure, ax: Axes) -> None:
+    """Lower the axes' top so that their title's lines fit (fixed margins, no layout engine)."""
+    title = ax.get_title()
+    lines = title.count("\n") + 1 if title else 0
+    fig.subplots_adjust(top=1 - (0.25 + 0.22 * lines) / fig.get_figheight())
 
 
 def _map_key(ax: Axes, handles: list[Any]) -> None:
@@ -345,7 +418,8 @@ def failure_maps(
                 counts = [int(np.sum(values == k)) for k in range(3)]
                 ax.collections[0].set_array(np.ma.masked_invalid(values))
                 _map_key(ax, outcome_handles(counts, missing) + _mark_handles(marks or {}))
-                ax.set_title(title or "")
+                _set_title(ax, title or "")
+                _room_for_title(fig, ax)
             else:
                 if fig is not None:
                     plt.close(fig)
@@ -418,7 +492,7 @@ def _finish(ax: Axes, ds: xr.Dataset, x: str, y: str, title: str | None, y_down:
     ax.set_xlabel(_label(ds, x))
     ax.set_ylabel(_label(ds, y))
     if title:
-        ax.set_title(title)
+        _set_title(ax, title)
 
 
 #: The classes of a failure map held against the unavoidable set ``U(T)``, in code order.
@@ -458,12 +532,17 @@ def reach_map(
     white: escaped, escapable.
     """
     code = reach_classes(caught, unavoidable).transpose(y, x)
+    new = ax is None
     if ax is None:
-        new_fig, ax = plt.subplots(figsize=(5.6, 6.0 if legend else 5.0))
-        new_fig.subplots_adjust(left=0.14, right=0.97, bottom=0.26 if legend else 0.11, top=0.92)
+        new_fig, ax = plt.subplots(figsize=(6.4, 6.4 if legend else 5.0))
+        new_fig.subplots_adjust(left=0.14, right=0.97, bottom=0.27 if legend else 0.11, top=0.88)
     fig = ax.get_figure()
     assert isinstance(fig, Figure)
     ds = code.to_dataset()
+    for dim in (x, y):  # the axes' units, from either map
+        units = caught[dim].attrs.get("units") or unavoidable[dim].attrs.get("units")
+        if units:
+            ds[dim].attrs["units"] = units
     xs, _ = _axis_values(ds, x)
     ys, _ = _axis_values(ds, y)
     cmap = ListedColormap([c for _, c in REACH_CLASSES])
@@ -476,9 +555,7 @@ def reach_map(
         for k, (label, c) in enumerate(REACH_CLASSES)
     ]
     if marks and "evader" in marks:
-        ax.plot(*marks["evader"], "o", color="tab:orange", clip_on=False, zorder=5)
-        if "goal" in marks:
-            ax.plot(*marks["goal"], "o", color="tab:blue", clip_on=False, zorder=5)
+        _draw_points(ax, marks)
         handles += _mark_handles({k: v for k, v in marks.items() if k != "collision_radius"})
         ax.set_aspect("equal")
     ex, ey = _edges(xs), _edges(ys)
@@ -489,12 +566,27 @@ def reach_map(
             handles=handles,
             loc="upper center",
             bbox_to_anchor=(0.5, -0.12),
-            ncol=1,
+            ncol=2,
             fontsize="small",
             frameon=False,
         )
     _finish(ax, ds, x, y, title, y_down)
+    if new and title:
+        _room_for_title(fig, ax)
     return fig
+
+
+#: A sampled map's default bin count gives about this many samples per bin.
+SAMPLES_PER_BIN = 10
+
+
+def default_bins(samples: int) -> int:
+    """Bins per axis for ``samples`` samples: about :data:`SAMPLES_PER_BIN` per bin.
+
+    ``round(sqrt(samples / SAMPLES_PER_BIN))``, from 2 to 200: 4,096 samples get 20 x 20
+    bins (10.2 per bin on average), 65,536 get 81 x 81 (10.0).
+    """
+    return int(np.clip(round(np.sqrt(samples / SAMPLES_PER_BIN)), 2, 200))
 
 
 def sample_map(
@@ -502,7 +594,7 @@ def sample_map(
     x: str,
     y: str,
     *,
-    bins: int = 40,
+    bins: int | None = None,
     where: Mapping[str, Any] | None = None,
     title: str | None = None,
     y_down: bool = False,
@@ -515,13 +607,17 @@ def sample_map(
     the fraction of its samples that collided; bins without samples are drawn in the
     "no samples" colour, and bins with fewer than ``min_samples`` samples are
     hatched (their fraction rests on a handful of episodes). The key gives the
-    number of samples and their count per bin. Ticks include both ends of the
-    sampled range; ``marks`` (as in :func:`failure_map`) draws the evader start,
-    goal and collision circle; ``y_down`` gives the paper's orientation.
+    number of samples and their count per bin. ``bins`` (per axis) defaults to
+    :func:`default_bins` of the sample count: about :data:`SAMPLES_PER_BIN` samples per
+    bin on average. Ticks include both ends of the sampled range; ``marks`` (as in
+    :func:`failure_map`) draws the evader start, goal and collision circle; ``y_down``
+    gives the paper's orientation.
     """
     for name in (x, y):
         if name not in ds.coords or ds[name].dims != ("sample",):
             raise ValueError(f"{name!r} is not a sampled coordinate of the result")
+    if bins is None:
+        bins = default_bins(ds.sizes["sample"])
     if not isinstance(bins, int) or bins < 1:
         raise ValueError(f"bins must be a positive whole number, got {bins!r}")
     sel = select(ds, where)
@@ -537,19 +633,20 @@ def sample_map(
     count, _, _ = np.histogram2d(xs[done], ys[done], [edges_x, edges_y])
     with np.errstate(invalid="ignore", divide="ignore"):
         frac = hit / count
-    fig, ax = plt.subplots(figsize=(5.8, 6.2))
-    fig.subplots_adjust(left=0.14, right=0.95, bottom=0.27, top=0.92)
+    fig, ax = plt.subplots(figsize=(5.8, 6.8))
+    fig.subplots_adjust(left=0.14, right=0.93, bottom=0.3, top=0.9)
     cmap = plt.get_cmap("gray_r").with_extremes(bad=_NOT_COMPUTED)
     mesh = ax.pcolormesh(edges_x, edges_y, frac.T, cmap=cmap, vmin=0, vmax=1, rasterized=True)
-    fig.colorbar(mesh, ax=ax, label="collision fraction of the bin's samples")
+    _colorbar(fig, mesh, ax, f"collision fraction of the bin's samples {NO_UNIT}")
     sparse = (count > 0) & (count < min_samples)
     if sparse.any():
+        # Hatched, see-through: the bin's shade shows under red lines.
         ax.pcolor(
             edges_x,
             edges_y,
             np.ma.masked_where(~sparse.T, np.ones_like(count.T)),
             hatch="///",
-            alpha=0.0,
+            facecolor="none",
             edgecolor="tab:red",
             linewidth=0.0,
         )
@@ -587,7 +684,7 @@ def sample_map(
     ax.set_ylim(edges_y[0], edges_y[-1])
     for set_ticks, edges in ((ax.set_xticks, edges_x), (ax.set_yticks, edges_y)):
         ticks = _ticks(edges)
-        set_ticks(ticks, [f"{t:.4g}" for t in ticks])
+        set_ticks(ticks, _tick_labels(ticks))
     ax.legend(
         handles=handles,
         loc="upper center",
@@ -597,6 +694,8 @@ def sample_map(
         frameon=False,
     )
     _finish(ax, ds, x, y, title, y_down)
+    if title:
+        _room_for_title(fig, ax)
     return fig
 
 
@@ -618,7 +717,9 @@ def panel(
     height = 4.6 * nrows + 0.6
     fig, axes = plt.subplots(nrows, ncols, figsize=(5.0 * ncols, height), squeeze=False)
     bottom = (0.65 + 0.6) / height  # x labels, then a two-row key
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=bottom, top=0.92, wspace=0.25, hspace=0.3)
+    lines = suptitle.count("\n") + 1 if suptitle else 0
+    top = 1 - (0.45 + 0.22 * lines) / height
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=bottom, top=top, wspace=0.25, hspace=0.3)
     for i, value in enumerate(values):
         title = titles[i] if titles else f"{by} = {value}"
         failure_map(
@@ -650,53 +751,68 @@ def trajectories(
     goal: tuple[float, float] | None = None,
     collision_radius: float | None = None,
 ) -> Figure:
-    """Paths of the evader, the pursuer and scripted obstacles in one episode.
+    """Paths of the evader, each pursuer and scripted obstacles in one episode.
 
-    The red dotted circle (``collision_radius``) is drawn around the evader's last
-    position.
+    The marks are :mod:`aacas.style`'s: each agent's path in its colour, its start a
+    hollow circle, its end a filled dot; the goal a gold star; the red dotted circle
+    (``collision_radius``) around the evader's last position.
     """
     fig, ax = plt.subplots(figsize=(6.4, 5.0), layout="constrained")
     ex = traj.evader.x[:, episode]
     ey = traj.evader.y[:, episode]
-    ax.plot(ex, ey, color="tab:blue", label="evader")
-    ax.plot(ex[0], ey[0], "o", color="tab:green", label="evader start")
     last = np.flatnonzero(~np.isnan(ex))[-1]
-    for j, p in enumerate(traj.pursuers):
-        px = p.x[:, episode]
-        py = p.y[:, episode]
-        color = "tab:red" if j == 0 else f"C{(j + 2) % 10}"
-        name = "pursuer" if j == 0 else f"pursuer {j}"
-        ax.plot(px, py, color=color, label=name)
-        ax.plot(px[0], py[0], "s", color=color, label=f"{name} start")
+    agents = [("evader", traj.evader)] + [
+        (style.pursuer_name(j, len(traj.pursuers)), p) for j, p in enumerate(traj.pursuers)
+    ]
+    for a, (name, agent) in enumerate(agents):
+        colour = style.agent_colour(a)
+        x, y = agent.x[:, episode], agent.y[:, episode]
+        ax.plot(x, y, color=colour, label=name)
+        ax.plot(x[0], y[0], ls="", color=colour, zorder=5, **style.START_STYLE)
+        ax.plot(x[last], y[last], ls="", color=colour, zorder=5, **style.POSITION_STYLE)
+    _position_handles(ax)
     if traj.pursuers:
         if collision_radius is not None:
             ax.add_patch(
                 Circle(
                     (ex[last], ey[last]),
                     collision_radius,
-                    fill=False,
-                    color="red",
-                    linestyle=":",
                     label=f"collision radius {collision_radius:g} m (at the end)",
+                    **style.COLLISION_STYLE,
                 )
             )
     for k in range(traj.obstacles_x.shape[2]):
         ax.plot(
             traj.obstacles_x[:, episode, k],
             traj.obstacles_y[:, episode, k],
-            color="tab:gray",
+            color=style.OBSTACLE_COLOUR,
             label="obstacle" if k == 0 else None,
         )
+        ax.plot(
+            traj.obstacles_x[last, episode, k],
+            traj.obstacles_y[last, episode, k],
+            ls="",
+            **style.OBSTACLE_STYLE,
+        )
     if goal is not None:
-        ax.plot(*goal, "*", color="gold", markersize=14, markeredgecolor="k", label="goal")
+        ax.plot(*goal, ls="", label="goal", **style.GOAL_STYLE)
     ax.set_aspect("equal", adjustable="datalim")
     ax.margins(0.06)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     fig.legend(loc="outside lower center", ncol=4, fontsize="small", frameon=False)
     if title:
-        ax.set_title(title)
+        _set_title(ax, title, room=0.8)  # the layout engine may move the axes
     return fig
+
+
+def _position_handles(ax: Axes, now: bool = False) -> None:
+    """Key entries (no artists drawn) for the start and the end (or current) marks."""
+    for label, kw in (
+        ("start", style.START_STYLE),
+        ("position now" if now else "end", style.POSITION_STYLE),
+    ):
+        ax.plot([], [], ls="", color="0.3", label=label, **kw)
 
 
 def frame_indices(last: int, max_frames: int = 150) -> np.ndarray:
@@ -729,20 +845,22 @@ def animation(
     collision_radius: float | None = None,
     max_frames: int = 150,
 ) -> EpisodeAnimation:
-    """An animation of one episode: both agents, their trails, the collision circle, the clock.
+    """An animation of one episode: every agent, their trails, the collision circle, the clock.
 
     At most ``max_frames`` frames, at evenly spaced steps, the last step included.
-    Write it with :func:`save_animation`.
+    The marks are :mod:`aacas.style`'s (as :func:`trajectories`): each agent's start a
+    hollow circle, its position now a filled dot. Write it with :func:`save_animation`.
     """
     ex = traj.evader.x[:, episode]
     ey = traj.evader.y[:, episode]
     last = int(np.flatnonzero(~np.isnan(ex))[-1])
-    px = traj.pursuer.x[:, episode] if traj.pursuer is not None else None
-    py = traj.pursuer.y[:, episode] if traj.pursuer is not None else None
+    paths = [(traj.evader.x[:, episode], traj.evader.y[:, episode])] + [
+        (p.x[:, episode], p.y[:, episode]) for p in traj.pursuers
+    ]
     frames = frame_indices(last, max_frames)
 
-    xs = [ex[: last + 1], *([] if px is None else [px[: last + 1]])]
-    ys = [ey[: last + 1], *([] if py is None else [py[: last + 1]])]
+    xs = [x[: last + 1] for x, _ in paths]
+    ys = [y[: last + 1] for _, y in paths]
     if goal is not None:
         xs.append(np.array([goal[0]]))
         ys.append(np.array([goal[1]]))
@@ -754,44 +872,44 @@ def animation(
     width = 6.0
     height = 0.8 * width * aspect + 1.6
     fig, ax = plt.subplots(figsize=(width, height))
-    fig.subplots_adjust(left=0.14, right=0.97, bottom=1.0 / height, top=1 - 0.45 / height)
+    fig.subplots_adjust(left=0.14, right=0.97, bottom=1.2 / height, top=1 - 0.6 / height)
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     if title:
-        ax.set_title(title)
+        _set_title(ax, title)
+        _room_for_title(fig, ax)
     if goal is not None:
-        ax.plot(*goal, "*", color="gold", markersize=14, markeredgecolor="k", label="goal")
-    (e_trail,) = ax.plot([], [], color="tab:blue", label="evader")
-    (e_dot,) = ax.plot([], [], "o", color="tab:blue")
+        ax.plot(*goal, ls="", label="goal", **style.GOAL_STYLE)
     circle = None
     if collision_radius is not None:
         circle = Circle(
             (ex[0], ey[0]),
             collision_radius,
-            fill=False,
-            color="red",
-            linestyle=":",
             label=f"collision radius {collision_radius:g} m",
+            **style.COLLISION_STYLE,
         )
         ax.add_patch(circle)
-    p_trail = p_dot = None
-    if px is not None and py is not None:
-        (p_trail,) = ax.plot([], [], color="tab:red", label="pursuer")
-        (p_dot,) = ax.plot([], [], "s", color="tab:red")
+    moving = []
+    for a, (x, y) in enumerate(paths):
+        colour = style.agent_colour(a)
+        name = "evader" if a == 0 else style.pursuer_name(a - 1, len(paths) - 1)
+        ax.plot(x[0], y[0], ls="", color=colour, zorder=5, **style.START_STYLE)
+        (trail,) = ax.plot([], [], color=colour, label=name)
+        (dot,) = ax.plot([], [], ls="", color=colour, zorder=6, **style.POSITION_STYLE)
+        moving.append((trail, dot, x, y))
+    _position_handles(ax, now=True)
     clock = ax.text(0.02, 0.96, "", transform=ax.transAxes, va="top", family="monospace")
     fig.legend(loc="lower center", ncol=4, fontsize="small", frameon=False)
 
     def update(k: int) -> None:
-        e_trail.set_data(ex[: k + 1], ey[: k + 1])
-        e_dot.set_data([ex[k]], [ey[k]])
+        for trail, dot, x, y in moving:
+            trail.set_data(x[: k + 1], y[: k + 1])
+            dot.set_data([x[k]], [y[k]])
         if circle is not None:
             circle.center = (float(ex[k]), float(ey[k]))
-        if p_trail is not None and p_dot is not None and px is not None and py is not None:
-            p_trail.set_data(px[: k + 1], py[: k + 1])
-            p_dot.set_data([px[k]], [py[k]])
         clock.set_text(f"t = {float(traj.t[k]):5.2f} s")
 
     return EpisodeAnimation(fig, frames, update)
@@ -881,7 +999,7 @@ def vector_field(
     # Go-to-goal: the heading the planner takes when no obstacle is close.
     u, v = _unit(gx - x, gy - y)
     left.quiver(x, y, u, v, color="tab:blue", pivot="mid", width=0.004, **grid)
-    left.plot(gx, gy, "*", color="gold", markersize=16, markeredgecolor="k", label="goal")
+    left.plot(gx, gy, ls="", label="goal", **style.GOAL_STYLE)
     left.set_title("go-to-goal field")
 
     # Orbit field about the obstacle, e = p - c with c at the origin.
@@ -910,7 +1028,7 @@ def vector_field(
                 label=f"safety circle r_safe = {r_safe:g} m",
             )
         )
-        ax.plot(0.0, 0.0, "x", color="k", markersize=9, mew=2, label="obstacle")
+        ax.plot(0.0, 0.0, ls="", label="obstacle", **style.OBSTACLE_STYLE)
         ax.set_xlim(-half * 1.05, half * 1.05)
         ax.set_ylim(-half * 1.05, half * 1.05)
         ax.set_aspect("equal")

@@ -2,9 +2,10 @@
 
 Matplotlib is imported on the first frame, never by ``import aacas.rl``, and only through
 its object-oriented API (a :class:`matplotlib.figure.Figure` on an Agg canvas): no
-pyplot, and the user's backend is left as it is. The marks are those of
-:func:`aacas.plots.trajectories` and :func:`aacas.plots.animation`: the evader a blue
-dot, pursuer 0 a red square (the other pursuers squares in other colours), the goal a
+pyplot, and the user's backend is left as it is. The marks are the
+language of :mod:`aacas.style`, as every figure of :mod:`aacas.plots` draws it: each
+aircraft's current position a filled dot in its colour (the evader blue, pursuer 0 red,
+the others :func:`~aacas.style.pursuer_colour`), its start a hollow circle, the goal a
 gold star, the collision radius a red dotted circle around the evader, the scripted
 obstacles grey crosses; each aircraft has a short line along its heading. x points right and y
 up, on equal axes that hold the episode's start, the goal and every agent now.
@@ -17,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from aacas import style
 from aacas.core.errors import ConfigError
 from aacas.core.schema import Outcome
 from aacas.rl.game import Game
@@ -32,28 +34,13 @@ RENDER_MODES = ["rgb_array"]
 FRAME_PX = 480
 _DPI = 80
 
-#: Colours and marks, as :mod:`aacas.plots` draws trajectories.
-EVADER_COLOUR = "tab:blue"
-OBSTACLE_COLOUR = "tab:gray"
-COLLISION_COLOUR = "red"
-GOAL_STYLE: dict[str, Any] = {
-    "marker": "*",
-    "color": "gold",
-    "markersize": 16,
-    "markeredgecolor": "k",
-}
-
-
-#: Colours of pursuers 1, 2, ... in turn: matplotlib's cycle without the evader's blue
-#: (C0), the first pursuer's red (C3) and the obstacles' grey (C7).
-OTHER_PURSUER_COLOURS = ("C4", "C5", "C6", "C8", "C9", "C1", "C2")
-
-
-def pursuer_colour(j: int) -> str:
-    """Pursuer ``j``'s colour: ``tab:red`` for the first, then :data:`OTHER_PURSUER_COLOURS`."""
-    if j == 0:
-        return "tab:red"
-    return OTHER_PURSUER_COLOURS[(j - 1) % len(OTHER_PURSUER_COLOURS)]
+#: Colours and marks: :mod:`aacas.style`, as every figure of :mod:`aacas.plots` draws them.
+EVADER_COLOUR = style.EVADER_COLOUR
+OBSTACLE_COLOUR = style.OBSTACLE_COLOUR
+COLLISION_COLOUR = style.COLLISION_COLOUR
+GOAL_STYLE = style.GOAL_STYLE
+OTHER_PURSUER_COLOURS = style.OTHER_PURSUER_COLOURS
+pursuer_colour = style.pursuer_colour
 
 
 def check_render_mode(mode: Any, where: str) -> str | None:
@@ -127,23 +114,22 @@ class Renderer:
 
         ax.plot(gx, gy, ls="", zorder=3, **GOAL_STYLE)
         for k in range(ox.shape[1]):
-            ax.plot(ox[row, k], oy[row, k], "x", color=OBSTACLE_COLOUR, markersize=9, mew=2)
-        for a, state in enumerate(aircraft):
-            colour = EVADER_COLOUR if a == 0 else pursuer_colour(a - 1)
+            ax.plot(ox[row, k], oy[row, k], ls="", **style.OBSTACLE_STYLE)
+        for a, (state, start) in enumerate(zip(aircraft, starts, strict=True)):
+            colour = style.agent_colour(a)
+            ax.plot(
+                float(start.x[row]), float(start.y[row]), ls="", color=colour, **style.START_STYLE
+            )
             x, y = float(state.x[row]), float(state.y[row])
             c, sn = float(state.cos[row]), float(state.sin[row])
             ax.plot([x, x + arrow * c], [y, y + arrow * sn], color=colour, lw=2, zorder=4)
-            marker = "o" if a == 0 else "s"
-            ax.plot(x, y, marker, color=colour, markersize=9, zorder=5)
+            ax.plot(x, y, ls="", color=colour, zorder=5, **style.POSITION_STYLE)
         e = st.evader
         ax.add_patch(
             Circle(
                 (float(e.x[row]), float(e.y[row])),
                 radius,
-                fill=False,
-                color=COLLISION_COLOUR,
-                linestyle=":",
-                linewidth=1.5,
+                **style.COLLISION_STYLE,
             )
         )
         text = f"t = {float(st.t[row]):5.2f} s"
