@@ -250,3 +250,22 @@ def test_report_of_a_partial_store(tmp_path: Path) -> None:
     text = build(tmp_path / "part.zarr")
     assert "<dt>episodes computed</dt><dd>20 of 60</dd>" in text
     assert '<td class="l">all</td><td>20</td>' in text
+
+
+def test_replay_cells_list_collisions_after_the_first_step_first() -> None:
+    import numpy as np
+    import xarray as xr
+
+    from aacas.outputs.report import replay_cells
+
+    outcome = np.array([0, 0, 0, 1, 0, 2], dtype=np.int8)
+    steps = np.array([1, 1, 40, 50, 12, 60])
+    ds = xr.Dataset(
+        {"outcome": (("pursuer_x",), outcome), "steps": (("pursuer_x",), steps)},
+        coords={"pursuer_x": np.arange(6.0)},
+    )
+    picked = replay_cells(ds, limit=2)
+    assert [c["index"] for c in picked] == [(2,), (4,)]
+    assert not any(c["trivial"] for c in picked)
+    padded = replay_cells(ds, limit=3)
+    assert [c["trivial"] for c in padded] == [True, False, False]

@@ -406,10 +406,17 @@ def _marks(config: Any, x: str, y: str) -> dict[str, Any] | None:
     return None if config is None else map_marks(config, x, y)
 
 
-def _animate(scenario: Any, traj: Any, path: Path, title: str, option: str = "--gif") -> None:
+def _animate(
+    scenario: Any,
+    traj: Any,
+    path: Path,
+    title: str,
+    option: str = "--gif",
+    name: str | None = None,
+) -> None:
     from aacas.outputs.replay import animate
 
-    frames = animate(scenario, traj, path, title=title, option=option)
+    frames = animate(scenario, traj, path, title=title, option=option, name=name)
     console.print(f"wrote {path} ({frames} frames)", highlight=False)
 
 

@@ -79,12 +79,13 @@ def replay(
         )
     else:
         console.print(f"replayed: {title} (as stored)", highlight=False)
-    fig = draw(result.scenario, result.outcomes, result.trajectories, title)
+    name = f"{config.name}: {result.cell.coordinates()}"
+    fig = draw(result.scenario, result.outcomes, result.trajectories, f"{name}\n{title}")
     with atomic_folder(out, "--out") as stage:
         write_text(stage / "scenario.json", result.scenario.model_dump_json(indent=2), "--out")
         _save_figure(fig, stage / "trajectory.png")
     wrote = [out / "trajectory.png", out / "scenario.json"]
     for option, path in (("--gif", gif), ("--mp4", mp4)):
         if path is not None:
-            _animate(result.scenario, result.trajectories, path, title, option)
+            _animate(result.scenario, result.trajectories, path, title, option, name)
     console.print("wrote " + ", ".join(map(str, wrote)), highlight=False)

@@ -78,6 +78,7 @@ class Episode:
         return placed(files, stage, out)
 
     def _write(self, out: Path) -> list[Path]:
+        from aacas.outputs.replay import scenario_label
         from aacas.plots import trajectories
 
         cols = self.columns()
@@ -91,9 +92,10 @@ class Episode:
         )
         config = write_text(out / "scenario.json", self.scenario.model_dump_json(indent=2))
         sc = self.scenario
+        end = float(self.outcomes.end_time[0])
         fig = trajectories(
             self.trajectories,
-            title=f"{self.outcome} after {float(self.outcomes.end_time[0]):.2f} s",
+            title=f"{scenario_label(sc)}\n{self.outcome} after {end:.2f} s",
             goal=(sc.evader.goal_x, sc.evader.goal_y),
             collision_radius=sc.collision_radius,
         )

@@ -62,6 +62,27 @@ class Cell:
             parts.append(text)
         return ", ".join(parts)
 
+    def coordinates(self) -> str:
+        """The cell's values, e.g. ``pursuer_x = 6.122, pursuer_y = -2.041`` (4 figures)."""
+        return ", ".join(
+            f"{dim} = {value:.4g}" if isinstance(value, float) else f"{dim} = {value}"
+            for dim, value in self.values.items()
+        )
+
+
+def scenario_label(scenario: Scenario) -> str:
+    """One line naming an episode by its start: each pursuer's start and the evader's goal."""
+    parts = [
+        f"evader variant {getattr(scenario.evader, 'variant', scenario.evader.kind)}, goal "
+        f"({scenario.evader.goal_x:g}, {scenario.evader.goal_y:g})"
+    ]
+    active = [p for p in scenario.pursuers if getattr(p, "enabled", True)]
+    for j, p in enumerate(active):
+        name = "pursuer" if len(active) == 1 else f"pursuer {j}"
+        heading = f"{p.heading:.3g} rad" if isinstance(p.heading, float) else str(p.heading)
+        parts.append(f"{name} from ({p.x:g}, {p.y:g}), heading {heading}")
+    return "; ".join(parts)
+
 
 def _fmt(value: Any) -> str:
     return f"{value:.6g}" if isinstance(value, float) else str(value)
@@ -230,8 +251,11 @@ def animate(
     max_frames: int = MAX_FRAMES,
     fps: int = 15,
     option: str | None = None,
+    name: str | None = None,
 ) -> int:
     """Write an animation of one episode (``.gif`` or ``.mp4``); return its frame count.
+
+    Its title's first line is ``name`` (default: :func:`scenario_label`), then ``title``.
 
     Whole or not at all, its missing folders made (and removed again on failure).
 
@@ -244,9 +268,10 @@ def animate(
     from aacas.plots import animation, save_animation
 
     check_animation_path(path, option)
+    heading = scenario_label(scenario) if name is None else name
     anim = animation(
         traj,
-        title=title,
+        title=heading + (f"\n{title}" if title else ""),
         goal=(scenario.evader.goal_x, scenario.evader.goal_y),
         collision_radius=scenario.collision_radius,
         max_frames=max_frames,

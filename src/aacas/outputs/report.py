@@ -294,9 +294,9 @@ def reproduction_page(folder: Path) -> Page:
         ]
         key = (
             "<p>Key: black, a collision; white, the goal reached; light blue, a time-out "
-            "(counts as success). Orange dot: evader start; blue dot: goal; red dotted "
-            "circle: collision radius. The y axes follow the paper's orientation "
-            "(growing downward).</p>"
+            "(counts as success). Hollow blue circle: evader start; gold star: goal; red "
+            "dotted circle: collision radius. The y axes point up, as in every figure of "
+            "aacas (<code>aacas plot --y-down</code> draws a map in the paper's orientation).</p>"
         )
         page.add("Failure maps", key + "\n" + "\n".join(maps))
     else:
@@ -355,15 +355,30 @@ def _value(v: Any) -> str:
     return str(v)
 
 
+def _spread(flat: Any, limit: int) -> Any:
+    """Up to ``limit`` of ``flat``, spread evenly over it."""
+    import numpy as np
+
+    if flat.size == 0 or limit <= 0:
+        return flat[:0]
+    return flat[np.unique(np.linspace(0, flat.size - 1, min(limit, flat.size)).astype(int))]
+
+
 def replay_cells(ds: Any, limit: int = REPLAY_ROWS) -> list[dict[str, Any]]:
-    """Up to ``limit`` collision cells, spread evenly over the collisions in grid order."""
+    """Up to ``limit`` collision cells, spread evenly over the collisions in grid order.
+
+    Collisions after the first step come first; a collision at the first step (a
+    pursuer that starts inside the collision radius: trivial) is listed only where
+    there are fewer others, and its entry has ``"trivial": True``.
+    """
     import numpy as np
 
     outcome = ds["outcome"]
-    flat = np.flatnonzero(outcome.values.ravel() == 0)
-    if flat.size == 0:
-        return []
-    picks = flat[np.unique(np.linspace(0, flat.size - 1, min(limit, flat.size)).astype(int))]
+    collided = outcome.values.ravel() == 0
+    first = np.asarray(ds["steps"].values).ravel() <= 1 if "steps" in ds else collided & False
+    real = _spread(np.flatnonzero(collided & ~first), limit)
+    trivial = _spread(np.flatnonzero(collided & first), limit - real.size)
+    picks = np.sort(np.concatenate([real, trivial]))
     cells = []
     for f in picks:
         idx = np.unravel_index(int(f), outcome.shape)
@@ -373,7 +388,9 @@ def replay_cells(ds: Any, limit: int = REPLAY_ROWS) -> list[dict[str, Any]]:
                 cell["sample"] = int(i)
             else:
                 cell[str(dim)] = _item(ds[dim].values[i])
-        cells.append({"cell": cell, "index": tuple(int(i) for i in idx)})
+        cells.append(
+            {"cell": cell, "index": tuple(int(i) for i in idx), "trivial": bool(f in trivial)}
+        )
     return cells
 
 
@@ -506,21 +523,29 @@ def store_page(path: Path, source: str | None = None) -> Page:
         for c in cells:
             sel = ds.isel(dict(zip(ds["outcome"].dims, c["index"], strict=True)))
             cmd = replay_command(source, c["cell"])
+            radius = float(c["cell"].get("collision_radius", config.scenario.collision_radius))
+            closest = float(sel["min_separation"])
+            when = f"{float(sel['collision_time']):.2f}"
             lines.append(
                 [
                     _e(", ".join(f"{k} = {_value(v)}" for k, v in c["cell"].items())),
-                    f"{float(sel['collision_time']):.2f}",
-                    f"{float(sel['min_separation']):.3f}",
+                    when + (" (trivial: starts inside the radius)" if c["trivial"] else ""),
+                    f"{closest:.6g}",
+                    f"{radius - closest:.3g}",
                     f"<code>{_e(cmd)}</code>",
                 ]
             )
         body = (
-            "<p>A few cells that end in a collision (spread over the grid); each command "
-            "re-simulates that episode and draws it (<code>--gif FILE</code> animates it).</p>"
+            "<p>A few cells that end in a collision (spread over the grid), collisions after "
+            "the first step first; each command re-simulates that episode and draws it "
+            "(<code>--gif FILE</code> animates it). <em>min separation</em> is the smallest "
+            "distance between the evader and a pursuer or obstacle over the episode, "
+            f"below the collision radius ({config.scenario.collision_radius:g} m) by "
+            "<em>inside by</em>.</p>"
             + table(
-                ["cell", "collision at (s)", "min separation (m)", "replay"],
+                ["cell", "collision at (s)", "min separation (m)", "inside by (m)", "replay"],
                 lines,
-                left={0, 3},
+                left={0, 1, 4},
                 raw=True,
             )
         )

@@ -237,6 +237,13 @@ def write_tables(rows: list[Row], out: Path) -> list[Path]:
     return [csv_path, md_path]
 
 
+#: Each test's geometry, as its figures state it.
+GEOMETRY = {
+    "position": "evader from (0, 0) heading +x to the goal (20, 0); pursuer starts on the grid",
+    "velocity": "head-on: evader from (0, 0) to the goal (100, 0); "
+    "pursuer from (20, 0), heading -x",
+    "restricted": "evader from (0, 0) heading +x to the goal (30, 0); pursuer starts on the grid",
+}
 POSITION_MARKS = {"evader": (0.0, 0.0), "goal": (20.0, 0.0), "collision_radius": 2.0}
 RESTRICTED_MARKS = {"evader": (0.0, 0.0), "goal": (30.0, 0.0), "collision_radius": 2.0}
 
@@ -272,6 +279,7 @@ def _figure_jobs(datasets: Mapping[str, xr.Dataset], rows: list[Row], out: Path)
         ("position", ("pursuer_x", "pursuer_y"), POSITION_MARKS),
         ("velocity", ("evader_speed", "pursuer_speed"), None),
     ):
+        geometry = GEOMETRY[test]
         ds = datasets[test][["collided", "outcome"]]
         maps = []
         for variant in ds["variant"].values:
@@ -282,14 +290,14 @@ def _figure_jobs(datasets: Mapping[str, xr.Dataset], rows: list[Row], out: Path)
                     out / f"fig{num:02d}_{test}_{variant}.png",
                     ds.sel(variant=variant),
                     dims,
-                    f"Fig. {num}: {test} test, {variant}: {ours:.2f} % success",
+                    f"Fig. {num}: {test} test, variant {variant}: {ours:.2f} % success\n{geometry}",
                     dict(marks) if marks else None,
                 )
             )
         jobs.append(_Maps(tuple(maps)))
     ds = datasets["restricted"][["collided", "outcome"]]
     titles = tuple(
-        f"u_max = {u:g} rad/s: {rate[('restricted', f'u_max={u:g}')]:.2f} %"
+        f"evader u_max = {u:g} rad/s: {rate[('restricted', f'u_max={u:g}')]:.2f} %"
         for u in ds["u_max"].values
     )
     jobs.append(
@@ -297,7 +305,8 @@ def _figure_jobs(datasets: Mapping[str, xr.Dataset], rows: list[Row], out: Path)
             out / "fig09_restricted.png",
             ds,
             ("pursuer_x", "pursuer_y"),
-            "Fig. 9: restricted control (paper-v2, variant both)",
+            "Fig. 9: restricted control, paper-v2, variant both: the evader's turn rate "
+            f"bounded by u_max, the pursuer's not\n{GEOMETRY['restricted']}",
             dict(RESTRICTED_MARKS),
             by="u_max",
             titles=titles,
@@ -317,7 +326,7 @@ def _draw(job: _Figure) -> Path:
     from aacas.plots import failure_map, panel
 
     if job.by is None:
-        fig = failure_map(job.data, *job.dims, title=job.title, marks=job.marks, y_down=True)
+        fig = failure_map(job.data, *job.dims, title=job.title, marks=job.marks)
     else:
         fig = panel(
             job.data,
@@ -326,7 +335,6 @@ def _draw(job: _Figure) -> Path:
             titles=job.titles,
             marks=job.marks,
             suptitle=job.title,
-            y_down=True,
         )
     _save(fig, job.path, job.dpi)
     plt.close(fig)
@@ -337,9 +345,7 @@ def _draw_maps(job: _Maps) -> list[Path]:
     from aacas.plots import failure_maps
 
     first = job.maps[0]
-    figs = failure_maps(
-        ((m.data, m.title) for m in job.maps), *first.dims, marks=first.marks, y_down=True
-    )
+    figs = failure_maps(((m.data, m.title) for m in job.maps), *first.dims, marks=first.marks)
     return [_save(fig, m.path, m.dpi) for m, fig in zip(job.maps, figs, strict=True)]
 
 
