@@ -85,7 +85,8 @@ def replay(
         )
     else:
         console.print(f"replayed: {title} (as stored)", highlight=False)
-    fig = draw(result.scenario, result.outcomes, result.trajectories, title)
+    name = f"{config.name}: {result.cell.coordinates()}"
+    fig = draw(result.scenario, result.outcomes, result.trajectories, f"{name}\n{title}")
     episode = Episode(result.scenario, result.outcomes, result.trajectories)
     with atomic_folder(out, "--out") as stage:
         episode.write_csv(stage / "trajectory.csv", "--out")
@@ -94,5 +95,5 @@ def replay(
     wrote = [out / "trajectory.csv", out / "trajectory.png", out / "scenario.json"]
     for option, path in (("--gif", gif), ("--mp4", mp4)):
         if path is not None:
-            _animate(result.scenario, result.trajectories, path, title, option)
+            _animate(result.scenario, result.trajectories, path, title, option, name)
     console.print("wrote " + ", ".join(map(str, wrote)), highlight=False)
