@@ -172,6 +172,23 @@ def test_help_is_never_cut_and_shows_flags_as_flags(path: tuple[str, ...]) -> No
     assert "<bool>" not in out and "BOOLEAN" not in out, out
 
 
+@pytest.mark.parametrize("path", COMMANDS, ids=" ".join)
+def test_help_paragraphs_fill_their_lines(path: tuple[str, ...]) -> None:
+    """A description's lines are filled to the width: no word or two left on a line
+    mid-paragraph (the source's line breaks printed as they are, then wrapped again)."""
+    out = _help(path)
+    description = out.split("╭")[0].split("Usage:")[-1].splitlines()[1:]
+    paragraph: list[str] = []
+    for line in [*description, ""]:
+        text = line.strip()
+        if text:
+            paragraph.append(text)
+            continue
+        for inner in paragraph[:-1]:
+            assert len(inner) >= 50, f"a short line mid-paragraph: {inner!r}\n{out}"
+        paragraph = []
+
+
 def _source_texts(typer_app: typer.Typer, path: tuple[str, ...] = ()) -> Iterator[Any]:
     """(command words, help text as written in the source) of every command and option."""
     for info in typer_app.registered_commands:

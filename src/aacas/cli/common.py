@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import inspect
 import io
 import os
 import signal
@@ -55,7 +56,7 @@ class _PlainHelp:
             for attr in ("help", "short_help", "epilog"):
                 text = getattr(owner, attr, None)
                 if text:
-                    setattr(owner, attr, escape(text))
+                    setattr(owner, attr, escape(_reflow(text)))
 
     def make_context(self, *args: Any, **kwargs: Any) -> Any:
         """Parse the arguments; a usage error is one line ``error: ...``, exit status 2."""
@@ -68,6 +69,25 @@ class _PlainHelp:
             if isinstance(param, TyperOption) and param.is_flag and param.metavar is None:
                 param.metavar = ""
         return params
+
+
+def _reflow(text: str) -> str:
+    """Each paragraph of a help text on one line, for the console to wrap at its width.
+
+    A docstring's line breaks are where its source lines end; printed as they are, a
+    console narrower than the source wraps each long line again and leaves a word or
+    two alone on a line. A paragraph whose lines start with ``-`` or ``*`` (a list),
+    or are indented, keeps its lines.
+    """
+    paragraphs = inspect.cleandoc(text).split("\n\n")
+    out = []
+    for p in paragraphs:
+        lines = p.splitlines()
+        if any(x.lstrip().startswith(("- ", "* ")) or x.startswith(" ") for x in lines):
+            out.append(p)
+        else:
+            out.append(" ".join(" ".join(lines).split()))
+    return "\n\n".join(out)
 
 
 class PlainCommand(_PlainHelp, TyperCommand):
