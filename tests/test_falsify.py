@@ -448,6 +448,7 @@ def test_the_cli_maps_a_grid_and_resumes(tmp_path: Path) -> None:
     r = runner.invoke(app, ["falsify", str(toml), "--grid", "--out", str(out), "--tile-size", "2"])
     assert r.exit_code == 0, r.output
     assert re.search(r"\d+ of 4 cells falsified", r.output)
+    assert "g: 4/4 cells done, 100 %" in r.stderr, r.stderr  # counts cells, not episodes
     r = runner.invoke(app, ["sweep", str(toml), "--out", str(out)])
     assert r.exit_code == 0 and "nothing to do" in r.output, r.output
 

@@ -176,18 +176,22 @@ def _writes(fn: F) -> F:
 
 
 @contextmanager
-def _progress(total: int, label: str) -> Iterator[Callable[[int], None]]:
+def _progress(total: int, label: str, unit: str = "episodes") -> Iterator[Callable[[int], None]]:
+    """A progress callback ``advance(k)``: a bar on a terminal, else a line every few seconds.
+
+    ``unit``: what is counted (``episodes``, ``cells``, ``simulations``, ``frames``).
+    """
     columns = (
         TextColumn("{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),
-        TextColumn("episodes"),
+        TextColumn(unit),
         TimeRemainingColumn(),
     )
     if not err_console.is_terminal:  # a log or a pipe: a plain line every few seconds
         from aacas.core.progress import LogProgress
 
-        log = LogProgress(total, label, sys.stderr)
+        log = LogProgress(total, label, sys.stderr, unit=unit)
         yield log
         log.finish()
         return
@@ -376,12 +380,14 @@ def _save_palette_png(fig: Any, path: Path) -> None:
         image.convert("RGB").quantize(colors=256).save(path, format="PNG", optimize=True)
 
 
-def _run_store(store: Any, executor: Any, todo: int, label: str, out: str) -> None:
+def _run_store(
+    store: Any, executor: Any, todo: int, label: str, out: str, unit: str = "episodes"
+) -> None:
     """Compute a store's missing tiles; on Ctrl-C or SIGTERM, one line and exit 130/143."""
     if todo == 0:
         return
     interrupted: KeyboardInterrupt | None = None
-    with _progress(todo, label) as advance:
+    with _progress(todo, label, unit) as advance:
         try:
             if executor is not None:
                 store.run(executor, progress=advance)

@@ -113,7 +113,7 @@ def _falsify_grid(cfg: Any, out: Path, tile_size: int, workers: int | None, engi
                 highlight=False,
             )
         t0 = time.perf_counter()
-        _run_store(store, store if todo else None, todo, f"{cfg.name} (cells)", str(out))
+        _run_store(store, store if todo else None, todo, cfg.name, str(out), "cells")
         wall = time.perf_counter() - t0
         ds = store.dataset().load()
     n = int(ds["best_rho"].size)

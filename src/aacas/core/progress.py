@@ -53,6 +53,7 @@ class LogProgress:
         total: units of work in all.
         label: what runs (the sweep's name).
         stream: where the lines go (stderr).
+        unit: what is counted (``episodes``, ``cells``, ...).
         every: seconds between lines (default: :func:`interval`).
         clock: the time source (seconds; tests give their own).
     """
@@ -64,8 +65,10 @@ class LogProgress:
         stream: TextIO,
         every: float | None = None,
         clock: Callable[[], float] = time.monotonic,
+        unit: str = "episodes",
     ) -> None:
         self.total = total
+        self.unit = unit
         self.label = label
         self.stream = stream
         self.every = interval() if every is None else every
@@ -89,6 +92,7 @@ class LogProgress:
             self._write(self.clock())
 
     def _write(self, now: float) -> None:
-        self.stream.write(line(self.label, self.done, self.total, now - self.start) + "\n")
+        text = line(self.label, self.done, self.total, now - self.start, self.unit)
+        self.stream.write(text + "\n")
         self.stream.flush()
         self.lines += 1
