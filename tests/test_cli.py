@@ -283,6 +283,29 @@ def test_plot_bad_variable_and_outcome_needing_a_slice(three_axes: Path) -> None
     assert r.exit_code == 2 and "select pursuer_heading with where/--where" in r.stderr
 
 
+def test_plot_names_a_misspelt_axis_with_the_axes_and_the_nearest(
+    three_axes: Path, tmp_path: Path
+) -> None:
+    png = tmp_path / "m.png"
+    r = runner.invoke(
+        app, ["plot", str(three_axes), "--x", "pursuer_x", "--y", "pursuer_yy", "--out", str(png)]
+    )
+    assert r.exit_code == 2, r.output
+    assert r.stderr.strip() == (
+        "error: --y pursuer_yy: not an axis of the result (grid axes: pursuer_heading, "
+        "pursuer_x, pursuer_y) (did you mean pursuer_y?)"
+    )
+    one = tmp_path / "one.nc"
+    text = 'preset = "paper-v1"\n[scenario]\nt_max = 0.2\n'
+    text += '[[axes]]\nfield = "pursuer.x"\nlinspace = [0, 20, 3]\n'
+    r = runner.invoke(app, ["sweep", str(_write(tmp_path, text)), "--out", str(one)])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["plot", str(one), "--x", "pursuer_x", "--y", "pursuer_y"])
+    assert r.exit_code == 2, r.output
+    assert r.stderr.startswith("error: --y pursuer_y: not an axis of the result (grid axes: ")
+    assert not png.exists() and "Traceback" not in r.output
+
+
 def _rate_cells(ds: xr.Dataset, by: str | None) -> list[list[str]]:
     """Every cell the rates table of ``by`` should show, as text."""
     from aacas.cli.summary import _cells

@@ -104,6 +104,7 @@ def _plot(
     for key in sel:
         if key not in ds.dims or key == "sample":
             raise ConfigError(f"--where {key}: not a grid axis; axes: {list(ds['outcome'].dims)}")
+    _check_axes(ds, x, y)
     title = _plot_title(ds, x, y, sel, describe_selection(ds, sel), select)
     if reach is not None:
         figure = _reach_figure(ds, config, reach, x, y, sel, title, y_down, select, reach_map)
@@ -157,7 +158,9 @@ def _plot_map(
     for key in [*sel, x, y]:
         if key not in dims:
             option = "--where" if key in sel else "--x" if key == x else "--y"
-            raise ConfigError(f"{option} {key}: not a grid axis of the map; axes: {dims}")
+            raise ConfigError(
+                f"{option} {key}: not a grid axis of the map; axes: {dims}{_nearest(key, dims)}"
+            )
     part = select(ds[list(MAP_VARIABLES)], sel)
     row = map_table(part)[0]
     rest = [d for d in dims if d not in (x, y) and d not in sel]
@@ -169,6 +172,41 @@ def _plot_map(
         ds, x, y, var=var, where=sel, title=title, y_down=y_down, marks=_marks(result.config, x, y)
     )
     return fig, title
+
+
+def _nearest(name: str, names: list[str]) -> str:
+    """``" (did you mean pursuer_y?)"`` for the closest of ``names``, else ``""``."""
+    import difflib
+
+    close = difflib.get_close_matches(name, names, n=1)
+    return f" (did you mean {close[0]}?)" if close else ""
+
+
+def _check_axes(ds: Any, x: str, y: str) -> None:
+    """``--x`` and ``--y``: two grid axes, or two sampled coordinates, of the result.
+
+    Raises:
+        ConfigError: naming the option and the axis that is neither, with the result's
+            axes and the nearest name; or a grid axis paired with a sampled one.
+    """
+    grid = [str(d) for d in ds["outcome"].dims if d != "sample"]
+    sampled = [str(c) for c in ds.coords if ds[c].dims == ("sample",) and c != "sample"]
+    have = grid + sampled
+    for option, name in (("--x", x), ("--y", y)):
+        if name not in have:
+            axes = f"grid axes: {', '.join(grid) or 'none'}"
+            if sampled:
+                axes += f"; sampled: {', '.join(sampled)}"
+            raise ConfigError(
+                f"{option} {name}: not an axis of the result ({axes}){_nearest(name, have)}"
+            )
+    if (x in grid) != (y in grid):
+        g, s = (("--x", x), ("--y", y)) if x in grid else (("--y", y), ("--x", x))
+        raise ConfigError(
+            f"{s[0]} {s[1]} is a sampled coordinate and {g[0]} {g[1]} a grid axis: a map "
+            f"is drawn over two grid axes ({', '.join(grid)}) or two sampled coordinates "
+            f"({', '.join(sampled)})"
+        )
 
 
 def _plot_title(
