@@ -306,6 +306,21 @@ def test_plot_names_a_misspelt_axis_with_the_axes_and_the_nearest(
     assert not png.exists() and "Traceback" not in r.output
 
 
+def test_a_where_value_halfway_between_two_grid_values_is_refused(
+    three_axes: Path, tmp_path: Path
+) -> None:
+    png = tmp_path / "m.png"
+    args = ["plot", str(three_axes), "--x", "pursuer_x", "--y", "pursuer_y", "--out", str(png)]
+    r = runner.invoke(app, [*args, "--where", "pursuer_heading=0.75"])
+    assert r.exit_code == 2, r.output
+    assert r.stderr.strip() == (
+        "error: pursuer_heading = 0.75 is halfway between 0 and 1.5; give one of them"
+    )
+    assert not png.exists()
+    r = runner.invoke(app, [*args, "--where", "pursuer_heading=0.7500001"])  # not a tie
+    assert r.exit_code == 0 and "pursuer_heading = 1.5 (nearest to 0.75)" in r.stdout, r.output
+
+
 def _rate_cells(ds: xr.Dataset, by: str | None) -> list[list[str]]:
     """Every cell the rates table of ``by`` should show, as text."""
     from aacas.cli.summary import _cells

@@ -64,6 +64,20 @@ def test_pick_cell_nearest_numeric_and_exact_categorical(
         pick_cell(ds, {"variant": "both", "pursuer_x": "1", "pursuer_y": "1", "u": "2"})
     with pytest.raises(ConfigError, match="expects a number"):
         pick_cell(ds, {"variant": "both", "pursuer_x": "far", "pursuer_y": "1"})
+    with pytest.raises(ConfigError, match="pursuer_x = 2 is halfway between 0 and 4; give"):
+        pick_cell(ds, {"variant": "both", "pursuer_x": "2", "pursuer_y": "1"})
+
+
+def test_replay_refuses_a_cell_halfway_between_two_grid_values(store: Path, tmp_path: Path) -> None:
+    out = tmp_path / "r"
+    r = runner.invoke(
+        app, ["replay", str(store), "--cell", "pursuer_x=2,pursuer_y=0", "--out", str(out)]
+    )
+    assert r.exit_code == 2, r.output
+    assert r.stderr.strip() == (
+        "error: --cell pursuer_x = 2 is halfway between 0 and 4; give one of them"
+    )
+    assert not out.exists()
 
 
 def test_every_cell_replays_to_its_stored_outcome(grid: tuple[SweepConfig, xr.Dataset]) -> None:

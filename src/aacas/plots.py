@@ -53,10 +53,19 @@ def _label(ds: xr.Dataset, dim: str) -> str:
 
 
 def select(data: Any, where: Mapping[str, Any] | None) -> Any:
-    """``data.sel(where)``: nearest value on numeric coords, exact on names."""
+    """``data.sel(where)``: nearest value on numeric coords, exact on names.
+
+    Raises:
+        ConfigError: a value halfway between two of a numeric coord's values
+            (:func:`aacas.core.args.nearest_index`).
+    """
+    from aacas.core.args import nearest_index
+
     for key, value in (where or {}).items():
-        numeric = np.issubdtype(data[key].dtype, np.number)
-        data = data.sel({key: value}, method="nearest") if numeric else data.sel({key: value})
+        if np.issubdtype(data[key].dtype, np.number):
+            data = data.isel({key: nearest_index(key, data[key].values, value)})
+        else:
+            data = data.sel({key: value})
     return data
 
 

@@ -106,6 +106,30 @@ def indices(name: str, value: Any, n: int) -> NDArray[np.int64]:
     return raw.astype(np.int64)
 
 
+def nearest_index(name: str, values: Any, target: float) -> int:
+    """The index of the value of ``values`` nearest ``target`` (a grid axis's values).
+
+    Raises:
+        ConfigError: ``target`` is halfway between two values (to 1e-9 of their
+            spacing): which one is meant is the user's to say, e.g.
+            ``pursuer_heading = 0.5 is halfway between 0 and 1; give one of them``.
+    """
+    v = np.asarray(values, dtype=float)
+    try:
+        t = float(target)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} = {_short(target)}: expects a number") from None
+    grid = np.unique(v[np.isfinite(v)])
+    k = int(np.searchsorted(grid, t))
+    if 0 < k < len(grid) and grid[k] != t:
+        lo, hi = float(grid[k - 1]), float(grid[k])
+        if abs((t - lo) - (hi - t)) <= 1e-9 * (hi - lo):
+            raise ConfigError(
+                f"{name} = {t:.6g} is halfway between {lo:.6g} and {hi:.6g}; give one of them"
+            )
+    return int(np.argmin(np.abs(v - t)))
+
+
 def memory_bytes() -> int | None:
     """This machine's physical memory in bytes (``None`` where unknown)."""
     try:

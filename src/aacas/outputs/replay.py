@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from aacas.core.args import nearest_index
 from aacas.core.atomic import check_output_file, write_file
 from aacas.core.errors import ConfigError
 from aacas.engines.game import Outcome, Outcomes, Trajectories, record
@@ -106,7 +107,7 @@ def pick_cell(ds: Any, spec: Mapping[str, str]) -> Cell:
                 target = float(raw)
             except ValueError:
                 raise ConfigError(f"--cell {dim}={raw}: expects a number") from None
-            i = int(np.argmin(np.abs(np.asarray(coord, dtype=float) - target)))
+            i = nearest_index(f"--cell {dim}", coord, target)
         else:
             names = [str(v) for v in coord]
             if raw not in names:
