@@ -166,6 +166,25 @@ def test_simulate_writes_trajectory(tmp_path: Path) -> None:
     assert '"lead": 0.4' in (tmp_path / "ep" / "scenario.json").read_text()
 
 
+def test_simulate_runs_the_scenario_json_it_wrote(tmp_path: Path) -> None:
+    cfg = _write(tmp_path, 'preset = "paper-v2"\n[pursuer]\nx = 8.0\ny = 4.0\n', "ep.toml")
+    r = runner.invoke(app, ["simulate", str(cfg), "--out", str(tmp_path / "ep")])
+    assert r.exit_code == 0, r.output
+    written = tmp_path / "ep" / "scenario.json"
+    again = runner.invoke(app, ["simulate", str(written), "--out", str(tmp_path / "again")])
+    assert again.exit_code == 0, again.output
+    assert again.stdout.split(". Wrote")[0] == r.stdout.split(". Wrote")[0]  # the same episode
+    assert (tmp_path / "again" / "scenario.json").read_text() == written.read_text()
+    bad = _write(tmp_path, '{\n  "dt": 0.01,\n  "t_max": 15.0,,\n}\n', "bad.json")
+    r = runner.invoke(app, ["simulate", str(bad), "--out", str(tmp_path / "no")])
+    assert r.exit_code == 2, r.output
+    assert r.stderr.strip() == (
+        f"error: {bad}: invalid JSON at line 3, column 17: Expecting property name enclosed "
+        "in double quotes"
+    )
+    assert not (tmp_path / "no").exists()
+
+
 def test_fields_lists_units() -> None:
     r = runner.invoke(app, ["fields"])
     assert r.exit_code == 0 and "pursuers[0].lead" in r.stdout and "m/s" in r.stdout

@@ -244,12 +244,16 @@ def _parse_sets(sets: list[str] | None) -> dict[str, Any]:
 
 
 def _load_scenario(config: Path | None, preset_name: str, sets: list[str] | None) -> Any:
-    """``config`` (a scenario TOML; its ``preset`` names the base) or the preset, then ``--set``."""
+    """``config`` (a scenario file) or the preset, then ``--set``.
+
+    A scenario TOML's ``preset`` names its base; a ``scenario.json`` aacas wrote holds
+    every field.
+    """
     from aacas.scenario.models import Scenario
     from aacas.scenario.presets import preset
-    from aacas.sweeps.sweep import load_toml
+    from aacas.sweeps.sweep import load_config
 
-    data = load_toml(config) if config is not None else {}
+    data = load_config(config) if config is not None else {}
     base = preset(str(data.pop("preset", preset_name)))
     return Scenario.from_dict(data, base=base).with_values(_parse_sets(sets))
 

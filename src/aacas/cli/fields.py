@@ -34,7 +34,10 @@ _DESCRIPTION_MIN = 30
 def list_fields(
     config: Annotated[
         Path | None,
-        typer.Argument(help="Scenario TOML (optional): list its fields, with its values."),
+        typer.Argument(
+            help="Scenario file (optional; TOML, or a scenario.json aacas wrote): list its "
+            "fields, with its values."
+        ),
     ] = None,
     kind: Annotated[
         list[str] | None,

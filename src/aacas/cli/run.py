@@ -107,7 +107,12 @@ def _print_table_one(rows: Sequence[Any]) -> None:
 
 @_guarded
 def simulate(
-    config: Annotated[Path | None, typer.Argument(help="Scenario TOML (optional).")] = None,
+    config: Annotated[
+        Path | None,
+        typer.Argument(
+            help="Scenario file (optional): TOML, or a scenario.json that simulate or replay wrote."
+        ),
+    ] = None,
     preset_name: Annotated[str, typer.Option("--preset", help="Base preset.")] = "paper-v1",
     sets: SetOption = None,
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("episode"),

@@ -422,11 +422,45 @@ class SweepConfig(BaseModel):
 
 def load_toml(path: str | Path) -> dict[str, Any]:
     """Read a TOML file; a missing, unreadable or malformed file raises :class:`ConfigError`."""
+    p, text = _read_config(path, "TOML")
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{p}: invalid TOML: nested too deep") from None
+
+
+def load_config(path: str | Path) -> dict[str, Any]:
+    """A config file by its suffix: ``.json`` (a ``scenario.json`` aacas wrote) or TOML.
+
+    Raises:
+        ConfigError: a missing, unreadable or malformed file; a bad JSON file's message
+            names its line and column.
+    """
+    if not isinstance(path, str | Path) or Path(path).suffix.lower() != ".json":
+        return load_toml(path)
+    p, text = _read_config(path, "JSON")
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(
+            f"{p}: invalid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}"
+        ) from None
+    except RecursionError:
+        raise ConfigError(f"{p}: invalid JSON: nested too deep") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: expected a JSON object of fields, got a {type(data).__name__}")
+    return data
+
+
+def _read_config(path: str | Path, kind: str) -> tuple[Path, str]:
+    """The text of a config file, checked: it exists, is a regular file, small, UTF-8."""
     if not isinstance(path, str | Path):
         raise ConfigError(f"path = {path!r:.60}: expected a file path (a str or Path)")
     p = Path(path)
     if p.is_dir():
-        raise ConfigError(f"config file {p} is a folder, not a TOML file")
+        raise ConfigError(f"config file {p} is a folder, not a {kind} file")
     if not p.exists():
         raise ConfigError(f"config file not found: {p}")
     if not p.is_file():
@@ -434,17 +468,11 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     if p.stat().st_size > MAX_CONFIG_BYTES:
         raise ConfigError(f"config file {p} is larger than {MAX_CONFIG_BYTES:,} bytes")
     try:
-        text = p.read_bytes().decode("utf-8")
+        return p, p.read_bytes().decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{p}: not UTF-8 text: {exc}") from None
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read: {exc.strerror or exc}") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: invalid TOML: {exc}") from None
-    except RecursionError:
-        raise ConfigError(f"{p}: invalid TOML: nested too deep") from None
 
 
 #: The largest config file read (bytes).
