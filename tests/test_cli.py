@@ -185,6 +185,55 @@ def test_simulate_runs_the_scenario_json_it_wrote(tmp_path: Path) -> None:
     assert not (tmp_path / "no").exists()
 
 
+def test_simulate_says_which_engine_ran(tmp_path: Path) -> None:
+    import aacas
+    from aacas.engines import numba_available
+
+    numba = "numba" if numba_available() else "numpy"
+    assert aacas.simulate("paper-v1").engine == numba
+    assert aacas.simulate("paper-v1", engine="numpy").engine == "numpy"
+    assert "numpy engine)" in repr(aacas.simulate("paper-v1", engine="numpy"))
+    assert aacas.record("paper-v1")[0].engine == "numpy"
+    r = runner.invoke(app, ["simulate", "--set", "t_max=0.2", "--out", str(tmp_path / "ep")])
+    assert r.exit_code == 0, r.output
+    assert "engine: numpy (an episode is recorded state by state on the numpy engine)" in (r.stderr)
+
+
+def test_a_sweep_says_which_engine_runs_which_kind(tmp_path: Path) -> None:
+    from aacas.engines import numba_available
+
+    if not numba_available():
+        pytest.skip("numba is not installed: every group runs on numpy")
+    text = 'preset = "paper-v1"\nname = "kinds"\n[scenario]\nt_max = 0.3\n'
+    text += '[[axes]]\nfield = "evader.kind"\nvalues = ["aacas", "examples.turn_away:TurnAway"]\n'
+    text += '[[axes]]\nfield = "pursuer.x"\nlinspace = [0, 20, 3]\n'
+    out = tmp_path / "k.nc"
+    r = runner.invoke(app, ["sweep", str(_write(tmp_path, text)), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert (
+        "engine: numba+numpy (numpy for evader_kind = examples.turn_away:TurnAway: evader "
+        "(kind 'turn_away', examples.turn_away.TurnAway) has no compiled rule)"
+    ) in r.stderr
+    assert xr.open_dataset(out, engine="h5netcdf").attrs["engine"] == "numba+numpy"
+    r = runner.invoke(
+        app, ["sweep", str(_write(tmp_path, text)), "--out", str(tmp_path / "k.zarr")]
+    )
+    assert r.exit_code == 0 and "engine: numba+numpy (numpy for evader_kind" in r.stderr
+    r = runner.invoke(
+        app,
+        [
+            "sweep",
+            str(_write(tmp_path, text)),
+            "--out",
+            str(tmp_path / "n.zarr"),
+            "--engine",
+            "numba",
+        ],
+    )
+    assert r.exit_code == 2 and "the numba engine cannot run this game: evader" in r.stderr
+    assert not (tmp_path / "n.zarr").exists()
+
+
 def test_fields_lists_units() -> None:
     r = runner.invoke(app, ["fields"])
     assert r.exit_code == 0 and "pursuers[0].lead" in r.stdout and "m/s" in r.stdout

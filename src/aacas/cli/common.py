@@ -334,6 +334,19 @@ def _check_engine(engine: str, scenario: Any = None) -> None:
             err_console.print(f"engine: numpy ({choice.reason})", highlight=False, soft_wrap=True)
 
 
+def _check_sweep_engine(engine: str, config: Any) -> None:
+    """:func:`_check_engine` for each group of a sweep's cells; says which engine runs which.
+
+    Prints e.g. ``engine: numba+numpy (numpy for evader_kind = ...: why)`` where ``auto``
+    runs some groups (an ``evader.kind`` axis's values) on numpy.
+    """
+    from aacas.sweeps.sweep import describe_engines, engine_parts
+
+    text = describe_engines(engine_parts(config, engine))
+    if engine == "auto" and text is not None:
+        err_console.print(text, highlight=False, soft_wrap=True)
+
+
 def _executor(workers: int | None, dask: str | None, dask_local: int | None, engine: str) -> Any:
     from aacas.core.processes import default_workers
     from aacas.sweeps.executors import DaskExecutor, InProcess, LocalProcesses

@@ -23,6 +23,7 @@ from aacas.cli.common import (
     _process_age,
     _progress,
     console,
+    err_console,
 )
 
 
@@ -143,6 +144,12 @@ def simulate(
     episode = run_episode(scenario, stride=stride)
     written = episode.write(out)
     console.print(f"{episode.summary()}. Wrote " + ", ".join(str(p) for p in written) + ".")
+    err_console.print(
+        f"engine: {episode.outcomes.engine} (an episode is recorded state by state on the "
+        "numpy engine)",
+        highlight=False,
+        soft_wrap=True,
+    )
     if gif is not None:
         title = f"{episode.outcome} after {float(episode.outcomes.end_time[0]):.2f} s"
         _animate(scenario, episode.trajectories, gif, title)

@@ -12,8 +12,8 @@ from aacas.cli.common import (
     EngineOption,
     FormatOption,
     SetOption,
-    _check_engine,
     _check_format,
+    _check_sweep_engine,
     _executor,
     _guarded,
     _load_sweep,
@@ -93,7 +93,7 @@ def sweep(
             raise ConfigError(f"--by {name}: not an axis of this sweep; axes: {', '.join(axes)}")
     info = console if fmt == "table" else err_console  # csv and json: data only on stdout
     cfg.check_size(cfg.size if out.suffix == ".nc" else tile_size)
-    _check_engine(engine, cfg.scenario)
+    _check_sweep_engine(engine, cfg)
     if out.suffix == ".nc":
         check_output_file(out)
     if figure is not None:  # before the sweep runs: a refused figure leaves no store

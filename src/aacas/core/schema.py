@@ -189,6 +189,8 @@ class Outcomes:
             turn rate (int32; 0 without a filter, :mod:`aacas.components.filters`).
         evader: final evader states.
         pursuers: final states of each pursuer.
+        engine: the engine that ran the batch, ``"numba"`` or ``"numpy"`` (``None``
+            where not known: a part of a batch).
     """
 
     outcome: NDArray[np.int8]
@@ -205,6 +207,7 @@ class Outcomes:
     filter_infeasible_steps: NDArray[np.int32]
     evader: Unicycle
     pursuers: tuple[Unicycle, ...]
+    engine: str | None = None
 
     @property
     def collided(self) -> NDArray[np.bool_]:
@@ -219,7 +222,8 @@ class Outcomes:
     def __repr__(self) -> str:
         n = len(self.outcome)
         counts = {o.name.lower(): int((self.outcome == o).sum()) for o in Outcome}
-        return f"Outcomes({n} episodes: " + ", ".join(f"{v} {k}" for k, v in counts.items()) + ")"
+        text = f"Outcomes({n} episodes: " + ", ".join(f"{v} {k}" for k, v in counts.items())
+        return text + (f"; {self.engine} engine)" if self.engine else ")")
 
 
 __all__ = [

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -174,6 +174,10 @@ def simulate(
         progress: called with the number of episodes that just finished.
         engine: ``"numpy"``, ``"numba"`` (the compiled engine) or ``"auto"`` (numba
             where it is installed and supports every component of the game).
+
+    Returns:
+        The outcomes; their ``engine`` names the engine that ran (``"numba"`` or
+        ``"numpy"``; :func:`choose` says why ``auto`` fell back).
     """
     if chunk_size is not None:
         args.whole("chunk_size", chunk_size, 1)
@@ -184,10 +188,12 @@ def simulate(
     check_size(setup)
     name = resolve(engine, setup)
     if name == "numba":
-        return _finite(setup, _compiled().run(setup, chunk_size, workers, progress), name)
-    from aacas.engines import numpy as numpy_engine
+        out = _compiled().run(setup, chunk_size, workers, progress)
+    else:
+        from aacas.engines import numpy as numpy_engine
 
-    return _finite(setup, numpy_engine.run(setup, chunk_size, workers, progress), name)
+        out = numpy_engine.run(setup, chunk_size, workers, progress)
+    return replace(_finite(setup, out, name), engine=name)
 
 
 def _finite(setup: GameSetup, out: Outcomes, engine: str) -> Outcomes:
@@ -268,6 +274,8 @@ def record(
 ) -> tuple[Outcomes, Trajectories]:
     """Roll out a (small) batch on the numpy engine and keep its states; for plots.
 
+    The outcomes' ``engine`` is ``"numpy"``: only the numpy engine keeps every state.
+
     Args:
         setup: the batch; a scenario or a preset name records one episode of it.
         stride: keep the states every ``stride`` steps (and at step 0 and the last
@@ -316,7 +324,9 @@ def record(
     ox = stack([f[2] for f in frames])
     oy = stack([f[3] for f in frames])
     t = clock_table(setup.dt, float(np.max(setup.t_max)))[kept_steps]
-    return out, Trajectories(t, evader, pursuers, ox, oy, kept_steps, stride)
+    return replace(out, engine="numpy"), Trajectories(
+        t, evader, pursuers, ox, oy, kept_steps, stride
+    )
 
 
 __all__ = [

@@ -9,6 +9,7 @@ gains, ...) become arrays in one batch; fields shared by a batch (variant, laws,
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import re
@@ -702,6 +703,62 @@ def engine_attrs(choices: list[Choice]) -> dict[str, str]:
     if reasons:
         attrs["engine_reason"] = "; ".join(reasons)
     return attrs
+
+
+def engine_parts(config: SweepConfig, engine: str) -> list[tuple[dict[str, Any], Choice]]:
+    """Before a sweep runs: the engine each group of its cells gets, with the group's values.
+
+    A group is one combination of the values of the static grid axes (an
+    ``evader.kind`` axis, say); the per-episode axes' values (all of a grid axis's,
+    the smallest and largest sample of a numeric sampled axis) are in every group's
+    check, as they are in its batches.
+
+    Raises:
+        ConfigError: an unknown engine, or ``numba`` for a group it cannot run.
+    """
+    check_engine_name(engine)
+    sc = config.scenario
+    static = [a for a in config.grid_axes if not a.per_episode(sc)]
+    samples = config.samples()
+    columns: dict[str, np.ndarray] = {}
+    for axis in config.axes:
+        if axis in static:
+            continue
+        for f in axis.fields:
+            if axis.dim in samples:
+                col = np.asarray(samples[axis.dim])
+                if col.dtype != object and col.size:
+                    col = np.array([col.min(), col.max()])
+            else:
+                col = _column(axis.points(), f, sc)
+            columns[f] = col
+    n = max([1, *(len(c) for c in columns.values())])
+    overrides = {f: np.resize(c, n) for f, c in columns.items()}
+    parts = []
+    for combo in itertools.product(*(a.points() for a in static)):
+        values = {f: v for a, v in zip(static, combo, strict=True) for f in a.fields}
+        scenario = sc.with_values(values) if values else sc
+        setup = build_setup(scenario, overrides or None, n)
+        shown = {a.dim: v for a, v in zip(static, combo, strict=True)}
+        parts.append((shown, choose(engine, setup)))
+    return parts
+
+
+def describe_engines(parts: list[tuple[dict[str, Any], Choice]]) -> str | None:
+    """``engine: numba+numpy (numpy for evader_kind = ...: why)``, or ``None`` for numba only."""
+    names = sorted({c.engine for _, c in parts})
+    fell_back = [(v, c) for v, c in parts if c.reason is not None]
+    if not fell_back:
+        return None
+    if len(names) == 1:
+        reasons = sorted({str(c.reason) for _, c in fell_back})
+        return f"engine: {names[0]} ({'; '.join(reasons)})"
+    by_reason: dict[str, list[str]] = {}
+    for values, c in fell_back:
+        cell = ", ".join(f"{k} = {v}" for k, v in values.items())
+        by_reason.setdefault(str(c.reason), []).append(cell)
+    why = "; ".join(f"numpy for {' and '.join(cells)}: {r}" for r, cells in by_reason.items())
+    return f"engine: {'+'.join(names)} ({why})"
 
 
 def dataset_parts(
