@@ -189,6 +189,29 @@ def test_mp4_with_ffmpeg(store: Path, tmp_path: Path) -> None:
     assert mp4.stat().st_size > 1000
 
 
+def test_simulate_mp4(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import shutil
+
+    if shutil.which("ffmpeg") is None:
+        pytest.skip("ffmpeg is not installed")
+    mp4 = tmp_path / "ep.mp4"
+    args = ["simulate", "--set", "pursuer.x=6", "--out", str(tmp_path / "ep"), "--mp4", str(mp4)]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 0, r.output
+    assert f"wrote {mp4} (" in r.stdout
+    head = mp4.read_bytes()[:12]
+    assert head[4:8] == b"ftyp" and int.from_bytes(head[:4], "big") >= 8  # an MP4's first box
+    monkeypatch.setenv("PATH", str(tmp_path))  # no ffmpeg there
+    other = tmp_path / "b.mp4"
+    r = runner.invoke(app, ["simulate", "--out", str(tmp_path / "ep2"), "--mp4", str(other)])
+    assert r.exit_code == 2
+    assert (
+        r.stderr.strip()
+        == f"error: --mp4 {other}: ffmpeg is not installed (not on PATH); use --gif"
+    )
+    assert not (tmp_path / "ep2").exists() and not other.exists()
+
+
 def test_simulate_gif(tmp_path: Path) -> None:
     from PIL import Image
 

@@ -118,6 +118,9 @@ def simulate(
     sets: SetOption = None,
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("episode"),
     gif: Annotated[Path | None, typer.Option(help="Also write an animation (GIF).")] = None,
+    mp4: Annotated[
+        Path | None, typer.Option(help="Also write an animation (MP4; needs ffmpeg).")
+    ] = None,
     stride: Annotated[
         int | None,
         typer.Option(
@@ -136,10 +139,11 @@ def simulate(
     from aacas.outputs.episode import run_episode
 
     check_output_folder(out)
-    if gif is not None:
+    animations = [(o, p) for o, p in (("--gif", gif), ("--mp4", mp4)) if p is not None]
+    for option, path in animations:
         from aacas.outputs.replay import check_animation_path
 
-        check_animation_path(gif, "--gif")
+        check_animation_path(path, option)
     scenario = _load_scenario(config, preset_name, sets)
     episode = run_episode(scenario, stride=stride)
     written = episode.write(out)
@@ -150,6 +154,6 @@ def simulate(
         highlight=False,
         soft_wrap=True,
     )
-    if gif is not None:
-        title = f"{episode.outcome} after {float(episode.outcomes.end_time[0]):.2f} s"
-        _animate(scenario, episode.trajectories, gif, title)
+    title = f"{episode.outcome} after {float(episode.outcomes.end_time[0]):.2f} s"
+    for option, path in animations:
+        _animate(scenario, episode.trajectories, path, title, option)
