@@ -11,6 +11,7 @@ counted as a success but reported on its own.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -93,8 +94,9 @@ class Results:
         def done(u: Unicycle) -> Unicycle:
             return Unicycle.at(u.x, u.y, u.heading, u.speed)
 
+        computed: dict[str, Any] = {k: self.arrays[k] for k in COMPUTED}
         return Outcomes(
-            **{k: self.arrays[k] for k in COMPUTED},
+            **computed,
             evader=done(self.evader),
             pursuers=tuple(done(p) for p in self.pursuers),
         )
