@@ -436,6 +436,19 @@ def test_the_map_store_resumes_after_an_interruption(tmp_path: Path) -> None:
         open_grid(path, grid_config(budget=50), tile_size=2)
 
 
+def test_a_single_search_writes_progress_in_simulations(tmp_path: Path) -> None:
+    toml = tmp_path / "toy.toml"
+    toml.write_text(
+        't_max = 1.0\n[evader]\nkind = "straight"\ngoal_x = 1e5\n'
+        '[pursuer]\nkind = "turn_sequence"\nx = 0.0\ny = 10.0\nheading = 0.0\n'
+        "[falsify]\nbudget = 100\npopulation = 50\n"
+        "disturbance = { segments = 3, bound = 1.0 }\n"
+    )
+    r = runner.invoke(app, ["falsify", str(toml), "--out", str(tmp_path / "toy"), "--workers", "1"])
+    assert r.exit_code == 0, r.output
+    assert "falsify: 100/100 simulations done, 100 %" in r.stderr, r.stderr
+
+
 def test_the_cli_maps_a_grid_and_resumes(tmp_path: Path) -> None:
     toml = tmp_path / "g.toml"
     toml.write_text(

@@ -364,6 +364,10 @@ def test_the_reach_command(tmp_path: Path) -> None:
     assert ds["value"].dims == ("pursuer_x", "pursuer_y") and ds["value"].shape == (6, 5)
     count = int(ds["unavoidable"].sum())
     assert f"{count:,} of 30 start states in U(1 s)" in r.output
+    # progress on stderr: the tables to solve, then a line as they are done
+    lines = r.stderr.splitlines()
+    assert lines[0] == "sweep: U(1 s): 1 value table(s) to solve or read from the cache"
+    assert lines[-1].startswith("sweep: U(1 s): 1/1 tables done, 100 %"), r.stderr
     # the read-out is the table's value at the start states (evader at the origin, +x)
     key = reach.game_key(4.0, 4.0, nodes=21, horizon=1.0)
     table = reach.unavoidable_set(key=key)

@@ -224,5 +224,7 @@ def test_simulate_gif(tmp_path: Path) -> None:
     steps = int(np.loadtxt(tmp_path / "ep" / "trajectory.csv", delimiter=",", skiprows=1).shape[0])
     with Image.open(gif) as im:
         assert im.n_frames == min(150, steps)
+    frames = min(150, steps)  # progress while the frames are written (stderr not a terminal)
+    assert f"{gif}: {frames}/{frames} frames done, 100 %" in r.stderr, r.stderr
     r = runner.invoke(app, ["simulate", "--gif", str(tmp_path / "x.png")])
     assert r.exit_code == 2 and "written as .gif or .mp4" in r.stderr

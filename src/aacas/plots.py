@@ -807,9 +807,15 @@ def animation(
 
 
 def save_animation(
-    anim: EpisodeAnimation, path: str | os.PathLike[str], fps: int = 15, dpi: int = 80
+    anim: EpisodeAnimation,
+    path: str | os.PathLike[str],
+    fps: int = 15,
+    dpi: int = 80,
+    progress: Callable[[int], None] | None = None,
 ) -> None:
     """Write an animation: ``.gif`` with Pillow, ``.mp4`` with ffmpeg; each frame drawn once.
+
+    ``progress`` is called with 1 after each frame.
 
     Raises:
         RuntimeError: for an ``.mp4`` where no ``ffmpeg`` is installed, or another suffix.
@@ -830,6 +836,8 @@ def save_animation(
         for k in anim.frames:
             anim.update(int(k))
             writer.grab_frame()
+            if progress is not None:
+                progress(1)
 
 
 #: Orbit directions by name: ``w = +1`` circles clockwise, ``w = -1`` counter-clockwise.

@@ -432,7 +432,14 @@ def _marks(config: Any, x: str, y: str) -> dict[str, Any] | None:
 def _animate(scenario: Any, traj: Any, path: Path, title: str, option: str = "--gif") -> None:
     from aacas.outputs.replay import animate
 
-    frames = animate(scenario, traj, path, title=title, option=option)
+    frames = animate(
+        scenario,
+        traj,
+        path,
+        title=title,
+        option=option,
+        progress=lambda n: _progress(n, str(path), "frames"),
+    )
     console.print(f"wrote {path} ({frames} frames)", highlight=False)
 
 

@@ -15,6 +15,7 @@ from aacas.cli.common import (
     _check_engine,
     _guarded,
     _parse_sets,
+    _progress,
     _run_store,
     _writes,
     console,
@@ -79,7 +80,8 @@ def falsify_command(
     folder = out or Path("falsify")
     check_output_folder(folder)
     t0 = time.perf_counter()
-    result = falsify(target, cfg, engine=engine, workers=workers)
+    with _progress(cfg.budget, "falsify", "simulations") as advance:
+        result = falsify(target, cfg, engine=engine, workers=workers, progress=advance)
     wall = time.perf_counter() - t0
     written = write_outputs(result, folder)
     verdict = "falsified" if result.falsified else "not falsified"

@@ -5,12 +5,23 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from aacas.cli.common import SetOption, _guarded, _load_sweep, _parse_sets, _writes, console
+from aacas.cli.common import (
+    SetOption,
+    _guarded,
+    _load_sweep,
+    _parse_sets,
+    _progress,
+    _writes,
+    console,
+    err_console,
+)
 from aacas.core.atomic import check_output_file, write_netcdf
 from aacas.core.errors import ConfigError
 
@@ -77,6 +88,7 @@ def reach(
     if not (math.isfinite(horizon) and horizon > 0):
         raise ConfigError(f"--horizon {horizon}: must be a positive number of seconds")
     check_output_file(out)
+    _check_extra(solver)
     t0 = time.perf_counter()
     ds = hj_reach.readout(
         cfg,
@@ -88,9 +100,15 @@ def reach(
         evader_u_max=evader_u_max,
         pursuer_u_max=pursuer_u_max,
         max_tables=max_tables,
+        progress=lambda n: _tables_progress(n, f"{cfg.name}: U({horizon:g} s)"),
     )
     label = f"U({horizon:g} s)"
     if evader_policy is not None:
+        err_console.print(
+            f"{cfg.name}: the closed-loop set of {evader_policy!r}: solving (or reading the cache)",
+            highlight=False,
+            soft_wrap=True,
+        )
         ds = hj_reach.closed_loop_readout(cfg, ds, evader_policy, horizon=horizon, nodes=nodes)
         label = f"the closed-loop set of {evader_policy!r} ({horizon:g} s)"
     seconds = time.perf_counter() - t0
@@ -105,6 +123,28 @@ def reach(
         highlight=False,
     )
     console.print(f"wrote {out}", highlight=False)
+
+
+def _check_extra(solver: str) -> None:
+    """Without JAX or hj-reachability, the one line naming the extra, before any progress."""
+    import importlib.util
+
+    if solver == "hj_reachability" and any(
+        importlib.util.find_spec(name) is None for name in ("hj_reachability", "jax")
+    ):
+        from aacas.core.hj import _import_hj
+
+        _import_hj()  # raises the ConfigError that names the extra
+
+
+@contextmanager
+def _tables_progress(n: int, label: str) -> Iterator[Callable[[int], None]]:
+    """A line first (how many tables), then :func:`_progress` over them."""
+    err_console.print(
+        f"{label}: {n} value table(s) to solve or read from the cache", highlight=False
+    )
+    with _progress(n, label, "tables") as advance:
+        yield advance
 
 
 def _parse_domain(text: str | None) -> tuple[float, float, float, float] | None:

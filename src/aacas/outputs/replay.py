@@ -11,7 +11,8 @@ with the stored one.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -231,10 +232,13 @@ def animate(
     max_frames: int = MAX_FRAMES,
     fps: int = 15,
     option: str | None = None,
+    progress: Callable[[int], AbstractContextManager[Callable[[int], None]]] | None = None,
 ) -> int:
     """Write an animation of one episode (``.gif`` or ``.mp4``); return its frame count.
 
     Whole or not at all, its missing folders made (and removed again on failure).
+    ``progress(frames)``, if given, is entered around the writing; the callback it
+    gives is called with 1 after each frame.
 
     Raises:
         ConfigError: ``path`` cannot be written; ``option`` (the command-line option
@@ -253,7 +257,13 @@ def animate(
         max_frames=max_frames,
     )
     try:
-        write_file(path, lambda tmp: save_animation(anim, tmp, fps=fps), option, parents=True)
+        with progress(len(anim.frames)) if progress else nullcontext(None) as advance:
+            write_file(
+                path,
+                lambda tmp: save_animation(anim, tmp, fps=fps, progress=advance),
+                option,
+                parents=True,
+            )
     except RuntimeError as exc:
         raise ConfigError(str(exc)) from None
     finally:

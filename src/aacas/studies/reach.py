@@ -12,6 +12,8 @@ from __future__ import annotations
 import importlib
 import json
 import math
+from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import replace
 from typing import Any
 
@@ -125,8 +127,12 @@ def readout(
     max_tables: int = 8,
     cache: bool = True,
     table: ValueTable | None = None,
+    progress: Callable[[int], AbstractContextManager[Callable[[int], None]]] | None = None,
 ) -> Any:
     """``U(T)`` read at every start state of a sweep: an ``xarray.Dataset`` on its dims.
+
+    ``progress(tables)``, if given, is entered around the solves (or cache reads) of
+    the tables; the callback it gives is called with 1 after each table.
 
     One table per distinct (speeds, turn bounds, collision radius) among the cells;
     the turn bounds are the agents' (:func:`turn_bound`) unless given.
@@ -183,20 +189,26 @@ def readout(
     value = np.full(config.size, np.nan)
     inside = np.zeros(config.size, dtype=bool)
     tables = []
-    for g, row in enumerate(unique):
-        found = table if table is not None else unavoidable_set(key=_read_key(row), cache=cache)
-        if table is not None:
-            k = table.key
-            game = (k.evader_speed, k.pursuer_speed, k.evader_u_max, k.pursuer_u_max, k.radius)
-            if not np.allclose(row, game, rtol=1e-9, atol=0.0):
-                names = ("v_e", "v_p", "ue_max", "up_max", "R")
-                pairs = ", ".join(f"{n} {a:g}" for n, a in zip(names, row, strict=True))
-                raise ConfigError(f"table: computed for another game than these cells' ({pairs})")
-        tables.append(found)
-        rows = np.flatnonzero(inverse == g)
-        v, ins = found.lookup("value", x[rows], y[rows], psi[rows])
-        value[rows] = np.where(ins, v, np.nan)
-        inside[rows] = ins
+    table_keys = [_read_key(row) for row in unique]  # bad parameters: refused before any solve
+    with progress(len(unique)) if progress else nullcontext(None) as advance:
+        for g, row in enumerate(unique):
+            found = table if table is not None else unavoidable_set(key=table_keys[g], cache=cache)
+            if table is not None:
+                k = table.key
+                game = (k.evader_speed, k.pursuer_speed, k.evader_u_max, k.pursuer_u_max, k.radius)
+                if not np.allclose(row, game, rtol=1e-9, atol=0.0):
+                    names = ("v_e", "v_p", "ue_max", "up_max", "R")
+                    pairs = ", ".join(f"{n} {a:g}" for n, a in zip(names, row, strict=True))
+                    raise ConfigError(
+                        f"table: computed for another game than these cells' ({pairs})"
+                    )
+            tables.append(found)
+            rows = np.flatnonzero(inverse == g)
+            v, ins = found.lookup("value", x[rows], y[rows], psi[rows])
+            value[rows] = np.where(ins, v, np.nan)
+            inside[rows] = ins
+            if advance is not None:
+                advance(1)
     ds = empty_dataset(config)
     dims = list(config.dims)
     shape = config.shape

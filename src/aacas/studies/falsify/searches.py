@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -51,6 +52,7 @@ def search(
     workers: int = 1,
     history: bool = False,
     optimiser: OptimiserFactory | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> SearchResult:
     """Run one search per cell of ``prob``, every live cell's population in one batch.
 
@@ -69,6 +71,7 @@ def search(
         optimiser: makes each cell's optimiser, ``optimiser(config, lo, hi, cell)``
             (default: ``config.method``'s, from
             :data:`~aacas.studies.falsify.optimisers.OPTIMISERS`).
+        progress: called with the number of simulations each iteration ran.
 
     Raises:
         AacasError: an optimiser's candidates are not ``(n, D)``.
@@ -98,6 +101,8 @@ def search(
         new = (first[live] < 0) & hit.any(axis=1)
         first[live[new]] = used[live[new]] + np.argmax(hit[new], axis=1) + 1
         used[live] += n
+        if progress is not None:
+            progress(n * live.size)
         if history:
             hist["best_rho"].append(float(best[0]))
             hist["mean_rho"].append(float(rho[0].mean()) if live[0] == 0 else math.nan)
@@ -162,6 +167,7 @@ def falsify(
     engine: str = "auto",
     workers: int | None = None,
     optimiser: OptimiserFactory | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> FalsifyResult:
     """Search one scenario (a sweep config's base scenario) for a collision.
 
@@ -172,6 +178,8 @@ def falsify(
         workers: CPUs per batch (default: all).
         optimiser: makes the search's optimiser in place of ``config.method``'s (as
             :func:`search`); its name is the history's ``optimiser`` attribute.
+        progress: called with the number of simulations each iteration ran (at most
+            ``config.budget`` in all; fewer where ``stop_at_first`` ends it early).
 
     Returns:
         The best robustness, its decision vector and counterexample, the simulations
@@ -186,6 +194,7 @@ def falsify(
         workers=workers_or_default(workers),
         history=True,
         optimiser=optimiser,
+        progress=progress,
     )
     x = res.decision[0]
     hist = xr.Dataset(
