@@ -166,6 +166,74 @@ def test_simulate_writes_trajectory(tmp_path: Path) -> None:
     assert '"lead": 0.4' in (tmp_path / "ep" / "scenario.json").read_text()
 
 
+def test_simulate_runs_the_scenario_json_it_wrote(tmp_path: Path) -> None:
+    cfg = _write(tmp_path, 'preset = "paper-v2"\n[pursuer]\nx = 8.0\ny = 4.0\n', "ep.toml")
+    r = runner.invoke(app, ["simulate", str(cfg), "--out", str(tmp_path / "ep")])
+    assert r.exit_code == 0, r.output
+    written = tmp_path / "ep" / "scenario.json"
+    again = runner.invoke(app, ["simulate", str(written), "--out", str(tmp_path / "again")])
+    assert again.exit_code == 0, again.output
+    assert again.stdout.split(". Wrote")[0] == r.stdout.split(". Wrote")[0]  # the same episode
+    assert (tmp_path / "again" / "scenario.json").read_text() == written.read_text()
+    bad = _write(tmp_path, '{\n  "dt": 0.01,\n  "t_max": 15.0,,\n}\n', "bad.json")
+    r = runner.invoke(app, ["simulate", str(bad), "--out", str(tmp_path / "no")])
+    assert r.exit_code == 2, r.output
+    assert r.stderr.strip() == (
+        f"error: {bad}: invalid JSON at line 3, column 17: Expecting property name enclosed "
+        "in double quotes"
+    )
+    assert not (tmp_path / "no").exists()
+
+
+def test_simulate_says_which_engine_ran(tmp_path: Path) -> None:
+    import aacas
+    from aacas.engines import numba_available
+
+    numba = "numba" if numba_available() else "numpy"
+    assert aacas.simulate("paper-v1").engine == numba
+    assert aacas.simulate("paper-v1", engine="numpy").engine == "numpy"
+    assert "numpy engine)" in repr(aacas.simulate("paper-v1", engine="numpy"))
+    assert aacas.record("paper-v1")[0].engine == "numpy"
+    r = runner.invoke(app, ["simulate", "--set", "t_max=0.2", "--out", str(tmp_path / "ep")])
+    assert r.exit_code == 0, r.output
+    assert "engine: numpy (an episode is recorded state by state on the numpy engine)" in (r.stderr)
+
+
+def test_a_sweep_says_which_engine_runs_which_kind(tmp_path: Path) -> None:
+    from aacas.engines import numba_available
+
+    if not numba_available():
+        pytest.skip("numba is not installed: every group runs on numpy")
+    text = 'preset = "paper-v1"\nname = "kinds"\n[scenario]\nt_max = 0.3\n'
+    text += '[[axes]]\nfield = "evader.kind"\nvalues = ["aacas", "examples.turn_away:TurnAway"]\n'
+    text += '[[axes]]\nfield = "pursuer.x"\nlinspace = [0, 20, 3]\n'
+    out = tmp_path / "k.nc"
+    r = runner.invoke(app, ["sweep", str(_write(tmp_path, text)), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert (
+        "engine: numba+numpy (numpy for evader_kind = examples.turn_away:TurnAway: evader "
+        "(kind 'turn_away', examples.turn_away.TurnAway) has no compiled rule)"
+    ) in r.stderr
+    assert xr.open_dataset(out, engine="h5netcdf").attrs["engine"] == "numba+numpy"
+    r = runner.invoke(
+        app, ["sweep", str(_write(tmp_path, text)), "--out", str(tmp_path / "k.zarr")]
+    )
+    assert r.exit_code == 0 and "engine: numba+numpy (numpy for evader_kind" in r.stderr
+    r = runner.invoke(
+        app,
+        [
+            "sweep",
+            str(_write(tmp_path, text)),
+            "--out",
+            str(tmp_path / "n.zarr"),
+            "--engine",
+            "numba",
+        ],
+    )
+    assert r.exit_code == 2 and "the numba engine cannot run this game: evader" in r.stderr
+    assert not (tmp_path / "n.zarr").exists()
+
+
 def test_fields_lists_units() -> None:
     r = runner.invoke(app, ["fields"])
     assert r.exit_code == 0 and "pursuers[0].lead" in r.stdout and "m/s" in r.stdout
@@ -281,6 +349,44 @@ def test_plot_bad_variable_and_outcome_needing_a_slice(three_axes: Path) -> None
     assert r.exit_code == 2 and "--var steps: choose from collided, outcome" in r.stderr
     r = runner.invoke(app, [*args, "--var", "outcome"])
     assert r.exit_code == 2 and "select pursuer_heading with where/--where" in r.stderr
+
+
+def test_plot_names_a_misspelt_axis_with_the_axes_and_the_nearest(
+    three_axes: Path, tmp_path: Path
+) -> None:
+    png = tmp_path / "m.png"
+    r = runner.invoke(
+        app, ["plot", str(three_axes), "--x", "pursuer_x", "--y", "pursuer_yy", "--out", str(png)]
+    )
+    assert r.exit_code == 2, r.output
+    assert r.stderr.strip() == (
+        "error: --y pursuer_yy: not an axis of the result (grid axes: pursuer_heading, "
+        "pursuer_x, pursuer_y) (did you mean pursuer_y?)"
+    )
+    one = tmp_path / "one.nc"
+    text = 'preset = "paper-v1"\n[scenario]\nt_max = 0.2\n'
+    text += '[[axes]]\nfield = "pursuer.x"\nlinspace = [0, 20, 3]\n'
+    r = runner.invoke(app, ["sweep", str(_write(tmp_path, text)), "--out", str(one)])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["plot", str(one), "--x", "pursuer_x", "--y", "pursuer_y"])
+    assert r.exit_code == 2, r.output
+    assert r.stderr.startswith("error: --y pursuer_y: not an axis of the result (grid axes: ")
+    assert not png.exists() and "Traceback" not in r.output
+
+
+def test_a_where_value_halfway_between_two_grid_values_is_refused(
+    three_axes: Path, tmp_path: Path
+) -> None:
+    png = tmp_path / "m.png"
+    args = ["plot", str(three_axes), "--x", "pursuer_x", "--y", "pursuer_y", "--out", str(png)]
+    r = runner.invoke(app, [*args, "--where", "pursuer_heading=0.75"])
+    assert r.exit_code == 2, r.output
+    assert r.stderr.strip() == (
+        "error: pursuer_heading = 0.75 is halfway between 0 and 1.5; give one of them"
+    )
+    assert not png.exists()
+    r = runner.invoke(app, [*args, "--where", "pursuer_heading=0.7500001"])  # not a tie
+    assert r.exit_code == 0 and "pursuer_heading = 1.5 (nearest to 0.75)" in r.stdout, r.output
 
 
 def _rate_cells(ds: xr.Dataset, by: str | None) -> list[list[str]]:

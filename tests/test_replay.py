@@ -64,6 +64,20 @@ def test_pick_cell_nearest_numeric_and_exact_categorical(
         pick_cell(ds, {"variant": "both", "pursuer_x": "1", "pursuer_y": "1", "u": "2"})
     with pytest.raises(ConfigError, match="expects a number"):
         pick_cell(ds, {"variant": "both", "pursuer_x": "far", "pursuer_y": "1"})
+    with pytest.raises(ConfigError, match="pursuer_x = 2 is halfway between 0 and 4; give"):
+        pick_cell(ds, {"variant": "both", "pursuer_x": "2", "pursuer_y": "1"})
+
+
+def test_replay_refuses_a_cell_halfway_between_two_grid_values(store: Path, tmp_path: Path) -> None:
+    out = tmp_path / "r"
+    r = runner.invoke(
+        app, ["replay", str(store), "--cell", "pursuer_x=2,pursuer_y=0", "--out", str(out)]
+    )
+    assert r.exit_code == 2, r.output
+    assert r.stderr.strip() == (
+        "error: --cell pursuer_x = 2 is halfway between 0 and 4; give one of them"
+    )
+    assert not out.exists()
 
 
 def test_every_cell_replays_to_its_stored_outcome(grid: tuple[SweepConfig, xr.Dataset]) -> None:
@@ -175,6 +189,29 @@ def test_mp4_with_ffmpeg(store: Path, tmp_path: Path) -> None:
     assert mp4.stat().st_size > 1000
 
 
+def test_simulate_mp4(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import shutil
+
+    if shutil.which("ffmpeg") is None:
+        pytest.skip("ffmpeg is not installed")
+    mp4 = tmp_path / "ep.mp4"
+    args = ["simulate", "--set", "pursuer.x=6", "--out", str(tmp_path / "ep"), "--mp4", str(mp4)]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 0, r.output
+    assert f"wrote {mp4} (" in r.stdout
+    head = mp4.read_bytes()[:12]
+    assert head[4:8] == b"ftyp" and int.from_bytes(head[:4], "big") >= 8  # an MP4's first box
+    monkeypatch.setenv("PATH", str(tmp_path))  # no ffmpeg there
+    other = tmp_path / "b.mp4"
+    r = runner.invoke(app, ["simulate", "--out", str(tmp_path / "ep2"), "--mp4", str(other)])
+    assert r.exit_code == 2
+    assert (
+        r.stderr.strip()
+        == f"error: --mp4 {other}: ffmpeg is not installed (not on PATH); use --gif"
+    )
+    assert not (tmp_path / "ep2").exists() and not other.exists()
+
+
 def test_simulate_gif(tmp_path: Path) -> None:
     from PIL import Image
 
@@ -187,5 +224,7 @@ def test_simulate_gif(tmp_path: Path) -> None:
     steps = int(np.loadtxt(tmp_path / "ep" / "trajectory.csv", delimiter=",", skiprows=1).shape[0])
     with Image.open(gif) as im:
         assert im.n_frames == min(150, steps)
+    frames = min(150, steps)  # progress while the frames are written (stderr not a terminal)
+    assert f"{gif}: {frames}/{frames} frames done, 100 %" in r.stderr, r.stderr
     r = runner.invoke(app, ["simulate", "--gif", str(tmp_path / "x.png")])
     assert r.exit_code == 2 and "written as .gif or .mp4" in r.stderr

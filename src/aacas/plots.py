@@ -99,10 +99,19 @@ def _tick_labels(ticks: np.ndarray) -> list[str]:
 
 
 def select(data: Any, where: Mapping[str, Any] | None) -> Any:
-    """``data.sel(where)``: nearest value on numeric coords, exact on names."""
+    """``data.sel(where)``: nearest value on numeric coords, exact on names.
+
+    Raises:
+        ConfigError: a value halfway between two of a numeric coord's values
+            (:func:`aacas.core.args.nearest_index`).
+    """
+    from aacas.core.args import nearest_index
+
     for key, value in (where or {}).items():
-        numeric = np.issubdtype(data[key].dtype, np.number)
-        data = data.sel({key: value}, method="nearest") if numeric else data.sel({key: value})
+        if np.issubdtype(data[key].dtype, np.number):
+            data = data.isel({key: nearest_index(key, data[key].values, value)})
+        else:
+            data = data.sel({key: value})
     return data
 
 
@@ -916,9 +925,15 @@ def animation(
 
 
 def save_animation(
-    anim: EpisodeAnimation, path: str | os.PathLike[str], fps: int = 15, dpi: int = 80
+    anim: EpisodeAnimation,
+    path: str | os.PathLike[str],
+    fps: int = 15,
+    dpi: int = 80,
+    progress: Callable[[int], None] | None = None,
 ) -> None:
     """Write an animation: ``.gif`` with Pillow, ``.mp4`` with ffmpeg; each frame drawn once.
+
+    ``progress`` is called with 1 after each frame.
 
     Raises:
         RuntimeError: for an ``.mp4`` where no ``ffmpeg`` is installed, or another suffix.
@@ -939,6 +954,8 @@ def save_animation(
         for k in anim.frames:
             anim.update(int(k))
             writer.grab_frame()
+            if progress is not None:
+                progress(1)
 
 
 #: Orbit directions by name: ``w = +1`` circles clockwise, ``w = -1`` counter-clockwise.

@@ -196,18 +196,22 @@ def _writes(fn: F) -> F:
 
 
 @contextmanager
-def _progress(total: int, label: str) -> Iterator[Callable[[int], None]]:
+def _progress(total: int, label: str, unit: str = "episodes") -> Iterator[Callable[[int], None]]:
+    """A progress callback ``advance(k)``: a bar on a terminal, else a line every few seconds.
+
+    ``unit``: what is counted (``episodes``, ``cells``, ``simulations``, ``frames``).
+    """
     columns = (
         TextColumn("{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),
-        TextColumn("episodes"),
+        TextColumn(unit),
         TimeRemainingColumn(),
     )
     if not err_console.is_terminal:  # a log or a pipe: a plain line every few seconds
         from aacas.core.progress import LogProgress
 
-        log = LogProgress(total, label, sys.stderr)
+        log = LogProgress(total, label, sys.stderr, unit=unit)
         yield log
         log.finish()
         return
@@ -260,12 +264,16 @@ def _parse_sets(sets: list[str] | None) -> dict[str, Any]:
 
 
 def _load_scenario(config: Path | None, preset_name: str, sets: list[str] | None) -> Any:
-    """``config`` (a scenario TOML; its ``preset`` names the base) or the preset, then ``--set``."""
+    """``config`` (a scenario file) or the preset, then ``--set``.
+
+    A scenario TOML's ``preset`` names its base; a ``scenario.json`` aacas wrote holds
+    every field.
+    """
     from aacas.scenario.models import Scenario
     from aacas.scenario.presets import preset
-    from aacas.sweeps.sweep import load_toml
+    from aacas.sweeps.sweep import load_config
 
-    data = load_toml(config) if config is not None else {}
+    data = load_config(config) if config is not None else {}
     base = preset(str(data.pop("preset", preset_name)))
     return Scenario.from_dict(data, base=base).with_values(_parse_sets(sets))
 
@@ -346,6 +354,19 @@ def _check_engine(engine: str, scenario: Any = None) -> None:
             err_console.print(f"engine: numpy ({choice.reason})", highlight=False, soft_wrap=True)
 
 
+def _check_sweep_engine(engine: str, config: Any) -> None:
+    """:func:`_check_engine` for each group of a sweep's cells; says which engine runs which.
+
+    Prints e.g. ``engine: numba+numpy (numpy for evader_kind = ...: why)`` where ``auto``
+    runs some groups (an ``evader.kind`` axis's values) on numpy.
+    """
+    from aacas.sweeps.sweep import describe_engines, engine_parts
+
+    text = describe_engines(engine_parts(config, engine))
+    if engine == "auto" and text is not None:
+        err_console.print(text, highlight=False, soft_wrap=True)
+
+
 def _executor(workers: int | None, dask: str | None, dask_local: int | None, engine: str) -> Any:
     from aacas.core.processes import default_workers
     from aacas.sweeps.executors import DaskExecutor, InProcess, LocalProcesses
@@ -396,12 +417,14 @@ def _save_palette_png(fig: Any, path: Path) -> None:
         image.convert("RGB").quantize(colors=256).save(path, format="PNG", optimize=True)
 
 
-def _run_store(store: Any, executor: Any, todo: int, label: str, out: str) -> None:
+def _run_store(
+    store: Any, executor: Any, todo: int, label: str, out: str, unit: str = "episodes"
+) -> None:
     """Compute a store's missing tiles; on Ctrl-C or SIGTERM, one line and exit 130/143."""
     if todo == 0:
         return
     interrupted: KeyboardInterrupt | None = None
-    with _progress(todo, label) as advance:
+    with _progress(todo, label, unit) as advance:
         try:
             if executor is not None:
                 store.run(executor, progress=advance)
@@ -436,7 +459,15 @@ def _animate(
 ) -> None:
     from aacas.outputs.replay import animate
 
-    frames = animate(scenario, traj, path, title=title, option=option, name=name)
+    frames = animate(
+        scenario,
+        traj,
+        path,
+        title=title,
+        option=option,
+        name=name,
+        progress=lambda n: _progress(n, str(path), "frames"),
+    )
     console.print(f"wrote {path} ({frames} frames)", highlight=False)
 
 

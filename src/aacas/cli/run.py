@@ -23,6 +23,7 @@ from aacas.cli.common import (
     _process_age,
     _progress,
     console,
+    err_console,
 )
 
 
@@ -107,11 +108,19 @@ def _print_table_one(rows: Sequence[Any]) -> None:
 
 @_guarded
 def simulate(
-    config: Annotated[Path | None, typer.Argument(help="Scenario TOML (optional).")] = None,
+    config: Annotated[
+        Path | None,
+        typer.Argument(
+            help="Scenario file (optional): TOML, or a scenario.json that simulate or replay wrote."
+        ),
+    ] = None,
     preset_name: Annotated[str, typer.Option("--preset", help="Base preset.")] = "paper-v1",
     sets: SetOption = None,
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("episode"),
     gif: Annotated[Path | None, typer.Option(help="Also write an animation (GIF).")] = None,
+    mp4: Annotated[
+        Path | None, typer.Option(help="Also write an animation (MP4; needs ffmpeg).")
+    ] = None,
     stride: Annotated[
         int | None,
         typer.Option(
@@ -130,14 +139,21 @@ def simulate(
     from aacas.outputs.episode import run_episode
 
     check_output_folder(out)
-    if gif is not None:
+    animations = [(o, p) for o, p in (("--gif", gif), ("--mp4", mp4)) if p is not None]
+    for option, path in animations:
         from aacas.outputs.replay import check_animation_path
 
-        check_animation_path(gif, "--gif")
+        check_animation_path(path, option)
     scenario = _load_scenario(config, preset_name, sets)
     episode = run_episode(scenario, stride=stride)
     written = episode.write(out)
     console.print(f"{episode.summary()}. Wrote " + ", ".join(str(p) for p in written) + ".")
-    if gif is not None:
-        title = f"{episode.outcome} after {float(episode.outcomes.end_time[0]):.2f} s"
-        _animate(scenario, episode.trajectories, gif, title)
+    err_console.print(
+        f"engine: {episode.outcomes.engine} (an episode is recorded state by state on the "
+        "numpy engine)",
+        highlight=False,
+        soft_wrap=True,
+    )
+    title = f"{episode.outcome} after {float(episode.outcomes.end_time[0]):.2f} s"
+    for option, path in animations:
+        _animate(scenario, episode.trajectories, path, title, option)

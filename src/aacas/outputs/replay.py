@@ -11,13 +11,15 @@ with the stored one.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from aacas.core.args import nearest_index
 from aacas.core.atomic import check_output_file, write_file
 from aacas.core.errors import ConfigError
 from aacas.engines.game import Outcome, Outcomes, Trajectories, record
@@ -127,7 +129,7 @@ def pick_cell(ds: Any, spec: Mapping[str, str]) -> Cell:
                 target = float(raw)
             except ValueError:
                 raise ConfigError(f"--cell {dim}={raw}: expects a number") from None
-            i = int(np.argmin(np.abs(np.asarray(coord, dtype=float) - target)))
+            i = nearest_index(f"--cell {dim}", coord, target)
         else:
             names = [str(v) for v in coord]
             if raw not in names:
@@ -252,12 +254,15 @@ def animate(
     fps: int = 15,
     option: str | None = None,
     name: str | None = None,
+    progress: Callable[[int], AbstractContextManager[Callable[[int], None]]] | None = None,
 ) -> int:
     """Write an animation of one episode (``.gif`` or ``.mp4``); return its frame count.
 
     Its title's first line is ``name`` (default: :func:`scenario_label`), then ``title``.
 
     Whole or not at all, its missing folders made (and removed again on failure).
+    ``progress(frames)``, if given, is entered around the writing; the callback it
+    gives is called with 1 after each frame.
 
     Raises:
         ConfigError: ``path`` cannot be written; ``option`` (the command-line option
@@ -277,7 +282,13 @@ def animate(
         max_frames=max_frames,
     )
     try:
-        write_file(path, lambda tmp: save_animation(anim, tmp, fps=fps), option, parents=True)
+        with progress(len(anim.frames)) if progress else nullcontext(None) as advance:
+            write_file(
+                path,
+                lambda tmp: save_animation(anim, tmp, fps=fps, progress=advance),
+                option,
+                parents=True,
+            )
     except RuntimeError as exc:
         raise ConfigError(str(exc)) from None
     finally:
