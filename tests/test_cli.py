@@ -539,6 +539,34 @@ def test_wide_rates_use_a_narrow_layout_with_every_value(
         assert f"{collisions} collisions, {goals} goals, {timeouts} time-outs" in line
 
 
+def test_plot_of_samples_chooses_its_bins_from_the_sample_count(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Without --bins, a map of 4,096 samples has 20 x 20 bins (about 10 samples each)."""
+    import numpy as np
+
+    import aacas.cli.plot as cli_plot
+
+    rng = np.random.default_rng(1)
+    n = 4096
+    ds = xr.Dataset(
+        {"outcome": (("sample",), rng.integers(0, 3, n).astype(np.int8))},
+        coords={
+            "pursuer_x": ("sample", rng.uniform(0, 20, n)),
+            "pursuer_y": ("sample", rng.uniform(-10, 10, n)),
+        },
+    )
+    ds.to_netcdf(tmp_path / "s.nc", engine="h5netcdf")
+    drawn: list[Any] = []
+    monkeypatch.setattr(cli_plot, "_save_figure", lambda fig, out, *a, **k: drawn.append(fig))
+    for extra, bins in (([], 20), (["--bins", "8"], 8)):
+        args = ["plot", str(tmp_path / "s.nc"), "--x", "pursuer_x", "--y", "pursuer_y"]
+        r = runner.invoke(app, [*args, "--out", str(tmp_path / "m.png"), *extra])
+        assert r.exit_code == 0, r.output
+        mesh = next(c for c in drawn[-1].axes[0].collections if hasattr(c, "get_array"))
+        assert mesh.get_array().shape == (bins, bins), (extra, mesh.get_array().shape)
+
+
 def test_fields_plot_writes_a_small_png(tmp_path: Path) -> None:
     out = tmp_path / "fields.png"
     args = ["fields-plot", "--out", str(out), "--r-safe", "3", "--direction", "ccw"]

@@ -36,7 +36,12 @@ def plot(
         list[str] | None, typer.Option("--where", help="AXIS=VALUE selection (repeatable).")
     ] = None,
     out: Annotated[Path, typer.Option(help="PNG to write.")] = Path("map.png"),
-    bins: Annotated[int, typer.Option(min=2, help="Bins per sampled axis.")] = 40,
+    bins: Annotated[
+        int | None,
+        typer.Option(
+            min=2, help="Bins per sampled axis (default: about 10 samples per bin, 2 to 200)."
+        ),
+    ] = None,
     var: Annotated[
         str | None,
         typer.Option(
@@ -82,7 +87,7 @@ def _plot(
     x: str,
     y: str,
     where: list[str] | None,
-    bins: int,
+    bins: int | None,
     var: str | None,
     y_down: bool,
     reach: Path | None,
