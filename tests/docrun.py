@@ -54,7 +54,15 @@ def run_bash(block: Block) -> str:
     r = _shell(block.text)
     if r.returncode != 0:
         raise Failed(f"exit status {r.returncode}\n{r.stdout[-3000:]}{r.stderr[-3000:]}")
+    _uncut(r.stdout + r.stderr)
     return f"{len(shell_commands(block.text))} commands"
+
+
+def _uncut(output: str) -> None:
+    """No line cut short: Rich ends a cell or line it cuts with an ellipsis."""
+    cut = [line for line in output.splitlines() if "\u2026" in line]
+    if cut:
+        raise Failed(f"output cut short at 80 columns in a pipe: {cut[0]!r}")
 
 
 def _norm(line: str) -> str:
@@ -72,6 +80,7 @@ def run_session(block: Block) -> str:
     and every output line shown appears in what it prints."""
     for command, shown in session(block.text):
         r = _shell(command)
+        _uncut(r.stdout + r.stderr)
         lines = [_norm(x) for x in (r.stdout + r.stderr).splitlines()]
         expect = 2 if any(x.startswith("error:") for x in shown) else 0
         if r.returncode != expect:

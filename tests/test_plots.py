@@ -207,6 +207,49 @@ def test_reproduce_figures_show_the_data_cell_for_cell(
     plt.close(drawn[0])
 
 
+def test_reproduce_y_down_draws_every_figure_in_the_papers_orientation(
+    reproduced: Reproduced, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``aacas reproduce --y-down`` reaches every figure job; each job draws y down."""
+    from typer.testing import CliRunner
+
+    import aacas.outputs.reproduce as rep
+    from aacas.cli import app
+
+    datasets = {
+        name: xr.open_dataset(reproduced.out / "data" / f"{name}.nc", engine="h5netcdf")
+        for name in ("position", "velocity", "restricted")
+    }
+    seen: list[bool] = []
+    real = rep._figure_jobs
+
+    def jobs(*args: object, **kwargs: object) -> list[rep.Job]:
+        made = real(*args, **kwargs)  # type: ignore[arg-type]
+        for job in made:
+            for fig in job.maps if isinstance(job, rep._Maps) else (job,):
+                seen.append(fig.y_down)
+        return made
+
+    monkeypatch.setattr(rep, "_figure_jobs", jobs)
+    r = CliRunner().invoke(
+        app, ["reproduce", "--out", str(tmp_path / "r"), "--workers", "1", "--y-down"]
+    )
+    assert r.exit_code == 0, r.output
+    assert len(seen) == 9 and all(seen), seen
+    drawn: list[plt.Figure] = []
+    import aacas.plots
+
+    monkeypatch.setattr(
+        aacas.plots, "failure_map", lambda *a, **k: drawn.append(failure_map(*a, **k)) or drawn[-1]
+    )
+    monkeypatch.setattr(plt, "close", lambda fig: None)
+    both = datasets["position"].sel(variant="both")
+    fig = _Figure(tmp_path / "f.png", both, ("pursuer_x", "pursuer_y"), "t", None, y_down=True)
+    _draw(fig)
+    assert drawn[0].axes[0].yaxis_inverted()
+    plt.close(drawn[0])
+
+
 def test_position_marks_of_a_scenario() -> None:
     marks = position_marks(aacas.preset("paper-v1", evader__goal_x=30.0))
     assert marks == {"evader": (0.0, 0.0), "goal": (30.0, 0.0), "collision_radius": 2.0}

@@ -33,6 +33,9 @@ def reproduce(
     figures: Annotated[bool, typer.Option(help="Draw the figures.")] = True,
     workers: WorkersOption = None,
     engine: EngineOption = "auto",
+    y_down: Annotated[
+        bool, typer.Option("--y-down", help="The paper's orientation: y grows downward.")
+    ] = False,
 ) -> None:
     """Run the paper's 12 sweeps; write Table I, the figures and the Datasets under OUT."""
     from aacas.core.atomic import check_output_folder
@@ -53,6 +56,7 @@ def reproduce(
                 workers=workers,
                 engine=engine,
                 outputs=outputs,
+                y_down=y_down,
             )
     wall = time.perf_counter() - t0 + startup
 

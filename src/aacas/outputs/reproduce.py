@@ -260,6 +260,7 @@ class _Figure:
     by: str | None = None
     titles: tuple[str, ...] = ()
     dpi: int = 110
+    y_down: bool = False
 
 
 @dataclass(frozen=True)
@@ -272,7 +273,10 @@ class _Maps:
 Job = _Figure | _Maps
 
 
-def _figure_jobs(datasets: Mapping[str, xr.Dataset], rows: list[Row], out: Path) -> list[Job]:
+def _figure_jobs(
+    datasets: Mapping[str, xr.Dataset], rows: list[Row], out: Path, y_down: bool = False
+) -> list[Job]:
+    """The figures to draw; ``y_down``: the paper's orientation (default: y up)."""
     rate = {(r.test, r.case): r.ours for r in rows}
     jobs: list[Job] = []
     for test, dims, marks in (
@@ -292,6 +296,7 @@ def _figure_jobs(datasets: Mapping[str, xr.Dataset], rows: list[Row], out: Path)
                     dims,
                     f"Fig. {num}: {test} test, variant {variant}: {ours:.2f} % success\n{geometry}",
                     dict(marks) if marks else None,
+                    y_down=y_down,
                 )
             )
         jobs.append(_Maps(tuple(maps)))
@@ -311,6 +316,7 @@ def _figure_jobs(datasets: Mapping[str, xr.Dataset], rows: list[Row], out: Path)
             by="u_max",
             titles=titles,
             dpi=90,
+            y_down=y_down,
         )
     )
     return jobs
@@ -326,7 +332,7 @@ def _draw(job: _Figure) -> Path:
     from aacas.plots import failure_map, panel
 
     if job.by is None:
-        fig = failure_map(job.data, *job.dims, title=job.title, marks=job.marks)
+        fig = failure_map(job.data, *job.dims, title=job.title, marks=job.marks, y_down=job.y_down)
     else:
         fig = panel(
             job.data,
@@ -335,6 +341,7 @@ def _draw(job: _Figure) -> Path:
             titles=job.titles,
             marks=job.marks,
             suptitle=job.title,
+            y_down=job.y_down,
         )
     _save(fig, job.path, job.dpi)
     plt.close(fig)
@@ -345,7 +352,9 @@ def _draw_maps(job: _Maps) -> list[Path]:
     from aacas.plots import failure_maps
 
     first = job.maps[0]
-    figs = failure_maps(((m.data, m.title) for m in job.maps), *first.dims, marks=first.marks)
+    figs = failure_maps(
+        ((m.data, m.title) for m in job.maps), *first.dims, marks=first.marks, y_down=first.y_down
+    )
     return [_save(fig, m.path, m.dpi) for m, fig in zip(job.maps, figs, strict=True)]
 
 
@@ -488,6 +497,8 @@ class _Work:
     timings: dict[str, float]
     #: Wall seconds of the outputs spent before this work was handed over (Table I).
     started: float
+    #: The figures in the paper's orientation, y growing downward.
+    y_down: bool = False
 
 
 def _write(work: _Work) -> tuple[list[Path], dict[str, float], dict[str, xr.Dataset]]:
@@ -500,7 +511,7 @@ def _write(work: _Work) -> tuple[list[Path], dict[str, float], dict[str, xr.Data
     ]
     if work.figures:
         (out / "figures").mkdir(parents=True, exist_ok=True)
-        jobs += _figure_jobs(datasets, work.rows, out / "figures")
+        jobs += _figure_jobs(datasets, work.rows, out / "figures", work.y_down)
     files, cpu = write_outputs(jobs, work.workers)
     timings = dict(work.timings)
     timings["outputs"] = work.started + time.perf_counter() - t0
@@ -619,6 +630,7 @@ def reproduce(
     workers: int | None = None,
     engine: str = "auto",
     outputs: OutputProcess | None = None,
+    y_down: bool = False,
 ) -> Reproduction:
     """Run the paper's sweeps and write ``table1.*``, ``figures/`` and ``data/`` under ``out``.
 
@@ -640,6 +652,8 @@ def reproduce(
         engine: simulation engine (``"auto"``, ``"numpy"`` or ``"numba"``).
         outputs: the output process (:func:`output_process`); by default, with more
             than one CPU, one is started here.
+        y_down: draw the maps in the paper's orientation, y growing downward (default:
+            up, as every figure of the package).
 
     Raises:
         ConfigError: ``out`` cannot be written: checked before any work; its files
@@ -672,7 +686,9 @@ def reproduce(
         with atomic_folder(out) as stage:
             (stage / "data").mkdir()
             files = write_tables(rows, stage)
-            work = _Work(stage, parts, rows, figures, workers, timings, time.perf_counter() - t0)
+            work = _Work(
+                stage, parts, rows, figures, workers, timings, time.perf_counter() - t0, y_down
+            )
             if outputs is not None:
                 written, timings = outputs.write(work)
                 datasets = _Datasets(parts)
