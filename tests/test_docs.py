@@ -7,10 +7,12 @@ it says otherwise (``tests/docblocks.py``). Every config in ``configs/`` loads.
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -43,10 +45,7 @@ def test_every_shipped_config_loads(config: Path) -> None:
     assert check_toml(config)
 
 
-@pytest.mark.parametrize(
-    "doc", [d for d in DOCS if any(b.runs for b in blocks(d))], ids=lambda p: p.name
-)
-def test_every_block_of_the_document_runs(doc: Path, tmp_path: Path) -> None:
+def _run_document(doc: Path, tmp_path: Path) -> None:
     for part in ("configs", "examples"):
         shutil.copytree(ROOT / part, tmp_path / part, ignore=shutil.ignore_patterns("__pycache__"))
     r = subprocess.run(
@@ -56,3 +55,18 @@ def test_every_block_of_the_document_runs(doc: Path, tmp_path: Path) -> None:
         timeout=3000,
     )
     assert r.returncode == 0, f"{r.returncode} blocks failed:\n{r.stdout}\n{r.stderr[-4000:]}"
+
+
+def _document_test(doc: Path) -> Any:
+    def test_every_block_runs(self: object, tmp_path: Path) -> None:
+        _run_document(doc, tmp_path)
+
+    test_every_block_runs.__doc__ = f"Every block of {doc.relative_to(ROOT)} runs, in order."
+    return test_every_block_runs
+
+
+# One class per document: pytest-xdist's ``--dist loadscope`` sends each class to a
+# worker of its own, so the documents run side by side.
+for _doc in (d for d in DOCS if any(b.runs for b in blocks(d))):
+    _name = "TestDoc" + "".join(w.capitalize() for w in re.split(r"\W+", _doc.stem))
+    globals()[_name] = type(_name, (), {"test_every_block_runs": _document_test(_doc)})
