@@ -10,9 +10,10 @@ from hypothesis import strategies as st
 from aacas.core.args import nearest_index
 from aacas.core.errors import ConfigError
 
-grids = st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=2, max_size=12, unique=True).map(
-    sorted
-)
+#: Increasing grids with gaps of at least 1e-3 (distances to distinct values differ).
+grids = st.tuples(
+    st.floats(-1e3, 1e3), st.lists(st.floats(1e-3, 100.0), min_size=1, max_size=11)
+).map(lambda t: [t[0] + float(x) for x in np.cumsum([0.0, *t[1]])])
 
 
 @given(grids, st.floats(-2e3, 2e3, allow_nan=False))
@@ -45,3 +46,20 @@ def test_exact_values_and_ends_are_not_ties() -> None:
     assert [nearest_index("h", grid, t) for t in (-3.0, 0.0, 3.0, -9.0, 9.0)] == [0, 3, 6, 0, 6]
     with pytest.raises(ConfigError, match="expects a number"):
         nearest_index("h", grid, "left")
+
+
+@given(
+    grids,
+    st.integers(0, 10),
+    st.floats(1e-6, 0.1),
+    st.sampled_from([-1.0, 1.0]),
+)
+def test_a_value_just_off_halfway_is_the_nearer_neighbour(
+    grid: list[float], i: int, off: float, sign: float
+) -> None:
+    """Near a midpoint (by 1e-6 to 0.1 of the gap) but not on it: no tie, the nearer value."""
+    i = i % (len(grid) - 1)
+    lo, hi = grid[i], grid[i + 1]
+    target = lo + (0.5 + sign * off) * (hi - lo)
+    k = nearest_index("axis", np.asarray(grid), target)
+    assert k == (i + 1 if sign > 0 else i)
