@@ -250,6 +250,34 @@ def test_reproduce_y_down_draws_every_figure_in_the_papers_orientation(
     plt.close(drawn[0])
 
 
+def test_reproduce_titles_state_the_geometry_and_whose_u_max(reproduced: Reproduced) -> None:
+    """Figs. 5-8 and 10-13 state their test's start geometry; Fig. 9 whose u_max it is."""
+    import aacas.outputs.reproduce as rep
+
+    datasets = {
+        name: xr.open_dataset(reproduced.out / "data" / f"{name}.nc", engine="h5netcdf")
+        for name in ("position", "velocity", "restricted")
+    }
+    rows = [
+        type("Row", (), {"test": t, "case": c, "ours": 50.0})()
+        for t, cases in (
+            ("position", ("original", "convergence", "radius", "both")),
+            ("velocity", ("original", "convergence", "radius", "both")),
+            ("restricted", ("u_max=0.5", "u_max=1", "u_max=2", "u_max=3")),
+        )
+        for c in cases
+    ]
+    jobs = rep._figure_jobs(datasets, rows, Path("figures"))  # type: ignore[arg-type]
+    maps = [m for j in jobs if isinstance(j, rep._Maps) for m in j.maps]
+    assert len(maps) == 8
+    for m in maps:
+        test = "position" if "position" in m.path.name else "velocity"
+        assert rep.GEOMETRY[test] in m.title, m.title
+    (fig9,) = [j for j in jobs if isinstance(j, rep._Figure)]
+    assert all(t.startswith("evader u_max = ") for t in fig9.titles), fig9.titles
+    assert rep.GEOMETRY["restricted"] in fig9.title and "the pursuer's not" in fig9.title
+
+
 def test_position_marks_of_a_scenario() -> None:
     marks = position_marks(aacas.preset("paper-v1", evader__goal_x=30.0))
     assert marks == {"evader": (0.0, 0.0), "goal": (30.0, 0.0), "collision_radius": 2.0}

@@ -152,6 +152,39 @@ def test_replay_command_draws_and_animates(store: Path, tmp_path: Path) -> None:
         assert 2 <= im.n_frames <= 150
 
 
+def test_replay_titles_name_the_sweep_and_the_cell(
+    store: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The PNG's and the animation's titles name the sweep and the cell's values."""
+    import aacas.outputs.replay as rep
+
+    titles: list[str] = []
+    real_draw = rep.draw
+
+    def draw(*args: object, **kwargs: object) -> object:
+        titles.append(str(args[3] if len(args) > 3 else kwargs["title"]))
+        return real_draw(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(rep, "draw", draw)
+    import aacas.plots
+
+    real = aacas.plots.animation
+
+    def animation(*args: object, **kwargs: object) -> object:
+        titles.append(str(kwargs["title"]))
+        return real(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(aacas.plots, "animation", animation)
+    cell = "pursuer_x=4.3,pursuer_y=0.2"
+    args = ["replay", str(store), "--cell", cell, "--out", str(tmp_path / "d")]
+    r = runner.invoke(app, [*args, "--gif", str(tmp_path / "a.gif")])
+    assert r.exit_code == 0, r.output
+    assert len(titles) == 2, titles
+    for title in titles:
+        assert title.startswith("demo: pursuer_x = 4, pursuer_y = 0"), title
+        assert "collision" in title, title
+
+
 def test_replay_warns_when_the_outcome_differs(store: Path, tmp_path: Path) -> None:
     ds = xr.open_zarr(store).load()
     ds["outcome"][1, 2] = 1  # pursuer_x = 4, pursuer_y = 0 collides; pretend it did not
