@@ -445,7 +445,7 @@ def test_a_map_of_repeats_shows_the_collision_probability(tmp_path: Path) -> Non
     ds = run_sweep(_sweep("test_compiled:Jitter", 4))
     fig = failure_map(ds, "pursuer_x", "pursuer_y")
     bars = [a for a in fig.axes if a.get_label() == "<colorbar>"]
-    assert len(bars) == 1 and "fraction of 4 repeats" in bars[0].get_ylabel()
+    assert len(bars) == 1 and "probability over 4 repeats" in bars[0].get_ylabel()
     mesh = fig.axes[0].collections[0]
     want = ds["collided"].mean("repeat").transpose("pursuer_y", "pursuer_x").values
     assert np.allclose(np.asarray(mesh.get_array()).reshape(want.shape), want)

@@ -127,7 +127,7 @@ WRITERS: dict[str, Writer] = {
         ],
         folder=False,
         suffix=".gif",
-        limit=100_000,  # the episode's files fit, its animation does not
+        limit=300_000,  # the episode's files fit (its CSV about 100 kB), its animation does not
     ),
     "sweep --out .nc": Writer(
         lambda i, o: ["sweep", str(i.grid), "--out", str(o)], folder=False, suffix=".nc"
