@@ -83,3 +83,18 @@ def one(scenario: aacas.Scenario) -> aacas.Outcomes:
 def grid(xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     X, Y = np.meshgrid(xs, ys, indexing="ij")
     return X.ravel(), Y.ravel()
+
+
+def demo_store(root: Path, axes: str) -> Path:
+    """``aacas sweep`` of a sweep named ``demo`` (variant both, the TOML ``axes``) to a store."""
+    from typer.testing import CliRunner
+
+    from aacas.cli import app
+
+    (root / "s.toml").write_text(
+        'preset = "paper-v1"\nname = "demo"\n[scenario.evader]\nvariant = "both"\n' + axes
+    )
+    out = root / "s.zarr"
+    r = CliRunner().invoke(app, ["sweep", str(root / "s.toml"), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    return out

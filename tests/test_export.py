@@ -18,6 +18,7 @@ from aacas.cli import app
 from aacas.outputs.export import MAX_TRAJECTORY_CELLS, resimulate, select_cells
 from aacas.plots import many_trajectories
 from aacas.sweeps.results import open_result
+from conftest import demo_store
 
 runner = CliRunner()
 VARIABLES = ("collided", "collided_with", "collision_time", "end_time", "min_separation", "steps")
@@ -26,17 +27,12 @@ VARIABLES = ("collided", "collided_with", "collision_time", "end_time", "min_sep
 @pytest.fixture(scope="module")
 def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Three headings over a 6 x 5 pursuer grid: collisions, goals and time-outs."""
-    root = tmp_path_factory.mktemp("export")
-    (root / "s.toml").write_text(
-        'preset = "paper-v1"\nname = "demo"\n[scenario.evader]\nvariant = "both"\n'
+    return demo_store(
+        tmp_path_factory.mktemp("export"),
         '[[axes]]\nfield = "pursuer.heading"\nlinspace = [-3.0, 3.0, 3]\n'
         '[[axes]]\nfield = "pursuer.x"\nlinspace = [0, 20, 6]\n'
-        '[[axes]]\nfield = "pursuer.y"\nlinspace = [-10, 10, 5]\n'
+        '[[axes]]\nfield = "pursuer.y"\nlinspace = [-10, 10, 5]\n',
     )
-    out = root / "s.zarr"
-    r = runner.invoke(app, ["sweep", str(root / "s.toml"), "--out", str(out)])
-    assert r.exit_code == 0, r.output
-    return out
 
 
 @pytest.fixture(scope="module")

@@ -14,6 +14,7 @@ from aacas.cli import app
 from aacas.core.errors import ConfigError
 from aacas.outputs.replay import cell_scenario, parse_cell, pick_cell, replay
 from aacas.sweeps.sweep import Axis, SweepConfig
+from conftest import demo_store
 
 runner = CliRunner()
 
@@ -27,16 +28,11 @@ def grid() -> tuple[SweepConfig, xr.Dataset]:
 
 @pytest.fixture(scope="module")
 def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    root = tmp_path_factory.mktemp("replay")
-    (root / "s.toml").write_text(
-        'preset = "paper-v1"\nname = "demo"\n[scenario.evader]\nvariant = "both"\n'
+    return demo_store(
+        tmp_path_factory.mktemp("replay"),
         '[[axes]]\nfield = "pursuer.x"\nlinspace = [0, 20, 6]\n'
-        '[[axes]]\nfield = "pursuer.y"\nlinspace = [-10, 10, 5]\n'
+        '[[axes]]\nfield = "pursuer.y"\nlinspace = [-10, 10, 5]\n',
     )
-    out = root / "s.zarr"
-    r = runner.invoke(app, ["sweep", str(root / "s.toml"), "--out", str(out)])
-    assert r.exit_code == 0, r.output
-    return out
 
 
 def test_parse_cell() -> None:
