@@ -219,6 +219,12 @@ def test_a_sweep_says_which_engine_runs_which_kind(tmp_path: Path) -> None:
         app, ["sweep", str(_write(tmp_path, text)), "--out", str(tmp_path / "k.zarr")]
     )
     assert r.exit_code == 0 and "engine: numba+numpy (numpy for evader_kind" in r.stderr
+    # The store records what ran, as the .nc file does; its identity keeps the base engine.
+    from aacas.sweeps.results import open_result
+
+    stored = open_result(tmp_path / "k.zarr").dataset()
+    assert stored.attrs["engine"] == "numba+numpy"
+    assert "has no compiled rule" in stored.attrs["engine_reason"]
     r = runner.invoke(
         app,
         [

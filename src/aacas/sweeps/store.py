@@ -11,7 +11,8 @@ Layout of a store (a Zarr v3 group, read with plain ``xarray.open_zarr``):
 - ``tile_sha256`` (dims ``tile``, ``tile_variable``, ``sha256``): the SHA-256 of each
   of a finished tile's chunk files, in the order of :data:`TILE_VARIABLES`;
 - attributes: the sweep config (JSON), the tiling, the engine that computed it, the
-  package version;
+  engine(s) each group of cells runs on (``engine``, ``engine_reason``), the package
+  version;
 - ``aacas.json``: the store's identity (config, tiling, engine), the SHA-256 of
   every metadata file and of every coordinate's chunk files, and that of a
   ``tile_done`` chunk holding 1, written once at creation;
@@ -55,7 +56,13 @@ from aacas.components.base import unimportable_component
 from aacas.core.errors import AacasError, ConfigError
 from aacas.core.schema import RESULT_VARIABLES, VARIABLES, Outcome, result_variables
 from aacas.sweeps.executors import Executor, InProcess
-from aacas.sweeps.sweep import VARIABLE_ATTRS, SweepConfig, empty_dataset
+from aacas.sweeps.sweep import (
+    VARIABLE_ATTRS,
+    SweepConfig,
+    empty_dataset,
+    engine_attrs,
+    engine_parts,
+)
 from aacas.sweeps.tiles import DEFAULT_TILE_SIZE, Tiling, tile_shape
 
 FILL: dict[str, Any] = {k: v.fill for k, v in VARIABLES.items() if not v.per_agent}
@@ -247,8 +254,20 @@ class SweepStore:
         return tuple(self.arrays())
 
     def template(self) -> xr.Dataset:
-        """The coordinates and attributes of the empty store."""
-        return empty_dataset(self.config)
+        """The coordinates and attributes of the empty store.
+
+        The attributes say which engine(s) will compute it, group by group, as a ``.nc``
+        result's do (``engine``, e.g. ``numba+numpy``, and ``engine_reason``); the
+        identity's ``aacas_engine`` stays the base scenario's engine, which resuming checks.
+        """
+        ds = empty_dataset(self.config)
+        if self.engine is not None:
+            # ``numba`` resolves like ``auto`` group by group (a group numba cannot run
+            # would have been refused); ``numpy`` runs every group on numpy.
+            requested = "numpy" if self.engine == "numpy" else "auto"
+            choices = [c for _, c in engine_parts(self.config, requested)]
+            ds.attrs.update(engine_attrs(choices))
+        return ds
 
     def tile_values(self, values: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Every per-tile array's block from a computed tile's values (adds ``collided``)."""
