@@ -7,6 +7,7 @@ cache, as the compiled kernels), so a second run skips the solver.
 from __future__ import annotations
 
 import math
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -367,7 +368,7 @@ def test_the_reach_command(tmp_path: Path) -> None:
     # progress on stderr: the tables to solve, then a line as they are done
     lines = r.stderr.splitlines()
     assert lines[0] == "sweep: U(1 s): 1 value table(s) to solve or read from the cache"
-    assert lines[-1].startswith("sweep: U(1 s): 1/1 tables done, 100 %"), r.stderr
+    assert lines[-1].startswith("sweep: U(1 s): 1.0/1 tables done, 100 %"), r.stderr
     # the read-out is the table's value at the start states (evader at the origin, +x)
     key = reach.game_key(4.0, 4.0, nodes=21, horizon=1.0)
     table = reach.unavoidable_set(key=key)
@@ -385,6 +386,33 @@ def test_the_reach_command(tmp_path: Path) -> None:
         r = CliRunner().invoke(app, ["reach", str(toml), "--out", str(out), *bad])
         assert r.exit_code == 2, (bad, r.output)
         assert len(r.output.strip().splitlines()) == 1, r.output
+
+
+@pytest.mark.parametrize("solver", ["capture", "hj_reachability"])
+def test_a_long_solve_reports_its_progress(
+    solver: str, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """Progress inside one table's solve: fractions of it, the table's values unchanged."""
+    key = reach.game_key(4.0, 4.0, 2.0, 2.0, nodes=21, horizon=0.55, solver=solver)
+    seen: list[float] = []
+    quiet = reach.unavoidable_set(key=key, cache=False)
+    loud = reach.unavoidable_set(key=key, cache=False, progress=seen.append)
+    assert np.array_equal(quiet.value, loud.value)  # the hook changes nothing it computes
+    # after every time step (the capture solver's 3 steps of 0.18 s; hj_reachability's CFL steps)
+    assert len(seen) >= 3 and seen == sorted(seen) and seen[-1] == pytest.approx(1.0)
+    assert 0.0 < seen[0] < 0.5
+    # on the command line, a log gets lines with the part of the table solved
+    monkeypatch.setenv("AACAS_CACHE_DIR", str(tmp_path / "cold"))
+    monkeypatch.setenv("AACAS_PROGRESS_INTERVAL", "0")
+    reach_tables._MEMORY.clear()
+    toml = tmp_path / "grid.toml"
+    toml.write_text('preset = "paper-v1"\n[[axes]]\nfield = "pursuer.x"\nlinspace = [0, 20, 3]\n')
+    args = ["reach", str(toml), "--out", str(tmp_path / "m.nc"), "--nodes", "21"]
+    r = CliRunner().invoke(app, [*args, "--horizon", "0.55", "--solver", solver])
+    assert r.exit_code == 0, r.output
+    parts = re.findall(r"U\(0.55 s\): (\d\.\d)/1 tables done", r.stderr)
+    assert any(0.0 < float(p) < 1.0 for p in parts), r.stderr
+    assert parts[-1] == "1.0"
 
 
 def test_both_kinds_are_registered() -> None:

@@ -196,22 +196,29 @@ def _writes(fn: F) -> F:
 
 
 @contextmanager
-def _progress(total: int, label: str, unit: str = "episodes") -> Iterator[Callable[[int], None]]:
+def _progress(
+    total: int, label: str, unit: str = "episodes", *, fractional: bool = False
+) -> Iterator[Callable[[float], None]]:
     """A progress callback ``advance(k)``: a bar on a terminal, else a line every few seconds.
 
-    ``unit``: what is counted (``episodes``, ``cells``, ``simulations``, ``frames``).
+    ``unit``: what is counted (``episodes``, ``cells``, ``simulations``, ``frames``,
+    ``tables``). ``fractional``: ``k`` may be a fraction (a table partly solved), and
+    the count is shown to a tenth.
     """
+    count = (
+        TextColumn("{task.completed:.1f}/{task.total:g}") if fractional else MofNCompleteColumn()
+    )
     columns = (
         TextColumn("{task.description}"),
         BarColumn(),
-        MofNCompleteColumn(),
+        count,
         TextColumn(unit),
         TimeRemainingColumn(),
     )
     if not err_console.is_terminal:  # a log or a pipe: a plain line every few seconds
         from aacas.core.progress import LogProgress
 
-        log = LogProgress(total, label, sys.stderr, unit=unit)
+        log = LogProgress(total, label, sys.stderr, unit=unit, fractional=fractional)
         yield log
         log.finish()
         return
@@ -222,7 +229,7 @@ def _progress(total: int, label: str, unit: str = "episodes") -> Iterator[Callab
 
         last = [0.0]
 
-        def advance(k: int) -> None:
+        def advance(k: float) -> None:
             bar.advance(task, k)
             now = time.monotonic()
             if now - last[0] > 0.1 or bar.finished:  # redraw at most 10 times a second

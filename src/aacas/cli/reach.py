@@ -109,7 +109,17 @@ def reach(
             highlight=False,
             soft_wrap=True,
         )
-        ds = hj_reach.closed_loop_readout(cfg, ds, evader_policy, horizon=horizon, nodes=nodes)
+        with _progress(1, f"{cfg.name}: closed loop", "tables", fractional=True) as advance:
+            done = [0.0]
+
+            def solved(fraction: float) -> None:
+                advance(fraction - done[0])
+                done[0] = fraction
+
+            ds = hj_reach.closed_loop_readout(
+                cfg, ds, evader_policy, horizon=horizon, nodes=nodes, progress=solved
+            )
+            solved(1.0)
         label = f"the closed-loop set of {evader_policy!r} ({horizon:g} s)"
     seconds = time.perf_counter() - t0
     write_netcdf(out, ds, "--out")
@@ -138,12 +148,12 @@ def _check_extra(solver: str) -> None:
 
 
 @contextmanager
-def _tables_progress(n: int, label: str) -> Iterator[Callable[[int], None]]:
+def _tables_progress(n: int, label: str) -> Iterator[Callable[[float], None]]:
     """A line first (how many tables), then :func:`_progress` over them."""
     err_console.print(
         f"{label}: {n} value table(s) to solve or read from the cache", highlight=False
     )
-    with _progress(n, label, "tables") as advance:
+    with _progress(n, label, "tables", fractional=True) as advance:
         yield advance
 
 

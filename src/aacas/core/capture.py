@@ -70,7 +70,7 @@ import hashlib
 import json
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -534,8 +534,14 @@ def _windows(
     return win, frac
 
 
-def _solve_batch(keys: Sequence[CaptureKey]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """March every game of ``keys`` (one grid) to its horizon: ``(T*, V)``, ``(G, ...)``."""
+def _solve_batch(
+    keys: Sequence[CaptureKey], progress: Callable[[float], None] | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """March every game of ``keys`` (one grid) to its horizon: ``(T*, V)``, ``(G, ...)``.
+
+    ``progress(fraction)``, if given, is called after each step with the fraction of
+    the march done (0 to 1).
+    """
     grid = keys[0].grid
     nx, ny, npsi = grid.shape
     (x0, y0, _), (hx, hy, hpsi) = grid.lo, grid.spacing
@@ -578,6 +584,8 @@ def _solve_batch(keys: Sequence[CaptureKey]) -> tuple[NDArray[np.float64], NDArr
             _pursuer_pass(w, a, active, full, ifull, radius, win, frac, x0, y0, hx, hy)
         _evader_pass(a, w, active, step == 0, nlev, cs, sn, shift, wpsi, x0, y0, hx, hy)
         _final_pass(v, w, ttc, active, step, dt, half, ihalf, radius, win0, frac0, x0, y0, hx, hy)
+        if progress is not None:
+            progress((step + 1) / int(steps.max()))
     return ttc, v
 
 
@@ -604,7 +612,17 @@ def _save(table: CaptureTable) -> Path:
     return save_npz(cache_path(table.key), table.key.describe(), arrays)
 
 
-def capture_tables(keys: Sequence[CaptureKey], *, cache: bool = True) -> list[CaptureTable]:
+def _scaled(progress: Callable[[float], None], done: int, groups: int) -> Callable[[float], None]:
+    """``progress`` for the ``done``-th of ``groups`` batches: its fraction of the whole."""
+    return lambda f: progress((done + f) / groups)
+
+
+def capture_tables(
+    keys: Sequence[CaptureKey],
+    *,
+    cache: bool = True,
+    progress: Callable[[float], None] | None = None,
+) -> list[CaptureTable]:
     """Capture-time tables of several games, solved together (one kernel call per step).
 
     Games on the same grid (nodes and domain) share each call; tables found in the
@@ -613,6 +631,8 @@ def capture_tables(keys: Sequence[CaptureKey], *, cache: bool = True) -> list[Ca
     Args:
         keys: the games.
         cache: read and write the disk cache (and this process's memory of it).
+        progress: called with the fraction (0 to 1) of the solving done, as it
+            advances; not called for tables read from the cache.
 
     Returns:
         One table per key, in order. A table's ``seconds`` is its batch's wall time.
@@ -631,10 +651,14 @@ def capture_tables(keys: Sequence[CaptureKey], *, cache: bool = True) -> list[Ca
             out[n] = found
         else:
             todo.setdefault((key.shape, key.domain), []).append(n)
-    for group in todo.values():
+    groups = list(todo.values())
+    for done, group in enumerate(groups):
         unique = list(dict.fromkeys(keys[n] for n in group))
         t0 = time.perf_counter()
-        ttc, v = _solve_batch(unique)
+        report = None
+        if progress is not None:
+            report = _scaled(progress, done, len(groups))
+        ttc, v = _solve_batch(unique, report)
         seconds = time.perf_counter() - t0
         for g, key in enumerate(unique):
             table = CaptureTable(
@@ -661,6 +685,7 @@ def capture_table(
     *,
     key: CaptureKey | None = None,
     cache: bool = True,
+    progress: Callable[[float], None] | None = None,
     **options: Any,
 ) -> CaptureTable:
     """The capture times of one game: ``U(T) = {T* <= T}`` for every ``T <= horizon``.
@@ -672,6 +697,7 @@ def capture_table(
         pursuer_u_max: the pursuer's turn-rate bound (rad/s; ``inf``: turns at once).
         key: all parameters at once (then the others are ignored).
         cache: read and write the disk cache (and this process's memory of it).
+        progress: called with the fraction (0 to 1) of the solve done, as it advances.
         **options: :class:`CaptureKey`'s ``radius`` (m, 2), ``horizon`` (s, 4.75),
             ``nodes`` (51), ``domain`` (m, :data:`aacas.core.hj.DEFAULT_DOMAIN`),
             ``courant`` (1) and ``evader_levels`` (0: automatic).
@@ -685,7 +711,7 @@ def capture_table(
         if unknown:
             raise ConfigError(f"{sorted(unknown)[0]}: unknown capture-time option")
         key = CaptureKey(evader_speed, pursuer_speed, evader_u_max, pursuer_u_max, **options)
-    return capture_tables([key], cache=cache)[0]
+    return capture_tables([key], cache=cache, progress=progress)[0]
 
 
 __all__ = [

@@ -66,8 +66,41 @@ def _import_hj() -> tuple[Any, Any]:
 
 
 # ---- solving ---------------------------------------------------------------------------
-def _solve(key: ReachKey, dynamics: Any) -> ValueTable:
-    """Run ``hj_reachability`` from ``V0 = |(x, y)| - R`` back to ``-T`` (tube form)."""
+class _Hook:
+    """``hj_reachability``'s progress-bar protocol, reporting to :attr:`sink`.
+
+    ``hj.step`` takes any object with ``reference_time`` and ``update_to(n)`` as its
+    (static) ``progress_bar``, and calls ``update_to`` with the seconds of the horizon
+    solved after every time step. One instance serves every solve, so the compiled
+    solver is reused; the values it computes are those of ``progress_bar=False``.
+    """
+
+    reference_time = 0.0
+
+    def __init__(self) -> None:
+        self.sink: Callable[[float], None] | None = None
+
+    def update_to(self, n: Any) -> None:
+        from jax.experimental import io_callback
+
+        io_callback(self._report, None, n, ordered=True)
+
+    def _report(self, n: Any) -> None:
+        if self.sink is not None:
+            self.sink(float(n))
+
+
+_HOOK = _Hook()
+
+
+def _solve(
+    key: ReachKey, dynamics: Any, progress: Callable[[float], None] | None = None
+) -> ValueTable:
+    """Run ``hj_reachability`` from ``V0 = |(x, y)| - R`` back to ``-T`` (tube form).
+
+    ``progress(fraction)``, if given, is called after every solver time step with the
+    fraction of the horizon solved.
+    """
     hj, jnp = _import_hj()
     t0 = time.perf_counter()
     x0, x1, y0, y1 = key.domain
@@ -80,7 +113,16 @@ def _solve(key: ReachKey, dynamics: Any) -> ValueTable:
     settings = hj.SolverSettings.with_accuracy(
         key.accuracy, hamiltonian_postprocessor=hj.solver.backwards_reachable_tube
     )
-    v = hj.step(settings, dynamics, grid, 0.0, v0, -key.horizon, progress_bar=False)
+    if progress is None:
+        v = hj.step(settings, dynamics, grid, 0.0, v0, -key.horizon, progress_bar=False)
+    else:
+        horizon = key.horizon
+        _HOOK.sink = lambda seconds: progress(min(seconds / horizon, 1.0))
+        try:
+            v = hj.step(settings, dynamics, grid, 0.0, v0, -horizon, progress_bar=_HOOK)
+            v.block_until_ready()
+        finally:
+            _HOOK.sink = None
     grad = grid.grad_values(v, settings.upwind_scheme)
     x, y = grid.states[..., 0], grid.states[..., 1]
     s_e = y * grad[..., 0] - x * grad[..., 1] - grad[..., 2]
@@ -103,6 +145,7 @@ def unavoidable_set(
     *,
     key: ReachKey | None = None,
     cache: bool = True,
+    progress: Callable[[float], None] | None = None,
     **options: Any,
 ) -> ValueTable:
     """The air3d tube ``U(T)``: capture within ``T`` is unavoidable where ``V <= 0``.
@@ -114,6 +157,8 @@ def unavoidable_set(
         pursuer_u_max: the pursuer's turn-rate bound (rad/s).
         key: all parameters at once (then the others are ignored).
         cache: read and write the disk cache (and this process's memory of it).
+        progress: called with the fraction (0 to 1) of the solve done as it advances
+            (after every solver time step); not called for a table read from the cache.
         **options: ``radius`` (m, 2), ``horizon`` (s, 4.75), ``nodes`` (51),
             ``domain`` (m, :data:`DEFAULT_DOMAIN`), ``accuracy`` ("medium"),
             ``solver`` ("hj_reachability"; "capture": :mod:`aacas.core.capture`,
@@ -129,22 +174,22 @@ def unavoidable_set(
 
     def compute() -> ValueTable:
         if key.solver == "capture":
-            return _capture_solve(key)
+            return _capture_solve(key, progress)
         hj, _ = _import_hj()
         dynamics = hj.systems.Air3d(
             key.evader_speed, key.pursuer_speed, key.evader_u_max, key.pursuer_u_max
         )
-        return _solve(key, dynamics)
+        return _solve(key, dynamics, progress)
 
     return _cached(key, compute, cache)
 
 
-def _capture_solve(key: ReachKey) -> ValueTable:
+def _capture_solve(key: ReachKey, progress: Callable[[float], None] | None = None) -> ValueTable:
     """``U(T)`` by the capture-time solver; the switching functions by central differences."""
     from aacas.core.capture import CaptureKey, capture_table
 
     t0 = time.perf_counter()
-    table = capture_table(key=CaptureKey.from_reach_key(key), cache=False)
+    table = capture_table(key=CaptureKey.from_reach_key(key), cache=False, progress=progress)
     v = table.value.astype(np.float64)
     hx, hy, hpsi = key.grid.spacing
     v_x, v_y = np.gradient(v, hx, hy, axis=(0, 1))
@@ -193,6 +238,7 @@ def closed_loop_set(
     key: ReachKey,
     *,
     name: str | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> ValueTable:
     """The tube of a fixed relative-state evader policy against the optimal pursuer.
 
@@ -205,6 +251,7 @@ def closed_loop_set(
         key: the game's parameters (``key.policy`` is ignored; ``name`` sets it).
         name: a name for the policy: the table is cached under it (the caller
             promises the name identifies the policy); ``None``: no caching.
+        progress: called with the fraction (0 to 1) of the solve done as it advances.
     """
     from dataclasses import replace
 
@@ -212,7 +259,7 @@ def closed_loop_set(
     if cache and not name:
         raise ConfigError("name = '': a closed-loop set's cache name must not be empty")
     key = replace(key, policy=name or "<uncached>")
-    return _cached(key, lambda: _solve(key, _closed_loop_dynamics(key, policy)), cache)
+    return _cached(key, lambda: _solve(key, _closed_loop_dynamics(key, policy), progress), cache)
 
 
 def table_policy(table: ValueTable) -> Callable[..., Any]:

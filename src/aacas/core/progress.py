@@ -37,10 +37,21 @@ def duration(seconds: float) -> str:
     return f"{seconds / 3600:.1f} h"
 
 
-def line(label: str, done: int, total: int, elapsed: float, unit: str = "episodes") -> str:
-    """One progress line: counts, percent, elapsed and (once started) the time left."""
+def line(
+    label: str,
+    done: float,
+    total: int,
+    elapsed: float,
+    unit: str = "episodes",
+    fractional: bool = False,
+) -> str:
+    """One progress line: counts, percent, elapsed and (once started) the time left.
+
+    ``fractional``: the count is shown to a tenth (``0.4/3 tables``).
+    """
     pct = 100.0 * done / total if total else 100.0
-    text = f"{label}: {done:,}/{total:,} {unit} done, {pct:.0f} %, {duration(elapsed)} elapsed"
+    count = f"{done:,.1f}" if fractional else f"{int(round(done)):,}"
+    text = f"{label}: {count}/{total:,} {unit} done, {pct:.0f} %, {duration(elapsed)} elapsed"
     if 0 < done < total:
         text += f", ~{duration(elapsed * (total - done) / done)} left"
     return text
@@ -54,6 +65,7 @@ class LogProgress:
         label: what runs (the sweep's name).
         stream: where the lines go (stderr).
         unit: what is counted (``episodes``, ``cells``, ...).
+        fractional: counts may be fractions (a table partly solved); shown to a tenth.
         every: seconds between lines (default: :func:`interval`).
         clock: the time source (seconds; tests give their own).
     """
@@ -66,19 +78,21 @@ class LogProgress:
         every: float | None = None,
         clock: Callable[[], float] = time.monotonic,
         unit: str = "episodes",
+        fractional: bool = False,
     ) -> None:
         self.total = total
         self.unit = unit
+        self.fractional = fractional
         self.label = label
         self.stream = stream
         self.every = interval() if every is None else every
         self.clock = clock
-        self.done = 0
+        self.done: float = 0
         self.start = clock()
         self.last = self.start
         self.lines = 0
 
-    def __call__(self, k: int) -> None:
+    def __call__(self, k: float) -> None:
         """``k`` more units done; a line if ``every`` seconds passed since the last."""
         self.done += k
         now = self.clock()
@@ -92,7 +106,7 @@ class LogProgress:
             self._write(self.clock())
 
     def _write(self, now: float) -> None:
-        text = line(self.label, self.done, self.total, now - self.start, self.unit)
+        text = line(self.label, self.done, self.total, now - self.start, self.unit, self.fractional)
         self.stream.write(text + "\n")
         self.stream.flush()
         self.lines += 1

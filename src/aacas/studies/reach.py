@@ -127,12 +127,14 @@ def readout(
     max_tables: int = 8,
     cache: bool = True,
     table: ValueTable | None = None,
-    progress: Callable[[int], AbstractContextManager[Callable[[int], None]]] | None = None,
+    progress: Callable[[int], AbstractContextManager[Callable[[float], None]]] | None = None,
 ) -> Any:
     """``U(T)`` read at every start state of a sweep: an ``xarray.Dataset`` on its dims.
 
     ``progress(tables)``, if given, is entered around the solves (or cache reads) of
-    the tables; the callback it gives is called with 1 after each table.
+    the tables; the callback it gives is called with the fraction of a table solved
+    as each solve advances (after every solver time step), so its calls add up to 1
+    per table (a table read from the cache: one call with 1).
 
     One table per distinct (speeds, turn bounds, collision radius) among the cells;
     the turn bounds are the agents' (:func:`turn_bound`) unless given.
@@ -192,7 +194,18 @@ def readout(
     table_keys = [_read_key(row) for row in unique]  # bad parameters: refused before any solve
     with progress(len(unique)) if progress else nullcontext(None) as advance:
         for g, row in enumerate(unique):
-            found = table if table is not None else unavoidable_set(key=table_keys[g], cache=cache)
+            done = [0.0]
+
+            def solved(fraction: float, done: list[float] = done) -> None:
+                if advance is not None and fraction > done[0]:
+                    advance(fraction - done[0])
+                    done[0] = fraction
+
+            found = (
+                table
+                if table is not None
+                else unavoidable_set(key=table_keys[g], cache=cache, progress=solved)
+            )
             if table is not None:
                 k = table.key
                 game = (k.evader_speed, k.pursuer_speed, k.evader_u_max, k.pursuer_u_max, k.radius)
@@ -207,8 +220,7 @@ def readout(
             v, ins = found.lookup("value", x[rows], y[rows], psi[rows])
             value[rows] = np.where(ins, v, np.nan)
             inside[rows] = ins
-            if advance is not None:
-                advance(1)
+            solved(1.0)
     ds = empty_dataset(config)
     dims = list(config.dims)
     shape = config.shape
@@ -236,7 +248,13 @@ def readout(
 
 
 def closed_loop_readout(
-    config: Any, ds: Any, policy: str, *, horizon: float = 4.75, nodes: int = 51
+    config: Any,
+    ds: Any,
+    policy: str,
+    *,
+    horizon: float = 4.75,
+    nodes: int = 51,
+    progress: Callable[[float], None] | None = None,
 ) -> Any:
     """A sweep's map of the closed-loop set of the evader ``policy`` (one game for all cells).
 
@@ -252,6 +270,8 @@ def closed_loop_readout(
             traceable by JAX, computed afresh (not cached).
         horizon: the horizon ``T`` (s) of the read-out.
         nodes: the read-out's grid nodes per axis.
+        progress: called with the fraction (0 to 1) of the closed-loop solve done, as
+            it advances (not called where the table is read from the cache).
 
     Returns:
         :func:`readout`'s variables for the closed-loop set; ``reach_policy`` in the
@@ -298,7 +318,7 @@ def closed_loop_readout(
         if not callable(fn):
             raise ConfigError(f"--evader-policy {policy}: not a function")
         name = None  # a user's function: computed afresh, not cached under its name
-    closed = closed_loop_set(fn, replace(key, policy=""), name=name)
+    closed = closed_loop_set(fn, replace(key, policy=""), name=name, progress=progress)
     out = readout(config, table=closed, horizon=horizon, nodes=nodes)
     out.attrs["reach_policy"] = policy
     out["unavoidable"].attrs["long_name"] = (
