@@ -37,6 +37,36 @@ def test_a_line_every_interval_not_on_every_step() -> None:
     assert all(LINE.match(x) for x in lines)
 
 
+def test_a_slow_start_does_not_inflate_the_time_left() -> None:
+    """A kernel compiling for 60 s before the first unit: the rate counts from that unit."""
+    now = [0.0]
+    out = io.StringIO()
+    log = LogProgress(10, "reach", out, every=5.0, clock=lambda: now[0], unit="tables")
+    now[0] = 60.0
+    log(1)  # at 60 s: no rate yet, so no estimate
+    for _ in range(5):
+        now[0] += 1.0
+        log(1)
+    lines = out.getvalue().splitlines()
+    assert lines == [
+        "reach: 1/10 tables done, 10 %, 60 s elapsed",
+        "reach: 6/10 tables done, 60 %, 65 s elapsed, ~4 s left",
+    ]
+
+
+def test_fractions_of_a_table_to_a_tenth() -> None:
+    now = [0.0]
+    out = io.StringIO()
+    log = LogProgress(2, "U(4.75 s)", out, every=0.0, clock=lambda: now[0], unit="tables")
+    log.fractional = True
+    for _ in range(4):
+        now[0] += 10.0
+        log(0.25)
+    assert out.getvalue().splitlines()[-1] == (
+        "U(4.75 s): 1.0/2 tables done, 50 %, 40 s elapsed, ~40 s left"
+    )
+
+
 def test_nothing_when_nothing_ran() -> None:
     out = io.StringIO()
     log = LogProgress(0, "sweep", out, every=0.0)

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import warnings
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -288,14 +290,87 @@ def _check_frame(frame: Any) -> np.ndarray:
     return frame
 
 
-def test_render_modes_are_declared() -> None:
-    for cls in (rl.EvaderEnv, rl.EvaderVectorEnv, rl.PursuitParallelEnv):
-        assert cls.metadata["render_modes"] == ["rgb_array"]
+def test_render_modes_are_declared(monkeypatch: pytest.MonkeyPatch) -> None:
+    from aacas.rl.render import display_problem
+
+    human = ["human"] if display_problem() is None else []
+    for cls in (rl.EvaderEnv, rl.PursuitParallelEnv):
+        assert cls.metadata["render_modes"] == ["rgb_array", *human]
+    assert rl.EvaderVectorEnv.metadata["render_modes"] == ["rgb_array"]
     assert rl.EvaderEnv().metadata["render_fps"] == pytest.approx(100.0)  # 1 / dt
-    with pytest.raises(aacas.ConfigError, match=r"EvaderEnv: render_mode = 'human': expected None"):
-        rl.EvaderEnv(render_mode="human")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    for cls in (rl.EvaderEnv, rl.PursuitParallelEnv):
+        with pytest.raises(
+            aacas.ConfigError,
+            match=rf"{cls.__name__}: render_mode = 'human' needs a window, and here there is "
+            r"no display \(DISPLAY is not set\); use render_mode = 'rgb_array'",
+        ):
+            cls(render_mode="human")
+    with pytest.raises(aacas.ConfigError, match=r"EvaderVectorEnv: render_mode = 'human': exp"):
+        rl.EvaderVectorEnv(2, render_mode="human")
     with pytest.raises(aacas.ConfigError, match="PursuitParallelEnv: render_mode = 'ansi'"):
         rl.PursuitParallelEnv(render_mode="ansi")
+
+
+@pytest.fixture(scope="module")
+def display() -> Iterator[str]:
+    """An X display: a virtual one (Xvfb) of its own, where Xvfb is installed."""
+    import shutil
+
+    if shutil.which("Xvfb") is None:
+        pytest.skip("no Xvfb to make a display (apt install xvfb); .ci/run installs it")
+    proc = subprocess.Popen(
+        ["Xvfb", "-displayfd", "1", "-screen", "0", "800x600x24", "-nolisten", "tcp"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    try:
+        assert proc.stdout is not None
+        number = proc.stdout.readline().strip()
+        assert number.isdigit(), "Xvfb did not start"
+        yield f":{number}"
+    finally:
+        proc.terminate()
+        proc.wait(10)
+
+
+_HUMAN = """
+import time, numpy as np, aacas, aacas.rl as rl
+from aacas.rl.render import Renderer
+from pettingzoo.test import render_test
+from pettingzoo.utils.conversions import parallel_to_aec
+from gymnasium.utils.env_checker import check_env
+
+assert rl.EvaderEnv.metadata["render_modes"] == ["rgb_array", "human"]
+env = rl.EvaderEnv(aacas.preset("paper-v1", pursuer__x=10.0, pursuer__y=8.0), render_mode="human")
+env.reset(seed=0)
+w = env._window
+assert w.is_open and w.shown == 1
+frame = Renderer(env.game).frame(0)
+rng = np.random.default_rng(0)
+for x, y in rng.integers(0, 480, size=(200, 2)):
+    assert w.pixel(int(x), int(y)) == tuple(int(c) for c in frame[y, x]), (x, y)
+t = time.monotonic()
+for _ in range(10):
+    env.step(np.zeros(1))
+took = time.monotonic() - t
+assert w.shown == 11 and took >= 0.09, took  # one frame a step, 100 a second at most
+assert env.render() is None and w.shown == 12
+env.close()
+assert not w.is_open
+check_env(rl.EvaderEnv(render_mode="human"))
+render_test(lambda render_mode=None: parallel_to_aec(rl.parallel_env(render_mode=render_mode)))
+print("ok")
+"""
+
+
+def test_human_mode_shows_every_step_in_a_window(display: str) -> None:
+    env = {**os.environ, "DISPLAY": display}
+    out = subprocess.run(
+        [sys.executable, "-c", _HUMAN], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert out.returncode == 0 and out.stdout.split()[-1:] == ["ok"], out.stderr[-3000:]
 
 
 def test_rgb_array_frame_shows_the_state_with_y_up() -> None:

@@ -44,16 +44,22 @@ def line(
     elapsed: float,
     unit: str = "episodes",
     fractional: bool = False,
+    left: float | None = None,
 ) -> str:
     """One progress line: counts, percent, elapsed and (once started) the time left.
 
-    ``fractional``: the count is shown to a tenth (``0.4/3 tables``).
+    ``fractional``: the count is shown to a tenth (``0.4/3 tables``). ``left``: the
+    seconds left, if known otherwise (NaN: no estimate yet); by default the elapsed
+    time's rate.
     """
     pct = 100.0 * done / total if total else 100.0
     count = f"{done:,.1f}" if fractional else f"{int(round(done)):,}"
     text = f"{label}: {count}/{total:,} {unit} done, {pct:.0f} %, {duration(elapsed)} elapsed"
     if 0 < done < total:
-        text += f", ~{duration(elapsed * (total - done) / done)} left"
+        if left is None:
+            left = elapsed * (total - done) / done
+        if math.isfinite(left):
+            text += f", ~{duration(left)} left"
     return text
 
 
@@ -89,6 +95,10 @@ class LogProgress:
         self.clock = clock
         self.done: float = 0
         self.start = clock()
+        #: When the first unit of work was reported, and how much: the time left is
+        #: estimated from the rate since then, so a slow start (a kernel compiling, a
+        #: solver starting) does not inflate it.
+        self.first: tuple[float, float] | None = None
         self.last = self.start
         self.lines = 0
 
@@ -96,6 +106,8 @@ class LogProgress:
         """``k`` more units done; a line if ``every`` seconds passed since the last."""
         self.done += k
         now = self.clock()
+        if self.first is None:
+            self.first = now, self.done
         if now - self.last >= self.every and self.done < self.total:
             self.last = now
             self._write(now)
@@ -106,7 +118,13 @@ class LogProgress:
             self._write(self.clock())
 
     def _write(self, now: float) -> None:
-        text = line(self.label, self.done, self.total, now - self.start, self.unit, self.fractional)
+        left = math.nan
+        if self.first is not None and self.done > self.first[1] and now > self.first[0]:
+            rate = (self.done - self.first[1]) / (now - self.first[0])
+            left = (self.total - self.done) / rate
+        text = line(
+            self.label, self.done, self.total, now - self.start, self.unit, self.fractional, left
+        )
         self.stream.write(text + "\n")
         self.stream.flush()
         self.lines += 1

@@ -20,7 +20,13 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
 from aacas.rl.game import Game, ScenarioLike, check_seed, seed_words
-from aacas.rl.render import RENDER_MODES, Renderer, check_render_mode
+from aacas.rl.render import (
+    RENDER_MODES,
+    VECTOR_RENDER_MODES,
+    Renderer,
+    Window,
+    check_render_mode,
+)
 
 #: Seeds drawn for a first ``reset()`` without one are below this.
 SEED_RANGE = 2**63
@@ -29,6 +35,13 @@ Obs = NDArray[Any]
 
 
 _ENDS = {0: "in a collision", 1: "at the goal", 2: "at the time limit"}
+
+
+def _window(mode: str | None, name: str, metadata: dict[str, Any]) -> Window | None:
+    """The window of ``render_mode="human"``, showing frames at ``render_fps``."""
+    if mode != "human":
+        return None
+    return Window(f"aacas: {name}", float(metadata["render_fps"]))
 
 
 def _metadata(cls_metadata: dict[str, Any], game: Game) -> dict[str, Any]:
@@ -54,7 +67,9 @@ class EvaderEnv(gym.Env[Obs, Obs]):
             anew each episode from its seed, e.g. ``{"pursuer.x": (0, 20)}``.
         goal_reward: reward on reaching the goal (-).
         collision_reward: reward on a collision (-).
-        render_mode: ``None`` or ``"rgb_array"``: :meth:`render` returns an
+        render_mode: ``None``, ``"rgb_array"`` (:meth:`render` returns a frame) or
+            ``"human"`` (a window shows every reset and step; where a display exists).
+            With ``"rgb_array"``, :meth:`render` returns an
             ``(H, W, 3)`` uint8 frame of the current state.
 
     Observation: ``Box(2 + 4 K)`` float64, the goal and the ``K`` other agents
@@ -90,6 +105,7 @@ class EvaderEnv(gym.Env[Obs, Obs]):
         self._seeded = False
         self._ended = False
         self._renderer = Renderer(self.game)
+        self._window = _window(self.render_mode, type(self).__name__, self.metadata)
 
     @property
     def scenario(self) -> Any:
@@ -119,6 +135,7 @@ class EvaderEnv(gym.Env[Obs, Obs]):
             self.game.start([0])
         self._seeded = True
         self._ended = False
+        self._show()
         return self.game.observe([0])[0][0], _one(self.game.info())
 
     def step(self, action: ArrayLike) -> tuple[Obs, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -141,6 +158,7 @@ class EvaderEnv(gym.Env[Obs, Obs]):
         u = self.game.clip(0, action, (1,), f"{name}.step: the action of agent 'evader'")
         reward, terminated, truncated, _ = self.game.step([u] + [None] * self.game.n_pursuers)
         self._ended = bool(terminated[0] or truncated[0])
+        self._show()
         obs = self.game.observe([0])[0][0]
         return (
             obs,
@@ -153,8 +171,9 @@ class EvaderEnv(gym.Env[Obs, Obs]):
     def render(self) -> NDArray[np.uint8] | None:
         """The current state as an ``(H, W, 3)`` uint8 RGB frame (``render_mode="rgb_array"``).
 
-        Without a render mode it warns and returns ``None``, as Gymnasium's own
-        environments do.
+        With ``render_mode="human"`` the window shows it (as every reset and step do)
+        and this returns ``None``. Without a render mode it warns and returns ``None``,
+        as Gymnasium's own environments do.
 
         Raises:
             gymnasium.error.ResetNeeded: before the first :meth:`reset`.
@@ -167,11 +186,21 @@ class EvaderEnv(gym.Env[Obs, Obs]):
             return None
         if not self._seeded:
             raise gym.error.ResetNeeded(f"{type(self).__name__}.render: call reset() first")
+        if self._window is not None:
+            self._window.show(self._renderer.frame(0))
+            return None
         return self._renderer.frame(0)
 
+    def _show(self) -> None:
+        """``render_mode="human"``: the state now, in the window (every reset and step)."""
+        if self._window is not None:
+            self._window.show(self._renderer.frame(0))
+
     def close(self) -> None:
-        """Drop the render figure, if any."""
+        """Drop the render figure and close the window, if any."""
         self._renderer.close()
+        if self._window is not None:
+            self._window.close()
 
 
 def _one(info: dict[str, NDArray[Any]]) -> dict[str, Any]:
@@ -201,7 +230,7 @@ class EvaderVectorEnv(VectorEnv[Obs, Obs, NDArray[Any]]):
     """
 
     metadata: dict[str, Any] = {
-        "render_modes": RENDER_MODES,
+        "render_modes": VECTOR_RENDER_MODES,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
 
@@ -216,7 +245,7 @@ class EvaderVectorEnv(VectorEnv[Obs, Obs, NDArray[Any]]):
         collision_reward: float = -1.0,
         render_mode: str | None = None,
     ) -> None:
-        self.render_mode = check_render_mode(render_mode, type(self).__name__)
+        self.render_mode = check_render_mode(render_mode, type(self).__name__, VECTOR_RENDER_MODES)
         self.game = Game(scenario, num_envs, overrides, randomize, goal_reward, collision_reward)
         self.metadata = _metadata(type(self).metadata, self.game)
         self.num_envs = self.game.n

@@ -22,7 +22,7 @@ from pettingzoo import ParallelEnv
 
 from aacas.core.errors import ConfigError
 from aacas.rl.game import ActionError, Game, ScenarioLike, check_seed, seed_words
-from aacas.rl.render import RENDER_MODES, Renderer, check_render_mode
+from aacas.rl.render import RENDER_MODES, Renderer, Window, check_render_mode
 
 #: Seeds drawn for a first ``reset()`` without one are below this.
 SEED_RANGE = 2**63
@@ -38,8 +38,9 @@ class PursuitParallelEnv(ParallelEnv[str, Obs, Obs]):
         randomize: per-episode numeric field paths with ``(low, high)`` ranges.
         goal_reward: the evader's reward on reaching the goal (-).
         collision_reward: the evader's reward on a collision (-).
-        render_mode: ``None`` or ``"rgb_array"``: :meth:`render` returns an
-            ``(H, W, 3)`` uint8 frame of the current state.
+        render_mode: ``None``, ``"rgb_array"`` (:meth:`render` returns an
+            ``(H, W, 3)`` uint8 frame of the current state) or ``"human"`` (a window
+            shows every reset and step; where a display exists).
     """
 
     metadata: dict[str, Any] = {"name": "aacas_pursuit_v0", "render_modes": RENDER_MODES}
@@ -84,6 +85,11 @@ class PursuitParallelEnv(ParallelEnv[str, Obs, Obs]):
         self._rng = np.random.default_rng()
         self._seeded = False
         self._renderer = Renderer(self.game)
+        self._window = (
+            Window(f"aacas: {type(self).__name__}", float(self.metadata["render_fps"]))
+            if self.render_mode == "human"
+            else None
+        )
 
     def _agents_text(self) -> str:
         return ", ".join(repr(a) for a in self.possible_agents)
@@ -133,6 +139,7 @@ class PursuitParallelEnv(ParallelEnv[str, Obs, Obs]):
             self.game.start([0])
         self._seeded = True
         self.agents = list(self.possible_agents)
+        self._show()
         return self._observations(), self._infos()
 
     def step(
@@ -176,6 +183,7 @@ class PursuitParallelEnv(ParallelEnv[str, Obs, Obs]):
                 a, action, (1,), f"{env}.step: the action of agent {name!r}"
             )
         reward, terminated, truncated, _ = self.game.step(commands)
+        self._show()
         r = float(reward[0])
         obs, infos = self._observations(), self._infos()
         rewards = {name: (r if name == "evader" else -r) for name in self.agents}
@@ -188,7 +196,8 @@ class PursuitParallelEnv(ParallelEnv[str, Obs, Obs]):
     def render(self) -> NDArray[np.uint8] | None:
         """The current state as an ``(H, W, 3)`` uint8 RGB frame (``render_mode="rgb_array"``).
 
-        Without a render mode it warns and returns ``None``.
+        With ``render_mode="human"`` the window shows it (as every reset and step do)
+        and this returns ``None``. Without a render mode it warns and returns ``None``.
 
         Raises:
             RuntimeError: before the first :meth:`reset`.
@@ -203,11 +212,21 @@ class PursuitParallelEnv(ParallelEnv[str, Obs, Obs]):
             return None
         if not self._seeded:
             raise RuntimeError(f"{type(self).__name__}.render: call reset() first")
+        if self._window is not None:
+            self._window.show(self._renderer.frame(0))
+            return None
         return self._renderer.frame(0)
 
+    def _show(self) -> None:
+        """``render_mode="human"``: the state now, in the window (every reset and step)."""
+        if self._window is not None:
+            self._window.show(self._renderer.frame(0))
+
     def close(self) -> None:
-        """Drop the render figure, if any."""
+        """Drop the render figure and close the window, if any."""
         self._renderer.close()
+        if self._window is not None:
+            self._window.close()
 
     def _observations(self) -> dict[str, Obs]:
         obs = self.game.observe(range(self.game.n_agents))

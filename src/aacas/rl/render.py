@@ -1,4 +1,9 @@
-"""Frames of a game's current state for ``render_mode="rgb_array"`` (matplotlib's Agg).
+"""Frames of a game's current state: ``render_mode="rgb_array"`` and ``"human"``.
+
+Frames are drawn with matplotlib's Agg. ``"human"`` shows them in a window of its own
+(a Tk window, from the standard library's ``tkinter``), one per step at most
+``render_fps`` a second; it is offered where a display exists (``DISPLAY`` set on
+Linux, or macOS or Windows) and refused with one clear error elsewhere.
 
 Matplotlib is imported on the first frame, never by ``import aacas.rl``, and only through
 its object-oriented API (a :class:`matplotlib.figure.Figure` on an Agg canvas): no
@@ -13,6 +18,10 @@ up, on equal axes that hold the episode's start, the goal and every agent now.
 
 from __future__ import annotations
 
+import math
+import os
+import sys
+import time
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -28,8 +37,22 @@ if TYPE_CHECKING:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-#: The render modes of every environment of :mod:`aacas.rl`.
-RENDER_MODES = ["rgb_array"]
+
+def display_problem() -> str | None:
+    """Why a window cannot be shown here (no display, no ``tkinter``), or ``None``."""
+    if sys.platform not in ("darwin", "win32") and not os.environ.get("DISPLAY"):
+        return "no display (DISPLAY is not set)"
+    try:
+        import tkinter  # noqa: F401
+    except ImportError as exc:
+        return f"tkinter cannot be imported ({exc}; on Debian: apt install python3-tk)"
+    return None
+
+
+#: The render modes of the single environments: ``"human"`` where a display exists.
+RENDER_MODES = ["rgb_array"] + (["human"] if display_problem() is None else [])
+#: The vector environment's: frames only.
+VECTOR_RENDER_MODES = ["rgb_array"]
 #: A frame's width and height (px).
 FRAME_PX = 480
 _DPI = 80
@@ -43,17 +66,81 @@ OTHER_PURSUER_COLOURS = style.OTHER_PURSUER_COLOURS
 pursuer_colour = style.pursuer_colour
 
 
-def check_render_mode(mode: Any, where: str) -> str | None:
-    """``mode`` if it is ``None`` or one of :data:`RENDER_MODES`.
+def check_render_mode(mode: Any, where: str, modes: list[str] | None = None) -> str | None:
+    """``mode`` if it is ``None`` or one of ``modes`` (default :data:`RENDER_MODES`).
+
+    ``"human"`` is checked against the display now (it may have been set since import).
 
     Raises:
-        ConfigError: another mode (naming the environment and the modes).
+        ConfigError: another mode (naming the environment and the modes), or
+            ``"human"`` without a display (saying why).
     """
-    if mode is not None and mode not in RENDER_MODES:
-        raise ConfigError(
-            f"{where}: render_mode = {mode!r}: expected None or one of {RENDER_MODES}"
-        )
+    modes = RENDER_MODES if modes is None else modes
+    if mode == "human" and modes is RENDER_MODES:
+        why = display_problem()
+        if why is not None:
+            raise ConfigError(
+                f"{where}: render_mode = 'human' needs a window, and here there is {why}; "
+                "use render_mode = 'rgb_array' for frames"
+            )
+        return "human"
+    if mode is not None and mode not in modes:
+        raise ConfigError(f"{where}: render_mode = {mode!r}: expected None or one of {modes}")
     return mode
+
+
+class Window:
+    """A window of its own (Tk) that shows frames, at most ``fps`` a second.
+
+    Made on the first frame; closing it by hand drops it, and the next frame opens
+    a new one.
+    """
+
+    def __init__(self, title: str, fps: float) -> None:
+        self.title = title
+        self.fps = fps
+        self._root: Any = None
+        self._label: Any = None
+        self._image: Any = None
+        self._last = -math.inf
+        self.shown = 0
+
+    def show(self, frame: NDArray[np.uint8]) -> None:
+        """Show ``frame`` (``(H, W, 3)`` uint8 RGB), keeping to real time."""
+        import tkinter
+
+        if self._root is None:
+            self._root = tkinter.Tk()
+            self._root.title(self.title)
+            self._root.protocol("WM_DELETE_WINDOW", self.close)
+            self._label = tkinter.Label(self._root, borderwidth=0)
+            self._label.pack()
+        h, w = frame.shape[:2]
+        ppm = b"P6 %d %d 255\n" % (w, h) + np.ascontiguousarray(frame, dtype=np.uint8).tobytes()
+        self._image = tkinter.PhotoImage(master=self._root, data=ppm, format="PPM")
+        self._label.configure(image=self._image)
+        wait = self._last + 1.0 / self.fps - time.monotonic()
+        if wait > 0:
+            time.sleep(wait)
+        self._root.update()
+        self._last = time.monotonic()
+        self.shown += 1
+
+    def pixel(self, x: int, y: int) -> tuple[int, int, int]:
+        """The shown image's RGB at column ``x``, row ``y`` (for tests)."""
+        r, g, b = self._image.get(x, y)
+        return int(r), int(g), int(b)
+
+    @property
+    def is_open(self) -> bool:
+        """Whether the window is on the screen."""
+        return self._root is not None
+
+    def close(self) -> None:
+        """Close the window, if open."""
+        if self._root is not None:
+            root, self._root, self._image = self._root, None, None
+            root.destroy()
 
 
 class Renderer:
@@ -143,4 +230,12 @@ class Renderer:
         self._figure = None
 
 
-__all__ = ["RENDER_MODES", "Renderer", "check_render_mode", "pursuer_colour"]
+__all__ = [
+    "RENDER_MODES",
+    "VECTOR_RENDER_MODES",
+    "Renderer",
+    "Window",
+    "check_render_mode",
+    "display_problem",
+    "pursuer_colour",
+]
