@@ -1,0 +1,360 @@
+"""DAIDALUS-style horizontal direction bands: fly the conflict-free track nearest the goal.
+
+Kind ``"daidalus_bands"``, after NASA's DAIDALUS (Munoz et al.; RTCA DO-365): each step,
+for the goal direction and ``tracks`` track angles evenly spaced over the circle
+(``2 pi j / tracks``, absolute), the ownship flying that track at its constant speed is
+checked against every sensed agent on its current velocity: the track is *banded*
+(conflicted) if the straight-line encounter loses well clear within ``lookahead``
+seconds, by the horizontal ``WCV_TAUMOD`` test the DAA metrics use
+(:func:`aacas.components.monitors.wcv`, thresholds DTHR = ``distance`` and TTHR = ``tau``,
+defaults those of the ``[well_clear]`` table). With ``s`` the relative position and
+``v`` the relative velocity of the track, the loss of well clear starts at
+(:func:`wcv_entry`)
+
+- ``0`` if ``wcv(s, v)`` holds now;
+- never if the range is not closing (``s . v >= 0``) or the closest approach misses by
+  more than DTHR (``|s|^2 |v|^2 - (s . v)^2 > DTHR^2 |v|^2``);
+- else at the first root of ``|s + v t|^2 - DTHR^2 + TTHR (s + v t) . v = 0``, the time
+  at which ``tau_mod`` falls to TTHR (before the distance test's entry, which it never
+  follows), ``t = 2 c / (-b + sqrt(b^2 - 4 a c))`` with ``a = |v|^2``,
+  ``b = 2 s . v + TTHR |v|^2`` and ``c = |s|^2 + TTHR s . v - DTHR^2``;
+
+and the track is banded if that time is ``<= lookahead``.
+
+Choice, with hysteresis (per-episode memory ``choice``: 0 the goal direction, ``j + 1``
+grid track ``j``, -1 none yet): the best track is the free one nearest the goal
+direction (the goal direction itself where it is free; ties to the lower index). The
+evader keeps its current track while it stays free and lies no more than
+``hysteresis`` rad further from the goal direction than the best; otherwise it takes
+the best. With every track banded it flies the one whose loss of well clear starts
+latest; ties (for instance every track inside DTHR already, all at 0) go to the one
+with the largest closest approach within the look-ahead, then the nearest the goal.
+
+What it is not: there are no vertical, ground-speed or vertical-speed bands, no
+alerting levels (every band is one conflict level), no DTA logic, no sensor
+uncertainty mitigation, and no recovery bands beyond the fallback above (DAIDALUS'
+recovery bands use reduced collision-avoidance thresholds and a stability time).
+Tracks are sampled on a grid rather than computed as intervals, and the hysteresis
+is a direction threshold, not DAIDALUS' time-based hysteresis and persistence. The
+ownship velocity is its air velocity (an evader's view carries no wind).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import fields
+from typing import Any
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import Field
+
+from aacas.components.agents.velocity_obstacle import GOAL_SCORE, grid, walk_next, walk_start
+from aacas.components.base import (
+    CompiledRule,
+    Evader,
+    EvaderConfig,
+    EvaderView,
+    Memory,
+    Obstacles,
+    Params,
+    register,
+)
+from aacas.components.monitors import MAX_TAU, WellClear, wcv
+from aacas.components.rows import obstacle_velocity
+from aacas.core.kinematics import Array
+
+_WC = WellClear.model_fields
+
+
+class DaidalusBandsConfig(EvaderConfig):
+    """The DAIDALUS-bands evader: the base evader fields, the well-clear test, the grid."""
+
+    kind: str = Field("daidalus_bands", description="which component steers this agent")
+    distance: float = Field(
+        _WC["distance"].default, gt=0, le=1e6, description=_WC["distance"].description
+    )
+    tau: float = Field(_WC["tau"].default, ge=0.0, le=MAX_TAU, description=_WC["tau"].description)
+    lookahead: float = Field(
+        5.0, gt=0, le=1e4, description="a track is banded if it loses well clear by then (s)"
+    )
+    tracks: int = Field(
+        72,
+        ge=4,
+        le=3600,
+        description="track angles tried besides the goal direction, evenly over the circle "
+        "(-); static",
+    )
+    hysteresis: float = Field(
+        0.1,
+        ge=0.0,
+        le=math.pi,
+        description="keep the current free track unless the best is nearer the goal "
+        "direction by more than this (rad)",
+    )
+
+
+def wcv_entry(sx: Array, sy: Array, vx: Array, vy: Array, dthr: Array, tthr: Array) -> Array:
+    """When (s) the straight-line encounter ``s + v t`` first loses well clear; ``inf`` never.
+
+    ``s``: relative position (m), ``v``: relative velocity (m/s), the ownship's minus the
+    other's; DTHR (m), TTHR (s). See the module for the closed form.
+    """
+    ss = sx * sx + sy * sy
+    sv = sx * vx + sy * vy
+    vv = vx * vx + vy * vy
+    d2 = dthr * dthr
+    b = 2.0 * sv + tthr * vv
+    c = ss + tthr * sv - d2
+    later = (sv < 0.0) & (ss * vv - sv * sv <= d2 * vv)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = 2.0 * c / (-b + np.sqrt(np.maximum(b * b - 4.0 * vv * c, 0.0)))
+    return np.where(wcv(sx, sy, vx, vy, dthr, tthr), 0.0, np.where(later, t, math.inf))
+
+
+def closest_approach(sx: Array, sy: Array, vx: Array, vy: Array, lookahead: Array) -> Array:
+    """The smallest ``|s + v t|`` (m) for ``0 <= t <= lookahead``."""
+    sv = sx * vx + sy * vy
+    vv = vx * vx + vy * vy
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.clip(np.where(vv > 0.0, -sv / vv, 0.0), 0.0, lookahead)
+    return np.hypot(sx + vx * t, sy + vy * t)
+
+
+def _offset(c: Array, s: Array, ux: Array, uy: Array) -> Array:
+    """The angle (rad, in [0, pi]) between the track ``(c, s)`` and the goal direction."""
+    return np.arctan2(np.abs(c * uy - s * ux), c * ux + s * uy)
+
+
+def bands(o: Obstacles, v: Array, params: Params, cos: Array, sin: Array) -> tuple[Array, Array]:
+    """Entry time into loss of well clear (s) of each candidate track, ``(B, C)``.
+
+    ``o``: the other agents as the evader sees them, ``(B, K)``; ``v``: its speed (m/s);
+    ``cos``, ``sin``: the tracks' directions, ``(B, C)``. Also returns the closest
+    approach (m) within the look-ahead, the fallback's second key. A track is banded
+    where the time is ``<= lookahead``.
+    """
+    if o.ex.shape[1] == 0:
+        inf = np.full(cos.shape, math.inf)
+        return inf, inf
+    wx = v[:, None, None] * cos[:, :, None] - o.vx[:, None, :]
+    wy = v[:, None, None] * sin[:, :, None] - o.vy[:, None, :]
+    sx, sy = o.ex[:, None, :], o.ey[:, None, :]
+    t = wcv_entry(sx, sy, wx, wy, params["distance"][:, None, None], params["tau"][:, None, None])
+    ca = closest_approach(sx, sy, wx, wy, params["lookahead"][:, None, None])
+    return t.min(axis=2), ca.min(axis=2)
+
+
+def daidalus_heading(view: EvaderView, params: Params, memory: Memory) -> tuple[Array, Memory]:
+    """Desired heading (rad) of the DAIDALUS-bands evader for a batch, and the new memory."""
+    goal = view.goal
+    ux, uy = goal.dx / goal.distance, goal.dy / goal.distance
+    gc, gs = view.tables["cos"], view.tables["sin"]
+    look, hyst = params["lookahead"], params["hysteresis"]
+    choice = memory["choice"].astype(np.int64)
+    j = np.maximum(choice - 1, 0)
+    track = choice >= 1
+    # candidate 0 is the goal direction, candidate 1 the current track (any where none)
+    two_c = np.stack([ux, np.where(track, gc[j], ux)], axis=1)
+    two_s = np.stack([uy, np.where(track, gs[j], uy)], axis=1)
+    o, v = view.obstacles, view.agent.speed
+    t2, _ = bands(o, v, params, two_c, two_s)
+    goal_free = t2[:, 0] > look
+    cur_free = track & (t2[:, 1] > look)
+    cur_off = np.where(track, _offset(two_c[:, 1], two_s[:, 1], ux, uy), 0.0)
+    keep = cur_free & (cur_off <= hyst)
+    new = np.where(goal_free, np.where(keep, choice, 0), choice)
+    heading = np.where(goal_free & keep, np.arctan2(two_s[:, 1], two_c[:, 1]), 0.0)
+    heading = np.where(goal_free & ~keep, np.arctan2(goal.dy, goal.dx), heading)
+    b = np.flatnonzero(~goal_free)
+    if len(b):
+        n = len(gc)
+        cos = np.concatenate([ux[b, None], np.broadcast_to(gc, (len(b), n))], axis=1)
+        sin = np.concatenate([uy[b, None], np.broadcast_to(gs, (len(b), n))], axis=1)
+        score = cos * ux[b, None] + sin * uy[b, None]
+        score[:, 0] = GOAL_SCORE
+        sub = Obstacles(*(getattr(o, f.name)[b] for f in fields(Obstacles)))
+        t, ca = bands(sub, v[b], {k: p[b] for k, p in params.items()}, cos, sin)
+        free = t > look[b, None]
+        feasible = free.any(axis=1)
+        best = np.argmax(np.where(free, score, -math.inf), axis=1)
+        rows = np.arange(len(b))
+        best_off = _offset(cos[rows, best], sin[rows, best], ux[b], uy[b])
+        best_off = np.where(best == 0, 0.0, best_off)
+        stay = cur_free[b] & (cur_off[b] <= best_off + hyst[b])
+        pick = np.where(stay, choice[b], best)
+        # none free: latest entry, then the largest closest approach, then the score
+        late = t == t.max(axis=1, keepdims=True)
+        wide = late & (ca == np.where(late, ca, -math.inf).max(axis=1, keepdims=True))
+        fallback = np.argmax(np.where(wide, score, -math.inf), axis=1)
+        pick = np.where(feasible, pick, fallback)
+        new[b] = pick
+        heading[b] = np.arctan2(sin[rows, pick], cos[rows, pick])
+    return heading, {"choice": new.astype(float)}
+
+
+# ---- the compiled rule -------------------------------------------------------------------
+# P = (DTHR, TTHR, LOOKAHEAD, HYSTERESIS); M = (CHOICE,); T = (cos, sin) of the grid; per
+# obstacle X = (OX, OY, VA, VB, OSPD, D, MODE): see aacas.engines.compiled.
+
+_wcv_row = nb.njit(inline="always", error_model="numpy")(wcv)
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _entry_row(sx, sy, vx, vy, dthr, tthr):  # type: ignore[no-untyped-def]
+    """:func:`wcv_entry` for one pair."""
+    if _wcv_row(sx, sy, vx, vy, dthr, tthr):
+        return 0.0
+    ss = sx * sx + sy * sy
+    sv = sx * vx + sy * vy
+    vv = vx * vx + vy * vy
+    d2 = dthr * dthr
+    if not ((sv < 0.0) & (ss * vv - sv * sv <= d2 * vv)):
+        return math.inf
+    b = 2.0 * sv + tthr * vv
+    c = ss + tthr * sv - d2
+    disc = b * b - 4.0 * vv * c
+    return 2.0 * c / (-b + math.sqrt(disc if disc > 0.0 else 0.0))
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _track_row(s, i, W, A, P, X, c, sn):  # type: ignore[no-untyped-def]
+    """Earliest entry (s) and smallest closest approach (m) over the agents of a track."""
+    v = s[A[5] + i]
+    first = math.inf
+    near = math.inf
+    look = s[P[2] + i]
+    for k in range(len(X)):
+        o = X[k]
+        ovx, ovy = obstacle_velocity(s, i, W, o)
+        sx = s[A[0] + i] - s[o[0] + i]
+        sy = s[A[1] + i] - s[o[1] + i]
+        wx = v * c - ovx
+        wy = v * sn - ovy
+        t = _entry_row(sx, sy, wx, wy, s[P[0] + i], s[P[1] + i])
+        first = t if t < first else first
+        sv = sx * wx + sy * wy
+        vv = wx * wx + wy * wy
+        tc = -sv / vv if vv > 0.0 else 0.0
+        tc = 0.0 if tc < 0.0 else (look if tc > look else tc)
+        d = math.hypot(sx + wx * tc, sy + wy * tc)
+        near = d if d < near else near
+    return first, near
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _off_row(c, sn, ux, uy):  # type: ignore[no-untyped-def]
+    return math.atan2(abs(c * uy - sn * ux), c * ux + sn * uy)
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _row(s, ints, i, W, A, P, M, X, T):  # type: ignore[no-untyped-def]
+    """The goal direction free: keep the current track (hysteresis) or take the goal.
+
+    Else a flag for the search (:func:`_rare`).
+    """
+    gd = s[W[3] + i]
+    ux = (s[W[1] + i] - s[A[0] + i]) / gd
+    uy = (s[W[2] + i] - s[A[1] + i]) / gd
+    look = s[P[2] + i]
+    tg, _ = _track_row(s, i, W, A, P, X, ux, uy)
+    if not (tg > look):
+        return ux, uy, 1.0
+    choice = int(s[M[0] + i])
+    if choice >= 1:
+        c = T[0][choice - 1]
+        sn = T[1][choice - 1]
+        tc, _ = _track_row(s, i, W, A, P, X, c, sn)
+        if tc > look and _off_row(c, sn, ux, uy) <= s[P[3] + i]:
+            return c, sn, 0.0
+    s[M[0] + i] = 0.0
+    return ux, uy, 0.0
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _rare(s, ints, i, W, A, P, M, X, T):  # type: ignore[no-untyped-def]
+    """The goal direction banded: the walk outward from it, hysteresis, or the fallback."""
+    gd = s[W[3] + i]
+    ux = (s[W[1] + i] - s[A[0] + i]) / gd
+    uy = (s[W[2] + i] - s[A[1] + i]) / gd
+    look = s[P[2] + i]
+    gc = T[0]
+    gs = T[1]
+    n = gc.shape[0]
+    late_j = 0
+    late_t, late_ca = _track_row(s, i, W, A, P, X, ux, uy)
+    best = -1
+    a, b = walk_start(ux, uy, n)
+    for _ in range(n):
+        j, _score, took_a = walk_next(gc[a], gs[a], gc[b], gs[b], a, b, ux, uy)
+        if took_a:
+            a = (a - 1) % n
+        else:
+            b = (b + 1) % n
+        t, ca = _track_row(s, i, W, A, P, X, gc[j], gs[j])
+        if t > look:
+            best = j
+            break
+        if t > late_t or (t == late_t and ca > late_ca):
+            late_j, late_t, late_ca = j + 1, t, ca
+    if best < 0:
+        s[M[0] + i] = float(late_j)
+        if late_j == 0:
+            return ux, uy, 0.0
+        return gc[late_j - 1], gs[late_j - 1], 0.0
+    choice = int(s[M[0] + i])
+    if choice >= 1 and choice != best + 1:
+        c = gc[choice - 1]
+        sn = gs[choice - 1]
+        tc, _ = _track_row(s, i, W, A, P, X, c, sn)
+        off_best = _off_row(gc[best], gs[best], ux, uy)
+        if tc > look and _off_row(c, sn, ux, uy) <= off_best + s[P[3] + i]:
+            return c, sn, 0.0
+    s[M[0] + i] = float(best + 1)
+    return gc[best], gs[best], 0.0
+
+
+@register
+class DaidalusBands(Evader):
+    """Flies the track nearest the goal outside DAIDALUS-style horizontal direction bands."""
+
+    kind = "daidalus_bands"
+    Config = DaidalusBandsConfig
+    static_fields = frozenset({"tracks"})
+    compiled = CompiledRule(
+        row=_row,
+        params=("distance", "tau", "lookahead", "hysteresis"),
+        memory=(("choice", -1.0),),
+        rare=_rare,
+        tables=("cos", "sin"),
+    )
+
+    def prepare(self, columns: Mapping[str, NDArray[Any]]) -> dict[str, Array]:
+        """DTHR ``distance`` (m), TTHR ``tau`` (s), ``lookahead`` (s), ``hysteresis`` (rad)."""
+        names = ("distance", "tau", "lookahead", "hysteresis")
+        return {k: np.asarray(columns[k], dtype=float) for k in names}
+
+    def tables(self, static: Mapping[str, Any]) -> dict[str, NDArray[Any]]:
+        """``cos`` and ``sin`` of the grid tracks (:func:`~.velocity_obstacle.grid`)."""
+        c, s = grid(int(static["tracks"]))
+        return {"cos": c, "sin": s}
+
+    def memory(self, n: int, n_obstacles: int) -> Memory:
+        """The current choice: -1, none yet."""
+        return {"choice": np.full(n, -1.0)}
+
+    def command(self, view: EvaderView, params: Params, memory: Memory) -> tuple[Array, Memory]:
+        """Desired heading (rad) and the new choice, see :func:`daidalus_heading`."""
+        return daidalus_heading(view, params, memory)
+
+
+__all__ = [
+    "DaidalusBands",
+    "DaidalusBandsConfig",
+    "bands",
+    "closest_approach",
+    "daidalus_heading",
+    "wcv_entry",
+]

@@ -1,0 +1,284 @@
+"""A velocity-obstacle evader: the sampled heading nearest the goal outside every cone.
+
+Kind ``"velocity_obstacle"`` (an *evader* kind; the safety *filter* of the same name,
+:mod:`aacas.components.filters.velocity_obstacle`, lives in the filter registry, so
+the two names never meet). Each step, for every sensed agent ``k`` at ``D = p_e - p_k``
+with ground velocity ``v_k``, the collision cone of Fiorini & Shiller (1998) with the
+protected radius ``R`` is the set of relative velocities ``w = v_e - v_k`` whose ray
+``D + w t`` (``t >= 0``) meets the disc ``|.| < R``; truncated at ``horizon`` it keeps
+only those that meet it by ``t = horizon``. The evader flies at its own constant speed
+``v``, so a heading ``theta`` gives ``v_e = v [cos theta, sin theta]``. It tries the goal
+direction and ``candidates`` headings evenly spaced over the full circle
+(``2 pi j / candidates``, absolute) and flies, among those whose velocity lies outside
+every cone, the one nearest the goal direction (the goal direction itself where it is
+free); this is the idea behind BlueSky's SSD conflict resolution.
+
+The cone test is the filter's closed-form first contact
+(:func:`aacas.components.filters.velocity_obstacle.time_to_collision`): ``w`` is in the
+truncated cone of ``k`` iff its first contact ``t_k <= horizon``. Inside a protected
+disc (``|D| <= R``, first contact 0 for every ``w``) the cone is taken as the half-plane
+of closing velocities (``D . w < 0``): a velocity that opens the range counts as free,
+so the evader leaves a disc it has entered instead of treating every heading alike.
+
+No free heading: it flies the candidate whose first contact (the earliest over the
+agents) is latest; ties (for instance every contact at 0) go to the candidate nearest
+the goal direction, then to the goal direction, then to the lowest grid index.
+
+The evader's velocity is its air velocity: an evader's view carries no wind, so in a
+wind the relative velocities are off by the wind (none in the paper's games). The
+heading chosen is steered by the evader's heading controller (``gain``, ``u_max``), so
+it flies the chosen velocity only after the turn.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Mapping
+from typing import Any
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import Field
+
+from aacas.components.base import (
+    MAX_LENGTH,
+    CompiledRule,
+    Evader,
+    EvaderConfig,
+    EvaderView,
+    Memory,
+    Params,
+    register,
+)
+from aacas.components.filters.velocity_obstacle import _contact_row, time_to_collision
+from aacas.components.rows import obstacle_velocity
+from aacas.core.kinematics import Array
+
+#: ``horizon = none`` (an untruncated cone) as a number: larger than any finite contact.
+UNTRUNCATED = sys.float_info.max
+#: The ranking score of the goal direction: above any grid heading's cosine to it.
+GOAL_SCORE = 2.0
+
+
+class VelocityObstacleEvaderConfig(EvaderConfig):
+    """The velocity-obstacle evader: the base evader fields, ``R``, the horizon, the grid."""
+
+    kind: str = Field("velocity_obstacle", description="which component steers this agent")
+    radius: float = Field(
+        5.0, gt=0, le=MAX_LENGTH, description="protected radius R of every cone (m)"
+    )
+    horizon: float | None = Field(
+        5.0,
+        gt=0,
+        le=1e4,
+        description="truncate the cones here: contacts later than this are free (s); "
+        "none = untruncated",
+    )
+    candidates: int = Field(
+        72,
+        ge=4,
+        le=3600,
+        description="headings tried besides the goal direction, evenly over the circle (-); static",
+    )
+
+
+def grid(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``cos`` and ``sin`` of the grid headings ``2 pi j / n``, ``j = 0 .. n - 1``."""
+    theta = 2.0 * math.pi * np.arange(n) / n
+    return np.cos(theta), np.sin(theta)
+
+
+def first_contact(ex: Array, ey: Array, wx: Array, wy: Array, radius: Array) -> Array:
+    """First contact (s) of the relative motion ``D + w t`` with the disc; the cone test.
+
+    :func:`time_to_collision`, except inside the disc (``|D| <= R``), where a closing
+    ``w`` (``D . w < 0``) gives 0 and any other ``inf``.
+    """
+    t = time_to_collision(ex, ey, wx, wy, radius)
+    inside = ex * ex + ey * ey - radius * radius <= 0.0
+    return np.where(inside & (ex * wx + ey * wy >= 0.0), math.inf, t)
+
+
+def choose(
+    cos: Array, sin: Array, score: Array, first: Array, horizon: Array
+) -> tuple[Array, Array, NDArray[np.bool_]]:
+    """The heading chosen among candidates, ``(B, C)`` each: ``(cos, sin, free)``, ``(B,)``.
+
+    ``score`` ranks the candidates (larger nearer the goal), ``first`` is each one's
+    earliest first contact over the agents; a candidate is free if ``first > horizon``.
+    """
+    rows = np.arange(len(score))
+    free = first > horizon[:, None]
+    feasible: NDArray[np.bool_] = np.asarray(free.any(axis=1))
+    pick_free = np.argmax(np.where(free, score, -math.inf), axis=1)
+    latest = first.max(axis=1, keepdims=True)
+    pick_late = np.argmax(np.where(first == latest, score, -math.inf), axis=1)
+    pick = np.where(feasible, pick_free, pick_late)
+    return cos[rows, pick], sin[rows, pick], feasible
+
+
+def vo_heading(view: EvaderView, params: Params) -> Array:
+    """Desired heading (rad) of the velocity-obstacle evader for a batch (see the module)."""
+    goal, o, v = view.goal, view.obstacles, view.agent.speed
+    ux, uy = goal.dx / goal.distance, goal.dy / goal.distance
+    out = np.arctan2(goal.dy, goal.dx)
+    if o.ex.shape[1] == 0:
+        return out
+    radius, horizon = params["radius"], params["horizon"]
+    first = first_contact(
+        o.ex, o.ey, (v * ux)[:, None] - o.vx, (v * uy)[:, None] - o.vy, radius[:, None]
+    ).min(axis=1)
+    blocked = np.flatnonzero(~(first > horizon))
+    if len(blocked) == 0:
+        return out
+    gc, gs = view.tables["cos"], view.tables["sin"]
+    b = blocked
+    cos = np.concatenate([ux[b, None], np.broadcast_to(gc, (len(b), len(gc)))], axis=1)
+    sin = np.concatenate([uy[b, None], np.broadcast_to(gs, (len(b), len(gs)))], axis=1)
+    score = cos * ux[b, None] + sin * uy[b, None]
+    score[:, 0] = GOAL_SCORE
+    vb = v[b, None, None]
+    firsts = first_contact(
+        o.ex[b, None, :],
+        o.ey[b, None, :],
+        vb * cos[:, :, None] - o.vx[b, None, :],
+        vb * sin[:, :, None] - o.vy[b, None, :],
+        radius[b, None, None],
+    ).min(axis=2)
+    c, s, _ = choose(cos, sin, score, firsts, horizon[b])
+    out[b] = np.arctan2(s, c)
+    return out
+
+
+# ---- the compiled rule -------------------------------------------------------------------
+# P = (RADIUS, HORIZON); T = (cos, sin) of the grid; per obstacle X = (OX, OY, VA, VB, OSPD,
+# D, MODE); W = (T, GX, GY, GD, ...); A = (X, Y, H, C, S, V, R): see aacas.engines.compiled.
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _first_row(s, i, W, A, X, evx, evy, radius):  # type: ignore[no-untyped-def]
+    """The earliest first contact over the agents of the velocity ``(evx, evy)`` (s)."""
+    first = math.inf
+    for k in range(len(X)):
+        o = X[k]
+        ovx, ovy = obstacle_velocity(s, i, W, o)
+        dx = s[A[0] + i] - s[o[0] + i]
+        dy = s[A[1] + i] - s[o[1] + i]
+        wx = evx - ovx
+        wy = evy - ovy
+        t = _contact_row(dx, dy, wx, wy, radius)
+        inside = dx * dx + dy * dy - radius * radius <= 0.0
+        t = math.inf if (inside and dx * wx + dy * wy >= 0.0) else t
+        first = t if t < first else first
+    return first
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _row(s, ints, i, W, A, P, M, X, T):  # type: ignore[no-untyped-def]
+    """The goal direction if it is free, else a flag for the search (:func:`_rare`)."""
+    gx = s[W[1] + i] - s[A[0] + i]
+    gy = s[W[2] + i] - s[A[1] + i]
+    v = s[A[5] + i]
+    gd = s[W[3] + i]
+    first = _first_row(s, i, W, A, X, v * (gx / gd), v * (gy / gd), s[P[0] + i])
+    return gx, gy, (0.0 if first > s[P[1] + i] else 1.0)
+
+
+@nb.njit(inline="always", error_model="numpy")
+def walk_next(ca, sa, cb, sb, a, b, ux, uy):  # type: ignore[no-untyped-def]
+    """Which frontier index is nearer the goal direction: ``(index, score, take_a)``.
+
+    ``a`` steps down the grid and ``b`` up; the higher score wins, a tie the lower index.
+    """
+    score_a = ca * ux + sa * uy
+    score_b = cb * ux + sb * uy
+    take_a = score_a > score_b or (score_a == score_b and a < b)
+    return (a, score_a, True) if take_a else (b, score_b, False)
+
+
+@nb.njit(inline="always", error_model="numpy")
+def walk_start(ux, uy, n):  # type: ignore[no-untyped-def]
+    """The grid indices just below and above the goal direction (mod ``n``)."""
+    g = math.atan2(uy, ux)
+    g = g + 2.0 * math.pi if g < 0.0 else g
+    lo = int(math.floor(g * n / (2.0 * math.pi))) % n
+    return lo, (lo + 1) % n
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _rare(s, ints, i, W, A, P, M, X, T):  # type: ignore[no-untyped-def]
+    """The search (:func:`choose` on one row), nearest the goal direction first.
+
+    The grid is walked outward from the goal direction in the order of :func:`choose`'s
+    ranking (score, then the lower index), so the first free heading is the one chosen;
+    the latest first contact is kept along the way for the case that none is.
+    """
+    gd = s[W[3] + i]
+    ux = (s[W[1] + i] - s[A[0] + i]) / gd
+    uy = (s[W[2] + i] - s[A[1] + i]) / gd
+    v = s[A[5] + i]
+    radius = s[P[0] + i]
+    horizon = s[P[1] + i]
+    gc = T[0]
+    gs = T[1]
+    n = gc.shape[0]
+    first = _first_row(s, i, W, A, X, v * ux, v * uy, radius)
+    if first > horizon:
+        return ux, uy, 0.0
+    late_c, late_s, late_t = ux, uy, first
+    a, b = walk_start(ux, uy, n)
+    for _ in range(n):
+        j, _score, took_a = walk_next(gc[a], gs[a], gc[b], gs[b], a, b, ux, uy)
+        if took_a:
+            a = (a - 1) % n
+        else:
+            b = (b + 1) % n
+        first = _first_row(s, i, W, A, X, v * gc[j], v * gs[j], radius)
+        if first > horizon:
+            return gc[j], gs[j], 0.0
+        if first > late_t:
+            late_c, late_s, late_t = gc[j], gs[j], first
+    return late_c, late_s, 0.0
+
+
+@register
+class VelocityObstacleEvader(Evader):
+    """Flies the sampled heading nearest the goal whose velocity leaves every collision cone."""
+
+    kind = "velocity_obstacle"
+    Config = VelocityObstacleEvaderConfig
+    static_fields = frozenset({"candidates"})
+    compiled = CompiledRule(
+        row=_row, params=("radius", "horizon"), rare=_rare, tables=("cos", "sin")
+    )
+
+    def prepare(self, columns: Mapping[str, NDArray[Any]]) -> dict[str, Array]:
+        """``radius`` (m) and ``horizon`` (s; none: :data:`UNTRUNCATED`)."""
+        horizon = np.asarray(columns["horizon"], dtype=float)
+        return {
+            "radius": np.asarray(columns["radius"], dtype=float),
+            "horizon": np.where(np.isnan(horizon), UNTRUNCATED, horizon),
+        }
+
+    def tables(self, static: Mapping[str, Any]) -> dict[str, NDArray[Any]]:
+        """``cos`` and ``sin`` of the grid headings (:func:`grid`)."""
+        c, s = grid(int(static["candidates"]))
+        return {"cos": c, "sin": s}
+
+    def command(self, view: EvaderView, params: Params, memory: Memory) -> tuple[Array, Memory]:
+        """Desired heading (rad), see :func:`vo_heading`."""
+        return vo_heading(view, params), memory
+
+
+__all__ = [
+    "GOAL_SCORE",
+    "UNTRUNCATED",
+    "VelocityObstacleEvader",
+    "VelocityObstacleEvaderConfig",
+    "choose",
+    "first_contact",
+    "grid",
+    "vo_heading",
+]
