@@ -232,7 +232,8 @@ def test_the_compiled_rule_gives_the_numpy_rules_turn_rates_and_plans(replan: fl
         s[off : off + n] = v
 
     put(W[0], t), put(W[1], np.full(n, 20.0)), put(W[2], np.zeros(n))
-    for off, v in zip(A[:6], (x, y, heading, np.cos(heading), np.sin(heading), np.full(n, 4.0))):
+    pose = (x, y, heading, np.cos(heading), np.sin(heading), np.full(n, 4.0))
+    for off, v in zip(A[:6], pose, strict=True):
         put(off, v)
     for off, name in zip(P, mppi._PARAMS, strict=True):
         put(off, params[name])
