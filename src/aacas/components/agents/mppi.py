@@ -18,16 +18,22 @@ learning", ICRA). Every step of the game the rule
      ``n_h + sigma (a_j + (b_j - a_j) tau_h)`` with ``tau_h = h / (H - 1)``, clipped to
      ``[-u_max, u_max]``; ``(a_j, b_j)`` are two independent standard normals;
    - candidate ``samples + 1``: the goal-seeking feedback law flown in closed loop
-     through the rollout, ``u = clip(gain wrap(bearing to goal - heading), u_max)``
-     (an ancillary controller: it lets a zero-noise MPPI find its goal);
+     through the rollout, ``u = clip(gain wrap(beta - heading), u_max)`` with ``beta``
+     the goal's bearing now (an ancillary controller: it lets a zero-noise MPPI find
+     its goal);
 
 3. costs each rollout
-   ``C = w_goal |p_H - goal| + sum_h sum_k [w_sep max(0, r_safe - d_hk)^2
-   + w_collision (d_hk < r_collide)]`` over the predicted separations ``d_hk`` at the
-   rollout times ``(h + 1) dt_plan``;
+   ``C = w_goal mean_h |p_h - goal| + sum_h sum_k [w_sep max(0, r_safe - d_hk)^2
+   + w_collision (d_hk < r_collide)]`` over the rollout's positions ``p_h`` and predicted
+   separations ``d_hk`` at the plan times ``(h + 1) dt_plan``, ``h = 0 .. H - 1`` (the
+   mean distance, not the final one: a final-distance cost circles the goal);
 4. averages the candidates' (clipped) sequences with the softmax weights
    ``w_j = exp(-(C_j - min C) / temperature)`` (MPPI's lambda), keeps the average as the
    new plan and flies its first turn rate (``steers = "turn_rate"``).
+
+With ``replan > 0`` it replans only once ``replan`` seconds have passed since the last
+plan (1e-9 s of slack) and flies the shifted plan in between: the compiled row pass
+holds, its ``rare`` pass replans.
 
 There is no control-cost term (the information-theoretic ``gamma u^T Sigma^-1 eps``):
 the weights come from the state costs alone.
