@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 import aacas
-from aacas.components.agents import mppi
+import aacas.components.agents.mppi as mppi
 from aacas.components.base import EvaderView, Goal, Obstacles
 from aacas.core.errors import ConfigError
 from aacas.core.kinematics import Unicycle
@@ -231,7 +231,9 @@ def test_the_compiled_rule_gives_the_numpy_rules_turn_rates_and_plans(replan: fl
     def put(off: int, v: np.ndarray) -> None:
         s[off : off + n] = v
 
-    put(W[0], t), put(W[1], np.full(n, 20.0)), put(W[2], np.zeros(n))
+    put(W[0], t)
+    put(W[1], np.full(n, 20.0))
+    put(W[2], np.zeros(n))
     pose = (x, y, heading, np.cos(heading), np.sin(heading), np.full(n, 4.0))
     for off, v in zip(A[:6], pose, strict=True):
         put(off, v)
@@ -241,7 +243,8 @@ def test_the_compiled_rule_gives_the_numpy_rules_turn_rates_and_plans(replan: fl
         put(M[h], plan[:, h])
     put(M[mppi.MAX_HORIZON], t_plan)
     for o, (ox, oy, vx, vy) in zip(X, obs, strict=True):
-        put(o[0], ox), put(o[1], oy), put(o[2], vx), put(o[3], vy)
+        for off, v in zip(o[:4], (ox, oy, vx, vy), strict=True):
+            put(off, v)
     ints[W[6] : W[6] + n] = step
     ints[W[7] : W[7] + n] = keys.view(np.int64)
     u_nb = _run_rows(s, ints, W, A, P, M, X, n)
