@@ -181,8 +181,12 @@ def mvp_heading(view: EvaderView, params: Params) -> Array:
 
 @nb.njit(inline="always", error_model="numpy")
 def _push(s, i, W, A, P, o, vx, vy):  # type: ignore[no-untyped-def]
-    """One obstacle's push ``(px, py, conflict)``: :func:`mvp_pushes` for one row."""
+    """One obstacle's push ``(px, py, conflict)``: :func:`mvp_pushes` for one row.
+
+    Written as selects, without branches, so that the loop over rows vectorises.
+    """
     r_pz = s[P[0] + i]
+    lookahead = s[P[1] + i]
     ex = s[A[0] + i] - s[o[0] + i]
     ey = s[A[1] + i] - s[o[1] + i]
     ovx, ovy = obstacle_velocity(s, i, W, o)
@@ -196,34 +200,26 @@ def _push(s, i, W, A, P, o, vx, vy):  # type: ignore[no-untyped-def]
     my = ey + wy * tcpa
     dcpa = math.sqrt(mx * mx + my * my)
     inside = dcpa < r_pz
-    if s[P[5] + i] != 0.0:
-        half = math.sqrt((r_pz * r_pz - dcpa * dcpa if inside else 0.0) / w2)
-        when = (tcpa - half < s[P[1] + i]) and (tcpa + half > 0.0)
-    else:
-        when = (tcpa > 0.0) and (tcpa < s[P[1] + i])
-    if not (inside and when):
-        return 0.0, 0.0, False
+    half = math.sqrt((r_pz * r_pz - dcpa * dcpa if inside else 0.0) / w2)
+    los = (tcpa - half < lookahead) & (tcpa + half > 0.0)
+    cpa = (tcpa > 0.0) & (tcpa < lookahead)
+    conflict = inside & (los if s[P[5] + i] != 0.0 else cpa)
     rz = r_pz * s[P[2] + i]
     dmin = s[P[3] + i]
     head = dcpa <= dmin
     used = dmin if head else dcpa
     dist = distance if distance > 0.0 else 1.0
-    if head:
-        ux = ey / dist
-        uy = -ex / dist
-    else:
-        ux = mx / dcpa
-        uy = my / dcpa
-    if (s[P[4] + i] != 0.0) and (rz < distance) and (used < distance):
-        a = rz / dist
-        b = used / dist
-        c = math.sqrt((1.0 - a * a) * (1.0 - b * b)) + a * b
-        size = rz / c - used
-    else:
-        size = rz - dcpa
+    miss = 1.0 if head else dcpa
+    ux = ey / dist if head else mx / miss
+    uy = -ex / dist if head else my / miss
+    outside = (s[P[4] + i] != 0.0) & (rz < distance) & (used < distance)
+    a = rz / dist if outside else 0.0
+    b = used / dist if outside else 0.0
+    c = math.sqrt((1.0 - a * a) * (1.0 - b * b)) + a * b
+    size = rz / c - used if outside else rz - dcpa
     t = abs(tcpa)
-    scale = size / (TCPA_MIN if t < TCPA_MIN else t)
-    return scale * ux, scale * uy, True
+    scale = size / (TCPA_MIN if t < TCPA_MIN else t) if conflict else 0.0
+    return scale * ux, scale * uy, conflict
 
 
 @nb.njit(inline="always", error_model="numpy")
@@ -239,13 +235,14 @@ def _row(s, ints, i, W, A, P, M, X):  # type: ignore[no-untyped-def]
         sx += px
         sy += py
         anyc = anyc | conflict
-    if not anyc:
-        return s[W[1] + i] - s[A[0] + i], s[W[2] + i] - s[A[1] + i], 0.0
     nx = vx + sx
     ny = vy + sy
-    if nx == 0.0 and ny == 0.0:
-        return s[A[3] + i], s[A[4] + i], 0.0
-    return nx, ny, 0.0
+    zero = (nx == 0.0) & (ny == 0.0)
+    nx = s[A[3] + i] if zero else nx
+    ny = s[A[4] + i] if zero else ny
+    gx = s[W[1] + i] - s[A[0] + i]
+    gy = s[W[2] + i] - s[A[1] + i]
+    return (nx if anyc else gx), (ny if anyc else gy), 0.0
 
 
 _PARAMS = ("r_pz", "lookahead", "resofach", "dcpa_min", "erratum", "los")

@@ -103,7 +103,7 @@ def potential_field_heading(view: EvaderView, params: Params) -> Array:
 
 @nb.njit(inline="always", error_model="numpy")
 def _row(s, ints, i, W, A, P, M, X):  # type: ignore[no-untyped-def]
-    """Target vector: the total force (the same arithmetic as the numpy rule)."""
+    """Target vector: the total force (the numpy rule's arithmetic, as selects)."""
     x = s[A[0] + i]
     y = s[A[1] + i]
     gx = s[W[1] + i] - x
@@ -120,15 +120,15 @@ def _row(s, ints, i, W, A, P, M, X):  # type: ignore[no-untyped-def]
     for k in range(len(X)):
         o = X[k]
         rho = s[o[5] + i]
-        if rho <= rho0 and rho > 0.0:
-            c = k_rep * (1.0 / rho - 1.0 / rho0) / (rho * rho)
-            rx += c * (x - s[o[0] + i]) / rho
-            ry += c * (y - s[o[1] + i]) / rho
+        near = (rho <= rho0) & (rho > 0.0)
+        r = rho if near else 1.0
+        c = k_rep * (1.0 / r - 1.0 / rho0) / (r * r) if near else 0.0
+        rx += c * (x - s[o[0] + i]) / r
+        ry += c * (y - s[o[1] + i]) / r
     fx = ax + rx
     fy = ay + ry
-    if fx == 0.0 and fy == 0.0:
-        return s[A[3] + i], s[A[4] + i], 0.0
-    return fx, fy, 0.0
+    zero = (fx == 0.0) & (fy == 0.0)
+    return (s[A[3] + i] if zero else fx), (s[A[4] + i] if zero else fy), 0.0
 
 
 _PARAMS = ("k_att", "k_rep", "rho0", "quadratic")
