@@ -412,13 +412,9 @@ def test_without_a_conflict_in_view_it_flies_into_the_intruder() -> None:
 
 
 # ---- both engines ------------------------------------------------------------------------
-def test_check_component_on_both_engines() -> None:
-    report = aacas.check_component(Mvp)
-    assert report.engines == ["numpy", "numba"] and not report.problems
-
-
-def test_both_engines_agree_with_three_obstacles_and_mixed_parameters() -> None:
-    sc = aacas.Scenario.from_dict(
+def _three() -> aacas.Scenario:
+    """The paper's game with two scripted obstacles more (one compiled game for the checks)."""
+    return aacas.Scenario.from_dict(
         {
             "evader": {"kind": "mvp"},
             "obstacles": [
@@ -429,6 +425,15 @@ def test_both_engines_agree_with_three_obstacles_and_mixed_parameters() -> None:
         },
         base=aacas.preset("paper-v1"),
     )
+
+
+def test_check_component_on_both_engines() -> None:
+    report = aacas.check_component(Mvp, _three())
+    assert report.engines == ["numpy", "numba"] and not report.problems
+
+
+def test_both_engines_agree_with_three_obstacles_and_mixed_parameters() -> None:
+    sc = _three()
     n = 400
     rng = np.random.default_rng(4)
     setup = aacas.build_setup(

@@ -284,13 +284,9 @@ def test_the_position_test_mirrors_about_the_x_axis() -> None:
     assert len(np.unique(res.outcome)) >= 2
 
 
-def test_check_component_on_both_engines() -> None:
-    report = aacas.check_component(PotentialField)
-    assert report.engines == ["numpy", "numba"] and not report.problems
-
-
-def test_both_engines_agree_with_three_obstacles_and_mixed_parameters() -> None:
-    sc = aacas.Scenario.from_dict(
+def _three() -> aacas.Scenario:
+    """The paper's game with two scripted obstacles more (one compiled game for the checks)."""
+    return aacas.Scenario.from_dict(
         {
             "evader": {"kind": "potential_field"},
             "obstacles": [
@@ -301,6 +297,15 @@ def test_both_engines_agree_with_three_obstacles_and_mixed_parameters() -> None:
         },
         base=aacas.preset("paper-v1"),
     )
+
+
+def test_check_component_on_both_engines() -> None:
+    report = aacas.check_component(PotentialField, _three())
+    assert report.engines == ["numpy", "numba"] and not report.problems
+
+
+def test_both_engines_agree_with_three_obstacles_and_mixed_parameters() -> None:
+    sc = _three()
     n = 400
     rng = np.random.default_rng(8)
     setup = aacas.build_setup(
