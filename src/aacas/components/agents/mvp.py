@@ -82,14 +82,14 @@ class MvpConfig(EvaderConfig):
         1.05,
         gt=0,
         le=100,
-        description="resolution factor: the push aims at r_pz * this (-; BlueSky 1.05)",
+        description="resolution factor: the push aims at r_pz times this; BlueSky's 1.05 (-)",
     )
     dcpa_min: float = Field(
         0.01,
         ge=0,
         le=MAX_LENGTH,
-        description="head-on below this miss distance: push across the line of sight "
-        "(m; BlueSky 10 m at r_pz 9260 m)",
+        description="head-on below this miss distance: push across the line of sight; "
+        "BlueSky's is 10 m at r_pz = 9260 m (m)",
     )
     erratum: bool = Field(
         True, description="BlueSky's factor against grazing the zone, for obstacles outside it"
