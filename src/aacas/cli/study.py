@@ -181,3 +181,92 @@ def study_robustness(
     console.print(
         f"wrote {', '.join(str(p) for p in table.files[:2])} and the maps", highlight=False
     )
+
+
+def _planners(given: str | None) -> list[Any]:
+    """The rows named in ``--planners`` (all of :data:`compare.PLANNERS` without one)."""
+    from aacas.studies import compare
+
+    if given is None:
+        return list(compare.PLANNERS)
+    names = [a.strip() for a in given.split(",") if a.strip()]
+    if not names:
+        raise ConfigError(f"--planners {given!r}: name at least one planner")
+    rows = []
+    for name in names:
+        try:
+            rows.append(compare.planner(name))
+        except ConfigError as exc:
+            raise ConfigError(f"--planners: {exc}") from None
+    return rows
+
+
+@study_app.command("compare", cls=PlainCommand)
+@_guarded
+def study_compare(
+    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("compare"),
+    n: Annotated[int, typer.Option(min=2, max=500, help="Grid points per axis.")] = 50,
+    tests: Annotated[
+        str, typer.Option(help="Comma-separated tests: position, velocity.")
+    ] = "position,velocity",
+    planners: Annotated[
+        str | None,
+        typer.Option(
+            help="Comma-separated rows: planner names, aacas:VARIANT, or evader kinds "
+            "(module:Class too); default: AACAS both and every comparison planner."
+        ),
+    ] = None,
+    conditions: Annotated[
+        str | None,
+        typer.Option(help="Comma-separated columns (default: all; see the docs)."),
+    ] = None,
+    repeats: Annotated[
+        int | None,
+        typer.Option(min=1, max=1000, help="Episodes per start of the random columns."),
+    ] = None,
+    budget: Annotated[
+        int | None,
+        typer.Option(min=1, help="Simulations per start of the falsification column."),
+    ] = None,
+    nodes: Annotated[
+        int, typer.Option(min=5, max=301, help="U(T)'s nodes per axis (capture solver).")
+    ] = 91,
+    workers: WorkersOption = None,
+    engine: EngineOption = "auto",
+) -> None:
+    """Every planner against every adversary and broken assumption, in one table.
+
+    Writes OUT/compare.md and .csv (success rates with 95 % Wilson intervals,
+    goal-reaching, time to goal, minimum separation, loss of well clear; for the
+    position test, collisions inside and outside U(T)), OUT/compare-TEST.nc (per-start
+    collision shares) and OUT/compare.png (a heat table of planner x condition).
+    """
+    from aacas.studies import compare
+
+    _check_engine(engine)
+    chosen = [t.strip() for t in tests.split(",") if t.strip()]
+    for t in chosen:
+        if t not in compare.TESTS:
+            raise ConfigError(f"--tests {t}: choose from {', '.join(compare.TESTS)}")
+    if not chosen:
+        raise ConfigError("--tests: name at least one test")
+    rows = _planners(planners)
+    cols = _pick("--conditions", conditions, compare.CONDITIONS)
+    check_output_folder(out)
+    table = compare.compare(
+        out,
+        n=n,
+        tests=chosen,
+        rows=rows,
+        columns=cols,
+        repeats=repeats,
+        budget=budget,
+        nodes=nodes,
+        engine=engine,
+        workers=_study_workers(workers),
+        log=lambda line: console.print(line, highlight=False),
+    )
+    console.print(
+        f"wrote {', '.join(str(p) for p in table.files[:2])} and the maps ({table.seconds:.0f} s)",
+        highlight=False,
+    )

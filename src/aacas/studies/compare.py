@@ -25,7 +25,7 @@ import csv
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -351,6 +351,13 @@ def compare(
             for c in columns:
                 if test in c.tests:
                     sweep(test, r, c, 2, repeats)
+    if budget is not None:  # the search columns say the budget they ran with
+        columns = [
+            replace(c, label=f"falsification, {c.search['method'].upper()}, {budget:,}")
+            if c.search is not None
+            else c
+            for c in columns
+        ]
     start_all = time.perf_counter()
     table = Table(tuple(rows), tuple(columns), tuple(tests))
     for test in tests:
@@ -567,28 +574,42 @@ def write_figure(table: Table, out: Path) -> list[Path]:
     fig, axes = plt.subplots(
         1,
         len(tests),
-        figsize=(1.1 * sum(widths) + 2.6 * len(tests), 0.55 * nr + 2.6),
+        figsize=(0.95 * sum(widths) + 3.5, 0.5 * nr + 2.8),
         squeeze=False,
+        sharey=True,
         gridspec_kw={"width_ratios": widths},
+        layout="constrained",
     )
+    cmap = plt.get_cmap("RdYlGn")
     image = None
-    for ax, test in zip(axes.flat, tests, strict=True):
+    for k, (ax, test) in enumerate(zip(axes.flat, tests, strict=True)):
         cols = table.columns_of(test)
         rates = np.array(
             [[table.results[test, r.name, c.name].success for c in cols] for r in table.rows]
         )
-        image = ax.imshow(rates, cmap="RdYlGn", vmin=0.0, vmax=100.0, aspect="auto")
+        image = ax.imshow(rates, cmap=cmap, vmin=0.0, vmax=100.0, aspect="auto")
         for i in range(nr):
             for j in range(len(cols)):
-                ax.text(j, i, f"{rates[i, j]:.1f}", ha="center", va="center", fontsize="small")
+                r, g, b, _ = cmap(rates[i, j] / 100.0)
+                dark = 0.299 * r + 0.587 * g + 0.114 * b < 0.5
+                ax.text(
+                    j,
+                    i,
+                    f"{rates[i, j]:.1f}",
+                    ha="center",
+                    va="center",
+                    fontsize="small",
+                    color="white" if dark else "black",
+                )
         ax.set_xticks(range(len(cols)), [c.label for c in cols], rotation=40, ha="right")
         ax.set_yticks(range(nr), [r.label for r in table.rows])
+        ax.tick_params(axis="y", labelleft=k == 0)
         ax.set_title(f"{test} test")
     assert image is not None
     fig.colorbar(image, ax=axes.ravel().tolist(), label="success rate (%)", shrink=0.8)
     fig.suptitle("Planners against adversaries and broken assumptions: success rate (%)")
     path = out / "compare.png"
-    write_file(path, lambda tmp: fig.savefig(tmp, dpi=90, bbox_inches="tight"))
+    write_file(path, lambda tmp: fig.savefig(tmp, dpi=90))
     plt.close(fig)
     return [path]
 
