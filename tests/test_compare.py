@@ -110,3 +110,36 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path: Path) -> None:
         assert r.exit_code == 2, (args, r.output)
         assert says in r.output and len(r.output.strip().splitlines()) == 1, r.output
         assert not out.exists()
+
+
+def test_worst_case_and_robustness_take_planners_as_rows(tmp_path: Path) -> None:
+    from aacas.studies import robustness, worst_case
+
+    mvp = compare.planner("mvp")
+    study = worst_case.worst_case(
+        n=4,
+        tests=["position"],
+        variants=["both"],
+        planners=[mvp],
+        adversaries=[worst_case.LAWS[0]],
+    )
+    assert study.variants == ("both", "mvp")
+    alone = run_sweep(worst_case.planner_sweep("position", 4, mvp))
+    col = study.columns["position"][0]
+    assert col.rate("mvp") == pytest.approx(100.0 * (1.0 - float(alone["collided"].mean())))
+    assert alone.attrs["config"].count('"kind":"mvp"') == 1
+    case = robustness.case_scenario(mvp, robustness.COLUMNS[0])
+    assert case.evader.kind == "mvp" and case.evader.goal_x == 20.0
+    r = runner.invoke(
+        app,
+        ["study", "robustness", "--controllers", "both,zzz", "--out", str(tmp_path / "r")],
+    )
+    assert r.exit_code == 2 and r.output.startswith(
+        "error: --controllers 'zzz': choose from original, convergence"
+    )
+    assert "a planner (aacas, mvp" in r.output and len(r.output.strip().splitlines()) == 1
+    r = runner.invoke(
+        app, ["study", "worst-case", "--evaders", "aacas:both,zzz", "--out", str(tmp_path / "w")]
+    )
+    assert r.exit_code == 2 and "--evaders: planner 'zzz': not a planner" in r.output
+    assert not (tmp_path / "w").exists()

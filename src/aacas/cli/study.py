@@ -43,10 +43,17 @@ def study_worst_case(
     nodes: Annotated[
         int, typer.Option(min=5, max=301, help="U(T)'s and the HJ pursuer's nodes per axis.")
     ] = 91,
+    evaders: Annotated[
+        str | None,
+        typer.Option(
+            help="Comma-separated rows: aacas:VARIANT, planner names or evader kinds "
+            "(module:Class too); default: the four AACAS variants."
+        ),
+    ] = None,
     workers: WorkersOption = None,
     engine: EngineOption = "auto",
 ) -> None:
-    """Each AACAS variant against each adversary, beside the unavoidable set U(T).
+    """Each AACAS variant (or other evader) against each adversary, beside U(T).
 
     Writes OUT/worst-case.md and .csv (success rates; cells per class against U(T)),
     OUT/worst-case-TEST.nc (per-cell failures) and a PNG per test and variant. The
@@ -73,10 +80,22 @@ def study_worst_case(
                 + ", ".join(by_name)
             )
         picked = [by_name[a] for a in names]
+    variants: list[str] = list(studies.VARIANTS)
+    planners: list[Any] = []
+    if evaders is not None:
+        variants = []
+        for row in _planners(evaders, "--evaders"):
+            variant = row.values.get("evader.variant")
+            if row.values.get("evader.kind") == "aacas" and variant is not None:
+                variants.append(str(variant))
+            else:
+                planners.append(row)
     study = studies.worst_case(
         out,
         n=n,
         tests=chosen,
+        variants=variants,
+        planners=planners,
         adversaries=picked,
         nodes=nodes,
         engine=engine,
@@ -135,6 +154,31 @@ def _pick(option: str, given: str | None, cases: Sequence[Any]) -> list[Any]:
     return [by_name[a] for a in names]
 
 
+def _controllers(given: str | None, cases: Sequence[Any]) -> list[Any]:
+    """``--controllers``: the study's rows by name, or planners and evader kinds."""
+    if given is None:
+        return list(cases)
+    by_name = {c.name: c for c in cases}
+    names = [a.strip() for a in given.split(",") if a.strip()]
+    if not names:
+        raise ConfigError(f"--controllers {given!r}: choose from " + ", ".join(by_name))
+    rows = []
+    for name in names:
+        if name in by_name:
+            rows.append(by_name[name])
+            continue
+        try:
+            rows.extend(_planners(name, "--controllers"))
+        except ConfigError:
+            from aacas.studies.compare import PLANNERS
+
+            raise ConfigError(
+                f"--controllers {name!r}: choose from {', '.join(by_name)}, a planner "
+                f"({', '.join(p.name for p in PLANNERS)}, aacas:VARIANT) or an evader kind"
+            ) from None
+    return rows
+
+
 @study_app.command("robustness", cls=PlainCommand)
 @_guarded
 def study_robustness(
@@ -142,7 +186,10 @@ def study_robustness(
     n: Annotated[int, typer.Option(min=2, max=500, help="Grid points per axis.")] = 50,
     controllers: Annotated[
         str | None,
-        typer.Option(help="Comma-separated rows (default: all; see the docs)."),
+        typer.Option(
+            help="Comma-separated rows (default: all; see the docs), or planners and "
+            "evader kinds as for study compare."
+        ),
     ] = None,
     conditions: Annotated[
         str | None,
@@ -165,7 +212,7 @@ def study_robustness(
     from aacas.studies import robustness
 
     _check_engine(engine)
-    rows = _pick("--controllers", controllers, robustness.ROWS)
+    rows = _controllers(controllers, robustness.ROWS)
     cols = _pick("--conditions", conditions, robustness.COLUMNS)
     check_output_folder(out)
     table = robustness.robustness(
@@ -183,21 +230,21 @@ def study_robustness(
     )
 
 
-def _planners(given: str | None) -> list[Any]:
-    """The rows named in ``--planners`` (all of :data:`compare.PLANNERS` without one)."""
+def _planners(given: str | None, option: str = "--planners") -> list[Any]:
+    """The rows named in ``option`` (all of :data:`compare.PLANNERS` without one)."""
     from aacas.studies import compare
 
     if given is None:
         return list(compare.PLANNERS)
     names = [a.strip() for a in given.split(",") if a.strip()]
     if not names:
-        raise ConfigError(f"--planners {given!r}: name at least one planner")
+        raise ConfigError(f"{option} {given!r}: name at least one planner")
     rows = []
     for name in names:
         try:
             rows.append(compare.planner(name))
         except ConfigError as exc:
-            raise ConfigError(f"--planners: {exc}") from None
+            raise ConfigError(f"{option}: {exc}") from None
     return rows
 
 

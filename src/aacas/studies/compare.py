@@ -149,6 +149,19 @@ def _base(test: str) -> Scenario:
     return sc.with_values({"well_clear.distance": 5.0})
 
 
+def with_planner(sc: Scenario, row: Case) -> Scenario:
+    """``sc`` flown by ``row``'s planner: its kind, then its other values.
+
+    The kind comes with its own defaults; the start, speed, goal and heading
+    controller of ``sc`` are kept.
+    """
+    values = {**row.values}
+    kind = values.pop("evader.kind", None)
+    if kind is not None and kind != sc.evader.kind:
+        sc = sc.with_values({"evader.kind": kind})
+    return sc.with_values(values) if values else sc
+
+
 def scenario(test: str, row: Case, column: Condition) -> Scenario:
     """``test``'s scenario flown by ``row``'s planner under ``column``'s condition.
 
@@ -156,13 +169,7 @@ def scenario(test: str, row: Case, column: Condition) -> Scenario:
     goal kept); a pursuer of another kind keeps the paper's start heading
     (``aim_lead`` = the lead point's lead); ``pursuers[1]`` adds a second pursuer.
     """
-    sc = _base(test)
-    values = {**row.values}
-    kind = values.pop("evader.kind", None)
-    if kind is not None and kind != sc.evader.kind:
-        sc = sc.with_values({"evader.kind": kind})
-    if values:
-        sc = sc.with_values(values)
+    sc = with_planner(_base(test), row)
     values = dict(column.values)
     added = values.pop("pursuers[1]", None)
     if added is not None:
@@ -625,4 +632,5 @@ __all__ = [
     "planner",
     "scenario",
     "sweep",
+    "with_planner",
 ]

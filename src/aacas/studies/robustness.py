@@ -123,7 +123,10 @@ def case_scenario(row: Case, column: Case) -> Any:
 
     scenario = preset("paper-v1")
     lead = float(getattr(scenario.pursuer, "lead", 0.5))
-    values = {**row.values, **column.values}
+    kind = row.values.get("evader.kind")
+    if kind is not None and kind != scenario.evader.kind:  # a planner row: its kind first
+        scenario = scenario.with_values({"evader.kind": kind})
+    values = {**{k: v for k, v in row.values.items() if k != "evader.kind"}, **column.values}
     added = values.pop("pursuers[1]", None)
     if added is not None:
         data = scenario.model_dump()

@@ -123,11 +123,25 @@ def adversary_sweep(
     return base.model_copy(update={"scenario": scenario, "name": f"{base.name}, {adversary.name}"})
 
 
-def _with_variant(failed: xr.DataArray, base: SweepConfig) -> xr.DataArray:
-    """A map with a ``variant`` dim (a one-variant test holds its variant in the scenario)."""
+def _with_variant(failed: xr.DataArray, base: SweepConfig, name: str | None = None) -> xr.DataArray:
+    """A map with a ``variant`` dim (a one-variant test holds its variant in the scenario).
+
+    ``name`` labels a planner's map (a row that is not an AACAS variant).
+    """
     if "variant" in failed.dims:
         return failed
-    return failed.expand_dims(variant=[str(getattr(base.scenario.evader, "variant", ""))])
+    label = name if name is not None else str(getattr(base.scenario.evader, "variant", ""))
+    return failed.expand_dims(variant=[label])
+
+
+def planner_sweep(test: str, n: int, row: Any) -> SweepConfig:
+    """``test``'s grid flown by a planner row (:func:`aacas.studies.compare.planner`)."""
+    from aacas.studies.compare import with_planner
+
+    base = test_sweep(test, n, ("both",))
+    return base.model_copy(
+        update={"scenario": with_planner(base.scenario, row), "name": f"{base.name}, {row.name}"}
+    )
 
 
 def test_sweep(test: str, n: int = 50, variants: Sequence[str] = VARIANTS) -> SweepConfig:
@@ -179,16 +193,25 @@ def run_law(
     engine: str = "auto",
     workers: int = 1,
     reach: Mapping[str, Any] | None = None,
+    name: str | None = None,
 ) -> Column:
-    """Sweep ``base`` against a pursuit law; a cell fails if it ends in a collision."""
+    """Sweep ``base`` against a pursuit law; a cell fails if it ends in a collision.
+
+    ``name``: the row's label in the ``variant`` dim, for a planner's grid.
+    """
     start = time.perf_counter()
     ds = run_sweep(adversary_sweep(base, adversary, reach), engine=engine, workers=workers)
-    failed = _with_variant(ds["collided"], base)
+    failed = _with_variant(ds["collided"], base, name)
     return Column(adversary, failed, time.perf_counter() - start)
 
 
 def run_search(
-    base: SweepConfig, adversary: Adversary, *, engine: str = "auto", workers: int = 1
+    base: SweepConfig,
+    adversary: Adversary,
+    *,
+    engine: str = "auto",
+    workers: int = 1,
+    name: str | None = None,
 ) -> Column:
     """A falsification search per cell of ``base``; a cell fails if any simulation collides."""
     from aacas.studies.falsify import FalsifyConfig, FalsifySweep, falsify_grid
@@ -201,7 +224,7 @@ def run_search(
         {**base.model_dump(), "falsify": FalsifyConfig(**table).model_dump()}
     )
     ds = falsify_grid(config, engine=engine, workers=workers)
-    failed = _with_variant(ds["falsified"], base)
+    failed = _with_variant(ds["falsified"], base, name)
     return Column(adversary, failed, time.perf_counter() - start)
 
 
@@ -223,6 +246,7 @@ def worst_case(
     engine: str = "auto",
     workers: int = 1,
     log: Callable[[str], None] = lambda line: None,
+    planners: Sequence[Any] = (),
 ) -> Study:
     """Run the study; with ``out``, write its tables, maps and data there.
 
@@ -231,12 +255,14 @@ def worst_case(
             and one PNG per test and variant.
         n: grid points per axis.
         tests: ``position`` and/or ``velocity``.
-        variants: AACAS variants.
+        variants: AACAS variants (rows; may be empty with ``planners``).
         adversaries: the columns (:data:`ADVERSARIES`).
         nodes: ``U(T)``'s and the HJ-optimal pursuer's grid nodes per axis.
         engine: the simulation engine.
         workers: CPUs.
         log: called with a line per finished column.
+        planners: more rows: other evaders (:func:`aacas.studies.compare.planner`),
+            each run on the same grid and labelled by its name.
 
     Raises:
         ConfigError: a bad argument, or ``out`` cannot be written (checked before any
@@ -244,12 +270,18 @@ def worst_case(
     """
     if out is not None:
         check_output_folder(Path(out), None)
+    if not variants and not planners:
+        raise ConfigError("worst_case: give at least one AACAS variant or planner")
     for test in tests:
         test_sweep(test, 2, VARIANTS)  # an unknown test fails before any work
-    study = Study(tuple(variants))
+        for row in planners:  # so does a planner whose scenario cannot be built
+            planner_sweep(test, 2, row)
+    study = Study(tuple(variants) + tuple(row.name for row in planners))
     reach = {"nodes": nodes, "horizon": HORIZON}
     for test in tests:
-        base = test_sweep(test, n, variants)
+        grids = [(None, test_sweep(test, n, variants))] if variants else []
+        grids += [(row.name, planner_sweep(test, n, row)) for row in planners]
+        base = grids[0][1]
         with_reach = test == "position"
         if with_reach and any(a.reach for a in adversaries):
             from aacas.studies.reach import readout
@@ -265,11 +297,24 @@ def worst_case(
             if adv.reach and not with_reach:
                 log(f"{test}: {adv.label}: not computed (one value table per speed pair)")
                 continue
-            if adv.pursuer is not None:
-                col = run_law(base, adv, engine=engine, workers=workers, reach=reach)
-            else:
-                col = run_search(base, adv, engine=engine, workers=workers)
-            rates = ", ".join(f"{v} {col.rate(v):.2f}" for v in variants)
+            parts = []
+            for name, grid in grids:
+                if adv.pursuer is not None:
+                    parts.append(
+                        run_law(grid, adv, engine=engine, workers=workers, reach=reach, name=name)
+                    )
+                else:
+                    parts.append(run_search(grid, adv, engine=engine, workers=workers, name=name))
+            col = (
+                parts[0]
+                if len(parts) == 1
+                else Column(
+                    adv,
+                    xr.concat([p.failed for p in parts], dim="variant"),
+                    sum(p.seconds for p in parts),
+                )
+            )
+            rates = ", ".join(f"{v} {col.rate(v):.2f}" for v in study.variants)
             log(f"{test}: {adv.label}: {rates} ({col.seconds:.1f} s)")
             cols.append(col)
         if len(cols) > 1:
@@ -399,7 +444,8 @@ def write_figures(study: Study, out: Path) -> list[Path]:
                     failure_map(ds, x, y, ax=ax, title=title, var="collided", legend=False)
             for ax in axes.flat[len(cols) :]:
                 ax.set_visible(False)
-            fig.suptitle(f"{test} test, AACAS {v}: cells each adversary catches")
+            who = f"AACAS {v}" if v in VARIANTS else v
+            fig.suptitle(f"{test} test, {who}: cells each adversary catches")
             fig.tight_layout()
             path = out / f"worst-case-{test}-{v}.png"
             write_file(path, functools.partial(fig.savefig, dpi=90))
