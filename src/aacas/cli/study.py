@@ -314,6 +314,7 @@ def study_compare(
         log=lambda line: console.print(line, highlight=False),
     )
     console.print(
-        f"wrote {', '.join(str(p) for p in table.files[:2])} and the maps ({table.seconds:.0f} s)",
+        f"wrote {', '.join(str(p) for p in table.files[:2])}, the data and the heat table "
+        f"({table.seconds:.0f} s)",
         highlight=False,
     )
