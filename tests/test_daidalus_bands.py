@@ -13,6 +13,7 @@ import math
 from typing import Any
 
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -188,4 +189,69 @@ def test_the_hysteresis_does_not_chatter() -> None:
 
 def test_both_engines_agree() -> None:
     report = aacas.check_component(DaidalusBands, episodes=64)
+    assert report.engines == ["numpy", "numba"] and not report.problems
+
+
+# ---- the decision period --------------------------------------------------------------------
+def _circling_view(k: int, t: float, dt: float = 0.01) -> EvaderView:
+    """The ownship at the origin, the goal at (20, 5), a still intruder 7 m away whose
+    bearing sweeps past the goal's at 4 rad/s, step by step (the bare choice changes
+    every few steps)."""
+    b = math.atan2(5.0, 20.0) - 1.2 + 4.0 * k * dt
+    c, s = grid(N)
+    return EvaderView(
+        agent=Unicycle.at(np.zeros(1), np.zeros(1), np.zeros(1), np.array([4.0])),
+        goal=Goal(np.array([20.0]), np.array([5.0]), np.array([math.hypot(20.0, 5.0)])),
+        obstacles=_obstacles([(7.0 * math.cos(b), 7.0 * math.sin(b), 0.0, 0.0)]),
+        t=np.array([t]),
+        rng=None,  # type: ignore[arg-type]
+        tables={"cos": c, "sin": s},
+    )
+
+
+def _fly_period(period: float, steps: int = 60, dt: float = 0.01) -> tuple[list[float], ...]:
+    """The component's headings with ``period``, and the bare rule's run on its own at
+    the decision steps of the definition (holding in between) and at every step."""
+    ev = DaidalusBands()
+    memory = ev.memory(1, 1)
+    params = {**_params(look=5.0), "period": np.array([period])}
+    bare_memory = {"choice": np.array([-1.0])}
+    every_memory = {"choice": np.array([-1.0])}
+    got, want, every = [], [], []
+    t, last = 0.0, -1
+    for k in range(steps):
+        view = _circling_view(k, t)
+        heading, memory = ev.command(view, params, memory)
+        got.append(float(heading[0]))
+        if last < 0 or (k - last) * dt >= period - 1e-12:  # whole steps: no clock drift
+            last = k
+            h, bare_memory = daidalus_heading(view, params, bare_memory)
+            want.append(float(h[0]))
+        else:
+            want.append(want[-1])
+        h, every_memory = daidalus_heading(view, params, every_memory)
+        every.append(float(h[0]))
+        t += dt
+    return got, want, every
+
+
+def test_period_zero_is_the_every_step_rule() -> None:
+    got, _, every = _fly_period(0.0)
+    assert got == every  # bit for bit
+    assert len(set(every)) > 10
+
+
+def test_a_period_holds_the_track_between_decisions() -> None:
+    for period in (0.035, 0.1):
+        got, want, every = _fly_period(period)
+        assert got == want
+        assert got != every  # holding matters here
+        changes = [k for k in range(1, len(got)) if got[k] != got[k - 1]]
+        step = 4 if period == 0.035 else 10
+        assert changes and all(k % step == 0 for k in changes)
+
+
+@pytest.mark.parametrize("period", [0.0, 0.035])
+def test_both_engines_agree_at_other_periods(period: float) -> None:
+    report = aacas.check_component(DaidalusBands, episodes=64, overrides={"evader.period": period})
     assert report.engines == ["numpy", "numba"] and not report.problems

@@ -13,6 +13,7 @@ import math
 from typing import Any
 
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -217,4 +218,64 @@ def test_it_keeps_the_protected_radius_from_a_constant_velocity_intruder() -> No
 
 def test_both_engines_agree() -> None:
     report = aacas.check_component(VelocityObstacleEvader, episodes=64)
+    assert report.engines == ["numpy", "numba"] and not report.problems
+
+
+# ---- the decision period --------------------------------------------------------------------
+def _circling(k: int, dt: float) -> tuple[float, ...]:
+    """A still intruder 6 m away whose bearing sweeps past the goal's at 4 rad/s, step by
+    step: the bare choice (the free heading nearest the goal) changes every few steps."""
+    b = math.atan2(5.0, 20.0) - 1.2 + 4.0 * k * dt
+    return (-6.0 * math.cos(b), -6.0 * math.sin(b), 0.0, 0.0)
+
+
+def _decision_steps(period: float, dt: float, steps: int) -> list[int]:
+    """The steps that decide, from the definition (in whole steps: clocks are sums of steps)."""
+    out: list[int] = []
+    for k in range(steps):
+        if not out or (k - out[-1]) * dt >= period - 1e-12:
+            out.append(k)
+    return out
+
+
+def _fly_period(period: float, steps: int = 60, dt: float = 0.01) -> tuple[list[float], ...]:
+    """The component's headings with ``period`` and the bare rule's, step by step."""
+    ev = VelocityObstacleEvader()
+    memory = ev.memory(1, 1)
+    params = {"radius": np.array([5.0]), "horizon": np.array([5.0]), "period": np.array([period])}
+    got, bare = [], []
+    t = 0.0
+    for k in range(steps):
+        view = _view((20.0, 5.0), [_circling(k, dt)])
+        view = EvaderView(
+            view.agent, view.goal, view.obstacles, np.array([t]), view.rng, view.tables
+        )
+        heading, memory = ev.command(view, params, memory)
+        got.append(float(heading[0]))
+        bare.append(float(vo_heading(view, params)[0]))
+        t += dt
+    return got, bare
+
+
+def test_period_zero_is_the_every_step_rule() -> None:
+    got, bare = _fly_period(0.0)
+    assert got == bare  # bit for bit
+    assert len(set(bare)) > 10  # the choice does change from step to step
+
+
+def test_a_period_holds_the_heading_between_decisions() -> None:
+    for period in (0.035, 0.1):
+        got, bare = _fly_period(period)
+        decide = _decision_steps(period, 0.01, len(bare))
+        assert decide[:3] == ([0, 4, 8] if period == 0.035 else [0, 10, 20])
+        want = [bare[max(d for d in decide if d <= k)] for k in range(len(bare))]
+        assert got == want
+        assert got != bare  # holding matters here
+
+
+@pytest.mark.parametrize("period", [0.0, 0.035])
+def test_both_engines_agree_at_other_periods(period: float) -> None:
+    report = aacas.check_component(
+        VelocityObstacleEvader, episodes=64, overrides={"evader.period": period}
+    )
     assert report.engines == ["numpy", "numba"] and not report.problems

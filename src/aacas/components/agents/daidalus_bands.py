@@ -30,6 +30,12 @@ the best. With every track banded it flies the one whose loss of well clear star
 latest; ties (for instance every track inside DTHR already, all at 0) go to the one
 with the largest closest approach within the look-ahead, then the nearest the goal.
 
+Decision period (``period``, s; per-episode memory ``t_decide`` and ``heading``): as
+DAIDALUS runs on each surveillance update (typically 1 Hz), the evader decides anew only
+once ``period`` seconds have passed since its last decision and holds the track it chose
+in between (see :func:`aacas.components.agents.velocity_obstacle.hold`); ``period = 0``
+decides every step.
+
 What it is not: there are no vertical, ground-speed or vertical-speed bands, no
 alerting levels (every band is one conflict level), no DTA logic, no sensor
 uncertainty mitigation, and no recovery bands beyond the fallback above (DAIDALUS'
@@ -51,7 +57,16 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
 
-from aacas.components.agents.velocity_obstacle import GOAL_SCORE, grid, walk_next, walk_start
+from aacas.components.agents.velocity_obstacle import (
+    DEFAULT_PERIOD,
+    GOAL_SCORE,
+    PERIOD_SLACK,
+    grid,
+    hold,
+    walk_next,
+    walk_start,
+    walk_step,
+)
 from aacas.components.base import (
     CompiledRule,
     Evader,
@@ -93,6 +108,13 @@ class DaidalusBandsConfig(EvaderConfig):
         le=math.pi,
         description="keep the current free track unless the best is nearer the goal "
         "direction by more than this (rad)",
+    )
+    period: float = Field(
+        DEFAULT_PERIOD,
+        ge=0.0,
+        le=60.0,
+        description="decide anew once this long since the last decision, holding the "
+        "track chosen in between (s); 0: every step",
     )
 
 
@@ -196,8 +218,10 @@ def daidalus_heading(view: EvaderView, params: Params, memory: Memory) -> tuple[
 
 
 # ---- the compiled rule -------------------------------------------------------------------
-# P = (DTHR, TTHR, LOOKAHEAD, HYSTERESIS); M = (CHOICE,); T = (cos, sin) of the grid; per
-# obstacle X = (OX, OY, VA, VB, OSPD, D, MODE): see aacas.engines.compiled.
+# P = (DTHR, TTHR, LOOKAHEAD, HYSTERESIS, PERIOD); M = (CHOICE, T_DECIDE, HX, HY);
+# T = (cos, sin) of the grid; per obstacle X = (OX, OY, VA, VB, OSPD, D, MODE): see
+# aacas.engines.compiled. The row pass holds the last decision's target vector (HX, HY),
+# or flags the row when a decision is due; the rare pass decides.
 
 _wcv_row = nb.njit(inline="always", error_model="numpy")(wcv)
 
@@ -245,75 +269,184 @@ def _track_row(s, i, W, A, P, X, c, sn):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(inline="always", error_model="numpy")
+def _inside(s, i, A, X, dthr):  # type: ignore[no-untyped-def]
+    """Whether an agent is within DTHR: then every track has lost well clear (entry 0)."""
+    for k in range(len(X)):
+        sx = s[A[0] + i] - s[X[k][0] + i]
+        sy = s[A[1] + i] - s[X[k][1] + i]
+        if sx * sx + sy * sy <= dthr * dthr:
+            return True
+    return False
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _free(s, i, W, A, X, v, c, sn, dthr, tthr, look):  # type: ignore[no-untyped-def]
+    """Whether track ``(c, sn)`` is free: :func:`_track_row`'s entry ``> look``, no approach.
+
+    The same arithmetic, stopping at the first agent that bands it.
+    """
+    for k in range(len(X)):
+        o = X[k]
+        ovx, ovy = obstacle_velocity(s, i, W, o)
+        sx = s[A[0] + i] - s[o[0] + i]
+        sy = s[A[1] + i] - s[o[1] + i]
+        if not (_entry_row(sx, sy, v * c - ovx, v * sn - ovy, dthr, tthr) > look):
+            return False
+    return True
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _entry(s, i, W, A, X, v, c, sn, dthr, tthr):  # type: ignore[no-untyped-def]
+    """:func:`_track_row`'s earliest entry (s), without the closest approach."""
+    first = math.inf
+    for k in range(len(X)):
+        o = X[k]
+        ovx, ovy = obstacle_velocity(s, i, W, o)
+        sx = s[A[0] + i] - s[o[0] + i]
+        sy = s[A[1] + i] - s[o[1] + i]
+        t = _entry_row(sx, sy, v * c - ovx, v * sn - ovy, dthr, tthr)
+        first = t if t < first else first
+    return first
+
+
+#: Relative margin of the fallback's test on squared approaches: far above their rounding.
+NEAR_MARGIN = 1e-12
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _near(s, i, W, A, X, v, c, sn, look, exact):  # type: ignore[no-untyped-def]
+    """:func:`_track_row`'s smallest closest approach (m), bit for bit, if ``exact``.
+
+    Else the smallest square (m^2) of the same points, without a ``hypot``. Also whether
+    the track closes on no agent: then every agent is nearest now (``s + w 0`` is ``s``),
+    and every such track has the same approach, bit for bit.
+    """
+    near = math.inf
+    still = True
+    for k in range(len(X)):
+        o = X[k]
+        ovx, ovy = obstacle_velocity(s, i, W, o)
+        sx = s[A[0] + i] - s[o[0] + i]
+        sy = s[A[1] + i] - s[o[1] + i]
+        wx = v * c - ovx
+        wy = v * sn - ovy
+        sv = sx * wx + sy * wy
+        vv = wx * wx + wy * wy
+        closing = sv < 0.0 and vv > 0.0
+        still = still and not closing
+        if not exact and not closing:
+            d = sx * sx + sy * sy
+        else:
+            tc = -sv / vv if vv > 0.0 else 0.0
+            tc = 0.0 if tc < 0.0 else (look if tc > look else tc)
+            px = sx + wx * tc
+            py = sy + wy * tc
+            d = math.hypot(px, py) if exact else px * px + py * py
+        near = d if d < near else near
+    return near, still
+
+
+@nb.njit(inline="always", error_model="numpy")
 def _off_row(c, sn, ux, uy):  # type: ignore[no-untyped-def]
     return math.atan2(abs(c * uy - sn * ux), c * ux + sn * uy)
 
 
 @nb.njit(inline="always", error_model="numpy")
 def _row(s, ints, i, W, A, P, M, X, T):  # type: ignore[no-untyped-def]
-    """The goal direction free: keep the current track (hysteresis) or take the goal.
+    """Hold the last decision's target vector, or flag the row for :func:`_rare`."""
+    if s[W[0] + i] - s[M[1] + i] + PERIOD_SLACK >= s[P[4] + i]:
+        return 0.0, 0.0, 1.0
+    return s[M[2] + i], s[M[3] + i], 0.0
 
-    Else a flag for the search (:func:`_rare`).
+
+@nb.njit(inline="always", error_model="numpy")
+def _decide(s, i, W, A, P, M, X, T):  # type: ignore[no-untyped-def]
+    """One decision: the target vector, and the new choice into ``M``.
+
+    The goal direction free: keep the current track (hysteresis) or take the goal. Else
+    the walk outward from it, hysteresis, or (only if no track is free) the fallback.
     """
     gd = s[W[3] + i]
     ux = (s[W[1] + i] - s[A[0] + i]) / gd
     uy = (s[W[2] + i] - s[A[1] + i]) / gd
+    v = s[A[5] + i]
+    dthr = s[P[0] + i]
+    tthr = s[P[1] + i]
     look = s[P[2] + i]
-    tg, _ = _track_row(s, i, W, A, P, X, ux, uy)
-    if not (tg > look):
-        return ux, uy, 1.0
+    hyst = s[P[3] + i]
+    gc = T[0]
+    gs = T[1]
+    inside = _inside(s, i, A, X, dthr)
     choice = int(s[M[0] + i])
-    if choice >= 1:
-        c = T[0][choice - 1]
-        sn = T[1][choice - 1]
-        tc, _ = _track_row(s, i, W, A, P, X, c, sn)
-        if tc > look and _off_row(c, sn, ux, uy) <= s[P[3] + i]:
-            return c, sn, 0.0
-    s[M[0] + i] = 0.0
-    return ux, uy, 0.0
+    if not inside and _free(s, i, W, A, X, v, ux, uy, dthr, tthr, look):
+        if choice >= 1:
+            c = gc[choice - 1]
+            sn = gs[choice - 1]
+            if _free(s, i, W, A, X, v, c, sn, dthr, tthr, look) and _off_row(c, sn, ux, uy) <= hyst:
+                return c, sn
+        s[M[0] + i] = 0.0
+        return ux, uy
+    n = gc.shape[0]
+    best = -1
+    a0, b0 = walk_start(ux, uy, n)
+    if not inside:  # within DTHR of an agent every track is banded
+        a, b = a0, b0
+        for _ in range(n):
+            j, _score, took_a = walk_next(gc[a], gs[a], gc[b], gs[b], a, b, ux, uy)
+            a, b = walk_step(a, b, took_a, n)
+            if _free(s, i, W, A, X, v, gc[j], gs[j], dthr, tthr, look):
+                best = j
+                break
+    if best < 0:
+        # every track banded: the latest entry, then the largest closest approach (the
+        # approach only where the entry ties, and only where it may beat the best so far;
+        # within DTHR every entry is 0)
+        # The approaches are compared by their squares where these differ by more than
+        # NEAR_MARGIN (then so surely do the hypots), else by the hypots themselves.
+        late_j = 0
+        late_t = 0.0 if inside else _entry(s, i, W, A, X, v, ux, uy, dthr, tthr)
+        late_q, late_still = _near(s, i, W, A, X, v, ux, uy, look, False)
+        late_ca = -1.0  # the exact approach of late_j, once needed
+        a, b = a0, b0
+        for _ in range(n):
+            j, _score, took_a = walk_next(gc[a], gs[a], gc[b], gs[b], a, b, ux, uy)
+            a, b = walk_step(a, b, took_a, n)
+            t = 0.0 if inside else _entry(s, i, W, A, X, v, gc[j], gs[j], dthr, tthr)
+            if t < late_t:
+                continue
+            q, still = _near(s, i, W, A, X, v, gc[j], gs[j], look, False)
+            if t > late_t or q > late_q * (1.0 + NEAR_MARGIN):
+                late_j, late_t, late_q, late_still, late_ca = j + 1, t, q, still, -1.0
+            elif q >= late_q * (1.0 - NEAR_MARGIN) and not (still and late_still):
+                if late_ca < 0.0:
+                    lc, ls = (ux, uy) if late_j == 0 else (gc[late_j - 1], gs[late_j - 1])
+                    late_ca, _ = _near(s, i, W, A, X, v, lc, ls, look, True)
+                ca, _ = _near(s, i, W, A, X, v, gc[j], gs[j], look, True)
+                if ca > late_ca:
+                    late_j, late_q, late_still, late_ca = j + 1, q, still, ca
+        s[M[0] + i] = float(late_j)
+        if late_j == 0:
+            return ux, uy
+        return gc[late_j - 1], gs[late_j - 1]
+    if choice >= 1 and choice != best + 1:
+        c = gc[choice - 1]
+        sn = gs[choice - 1]
+        off_best = _off_row(gc[best], gs[best], ux, uy)
+        free = _free(s, i, W, A, X, v, c, sn, dthr, tthr, look)
+        if free and _off_row(c, sn, ux, uy) <= off_best + hyst:
+            return c, sn
+    s[M[0] + i] = float(best + 1)
+    return gc[best], gs[best]
 
 
 @nb.njit(inline="always", error_model="numpy")
 def _rare(s, ints, i, W, A, P, M, X, T):  # type: ignore[no-untyped-def]
-    """The goal direction banded: the walk outward from it, hysteresis, or the fallback."""
-    gd = s[W[3] + i]
-    ux = (s[W[1] + i] - s[A[0] + i]) / gd
-    uy = (s[W[2] + i] - s[A[1] + i]) / gd
-    look = s[P[2] + i]
-    gc = T[0]
-    gs = T[1]
-    n = gc.shape[0]
-    late_j = 0
-    late_t, late_ca = _track_row(s, i, W, A, P, X, ux, uy)
-    best = -1
-    a, b = walk_start(ux, uy, n)
-    for _ in range(n):
-        j, _score, took_a = walk_next(gc[a], gs[a], gc[b], gs[b], a, b, ux, uy)
-        if took_a:
-            a = (a - 1) % n
-        else:
-            b = (b + 1) % n
-        t, ca = _track_row(s, i, W, A, P, X, gc[j], gs[j])
-        if t > look:
-            best = j
-            break
-        if t > late_t or (t == late_t and ca > late_ca):
-            late_j, late_t, late_ca = j + 1, t, ca
-    if best < 0:
-        s[M[0] + i] = float(late_j)
-        if late_j == 0:
-            return ux, uy, 0.0
-        return gc[late_j - 1], gs[late_j - 1], 0.0
-    choice = int(s[M[0] + i])
-    if choice >= 1 and choice != best + 1:
-        c = gc[choice - 1]
-        sn = gs[choice - 1]
-        tc, _ = _track_row(s, i, W, A, P, X, c, sn)
-        off_best = _off_row(gc[best], gs[best], ux, uy)
-        if tc > look and _off_row(c, sn, ux, uy) <= off_best + s[P[3] + i]:
-            return c, sn, 0.0
-    s[M[0] + i] = float(best + 1)
-    return gc[best], gs[best], 0.0
+    """A decision (:func:`_decide`), kept in the memory with its clock."""
+    a, b = _decide(s, i, W, A, P, M, X, T)
+    s[M[1] + i] = s[W[0] + i]
+    s[M[2] + i] = a
+    s[M[3] + i] = b
+    return a, b, 0.0
 
 
 @register
@@ -325,15 +458,15 @@ class DaidalusBands(Evader):
     static_fields = frozenset({"tracks"})
     compiled = CompiledRule(
         row=_row,
-        params=("distance", "tau", "lookahead", "hysteresis"),
-        memory=(("choice", -1.0),),
+        params=("distance", "tau", "lookahead", "hysteresis", "period"),
+        memory=(("choice", -1.0), ("t_decide", -math.inf), ("hx", 0.0), ("hy", 0.0)),
         rare=_rare,
         tables=("cos", "sin"),
     )
 
     def prepare(self, columns: Mapping[str, NDArray[Any]]) -> dict[str, Array]:
-        """DTHR ``distance`` (m), TTHR ``tau`` (s), ``lookahead`` (s), ``hysteresis`` (rad)."""
-        names = ("distance", "tau", "lookahead", "hysteresis")
+        """DTHR ``distance`` (m), TTHR ``tau``, ``lookahead``, ``period`` (s), ``hysteresis``."""
+        names = ("distance", "tau", "lookahead", "hysteresis", "period")
         return {k: np.asarray(columns[k], dtype=float) for k in names}
 
     def tables(self, static: Mapping[str, Any]) -> dict[str, NDArray[Any]]:
@@ -342,12 +475,12 @@ class DaidalusBands(Evader):
         return {"cos": c, "sin": s}
 
     def memory(self, n: int, n_obstacles: int) -> Memory:
-        """The current choice: -1, none yet."""
-        return {"choice": np.full(n, -1.0)}
+        """The current choice: -1, none yet; no decision yet (made at ``-inf``)."""
+        return {"choice": np.full(n, -1.0), "t_decide": np.full(n, -np.inf), "heading": np.zeros(n)}
 
     def command(self, view: EvaderView, params: Params, memory: Memory) -> tuple[Array, Memory]:
-        """Desired heading (rad) and the new choice, see :func:`daidalus_heading`."""
-        return daidalus_heading(view, params, memory)
+        """Desired heading (rad) and the new choice (:func:`daidalus_heading`), every period."""
+        return hold(view, params, memory, daidalus_heading)
 
 
 __all__ = [

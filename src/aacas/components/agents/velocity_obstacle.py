@@ -24,6 +24,14 @@ No free heading: it flies the candidate whose first contact (the earliest over t
 agents) is latest; ties (for instance every contact at 0) go to the candidate nearest
 the goal direction, then to the goal direction, then to the lowest grid index.
 
+Decision period (``period``, s): as a DAA system's conflict detection and resolution
+runs at an interval (BlueSky's ``asas_dt``, 1 s by default; DAIDALUS on each surveillance
+update, typically 1 Hz), the evader decides anew only once ``period`` seconds have
+passed since its last decision (:data:`PERIOD_SLACK` of slack: clocks are sums of
+steps) and holds the heading it chose in between (per-episode memory: the decision's
+clock ``t_decide``, ``-inf`` before the first, and the heading). ``period = 0`` decides
+every step.
+
 The evader's velocity is its air velocity: an evader's view carries no wind, so in a
 wind the relative velocities are off by the wind (none in the paper's games). The
 heading chosen is steered by the evader's heading controller (``gain``, ``u_max``), so
@@ -53,13 +61,18 @@ from aacas.components.base import (
     register,
 )
 from aacas.components.filters.velocity_obstacle import _contact_row, time_to_collision
-from aacas.components.rows import obstacle_velocity
+from aacas.components.rows import obstacle_velocity, wrap_near
 from aacas.core.kinematics import Array
+from aacas.core.trig import atan2
 
 #: ``horizon = none`` (an untruncated cone) as a number: larger than any finite contact.
 UNTRUNCATED = sys.float_info.max
 #: The ranking score of the goal direction: above any grid heading's cosine to it.
 GOAL_SCORE = 2.0
+#: Slack (s) of the decision test ``t - t_decide >= period``: clocks are sums of steps.
+PERIOD_SLACK = 1e-9
+#: The default decision period (s): 10 Hz, ten of the default 0.01 s steps.
+DEFAULT_PERIOD = 0.1
 
 
 class VelocityObstacleEvaderConfig(EvaderConfig):
@@ -81,6 +94,13 @@ class VelocityObstacleEvaderConfig(EvaderConfig):
         ge=4,
         le=3600,
         description="headings tried besides the goal direction, evenly over the circle (-); static",
+    )
+    period: float = Field(
+        DEFAULT_PERIOD,
+        ge=0.0,
+        le=60.0,
+        description="decide anew once this long since the last decision, holding the "
+        "heading chosen in between (s); 0: every step",
     )
 
 
@@ -152,9 +172,33 @@ def vo_heading(view: EvaderView, params: Params) -> Array:
     return out
 
 
+def due(t: Array, t_decide: Array, period: Array) -> NDArray[np.bool_]:
+    """Whether a row decides anew at clock ``t`` (s): ``t - t_decide >= period``, with slack."""
+    return np.asarray(t - t_decide + PERIOD_SLACK >= period)
+
+
+def hold(view: EvaderView, params: Params, memory: Memory, decide: Any) -> tuple[Array, Memory]:
+    """Decide where due (``decide(view, params, memory) -> (heading, memory)``), else hold.
+
+    ``memory`` holds ``t_decide`` (s) and ``heading`` (rad) besides the rule's own fields,
+    which are kept unchanged on the rows that hold.
+    """
+    now = due(view.t, memory["t_decide"], params["period"])
+    own = {k: m for k, m in memory.items() if k not in ("t_decide", "heading")}
+    heading, new = decide(view, params, own)
+    out = {k: np.where(now, m, own[k]) for k, m in new.items()}
+    heading = np.where(now, heading, memory["heading"])
+    out["heading"] = heading
+    out["t_decide"] = np.where(now, view.t, memory["t_decide"])
+    return heading, out
+
+
 # ---- the compiled rule -------------------------------------------------------------------
-# P = (RADIUS, HORIZON); T = (cos, sin) of the grid; per obstacle X = (OX, OY, VA, VB, OSPD,
-# D, MODE); W = (T, GX, GY, GD, ...); A = (X, Y, H, C, S, V, R): see aacas.engines.compiled.
+# P = (RADIUS, HORIZON, PERIOD); M = (T_DECIDE, HX, HY); T = (cos, sin) of the grid; per
+# obstacle X = (OX, OY, VA, VB, OSPD, D, MODE); W = (T, GX, GY, GD, ...);
+# A = (X, Y, H, C, S, V, R): see aacas.engines.compiled. The row pass holds the last
+# decision's target vector (HX, HY), or flags the row when a decision is due; the rare pass
+# decides.
 
 
 @nb.njit(inline="always", error_model="numpy")
@@ -176,14 +220,54 @@ def _first_row(s, i, W, A, X, evx, evy, radius):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(inline="always", error_model="numpy")
+def _free(s, i, W, A, X, evx, evy, radius, horizon):  # type: ignore[no-untyped-def]
+    """Whether the velocity ``(evx, evy)`` is outside every cone (:func:`_first_row`'s test).
+
+    The same arithmetic, stopping at the first cone that holds it.
+    """
+    for k in range(len(X)):
+        o = X[k]
+        ovx, ovy = obstacle_velocity(s, i, W, o)
+        dx = s[A[0] + i] - s[o[0] + i]
+        dy = s[A[1] + i] - s[o[1] + i]
+        wx = evx - ovx
+        wy = evy - ovy
+        c = dx * dx + dy * dy - radius * radius
+        b = dx * wx + dy * wy
+        if c <= 0.0:  # inside: the half-plane of closing velocities
+            if b < 0.0:
+                return False
+            continue
+        if b >= 0.0:
+            continue
+        a = wx * wx + wy * wy
+        disc = b * b - a * c
+        if disc <= 0.0:
+            continue
+        if not ((-b - math.sqrt(disc)) / a > horizon):
+            return False
+    return True
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _closing_inside(s, i, W, A, X, evx, evy, radius):  # type: ignore[no-untyped-def]
+    """Whether ``(evx, evy)`` closes on an agent whose disc the evader is in: first contact 0."""
+    for k in range(len(X)):
+        o = X[k]
+        ovx, ovy = obstacle_velocity(s, i, W, o)
+        dx = s[A[0] + i] - s[o[0] + i]
+        dy = s[A[1] + i] - s[o[1] + i]
+        if dx * dx + dy * dy - radius * radius <= 0.0 and dx * (evx - ovx) + dy * (evy - ovy) < 0.0:
+            return True
+    return False
+
+
+@nb.njit(inline="always", error_model="numpy")
 def _row(s, ints, i, W, A, P, M, X, T):  # type: ignore[no-untyped-def]
-    """The goal direction if it is free, else a flag for the search (:func:`_rare`)."""
-    gx = s[W[1] + i] - s[A[0] + i]
-    gy = s[W[2] + i] - s[A[1] + i]
-    v = s[A[5] + i]
-    gd = s[W[3] + i]
-    first = _first_row(s, i, W, A, X, v * (gx / gd), v * (gy / gd), s[P[0] + i])
-    return gx, gy, (0.0 if first > s[P[1] + i] else 1.0)
+    """Hold the last decision's target vector, or flag the row for :func:`_rare`."""
+    if s[W[0] + i] - s[M[0] + i] + PERIOD_SLACK >= s[P[2] + i]:
+        return 0.0, 0.0, 1.0
+    return s[M[1] + i], s[M[2] + i], 0.0
 
 
 @nb.njit(inline="always", error_model="numpy")
@@ -201,46 +285,129 @@ def walk_next(ca, sa, cb, sb, a, b, ux, uy):  # type: ignore[no-untyped-def]
 @nb.njit(inline="always", error_model="numpy")
 def walk_start(ux, uy, n):  # type: ignore[no-untyped-def]
     """The grid indices just below and above the goal direction (mod ``n``)."""
-    g = math.atan2(uy, ux)
+    g = atan2(uy, ux)  # within ulps of math.atan2: an index off by one walks alike
     g = g + 2.0 * math.pi if g < 0.0 else g
     lo = int(math.floor(g * n / (2.0 * math.pi))) % n
     return lo, (lo + 1) % n
 
 
 @nb.njit(inline="always", error_model="numpy")
-def _rare(s, ints, i, W, A, P, M, X, T):  # type: ignore[no-untyped-def]
+def walk_step(a, b, took_a, n):  # type: ignore[no-untyped-def]
+    """The frontier after taking ``a`` (it steps down) or ``b`` (up), mod ``n``."""
+    if took_a:
+        return (a - 1 if a > 0 else n - 1), b
+    return a, (b + 1 if b < n - 1 else 0)
+
+
+#: Angular margin (rad) of the walk's skip: a heading skipped is this far inside a
+#: half-plane (cos changes by ~EPS^2 / 2 = 5e-13 of |D| v, far above rounding).
+SKIP_MARGIN = 1e-6
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _skip(s, i, W, A, X, v, g, radius):  # type: ignore[no-untyped-def]
+    """Half-width (rad) of a heading interval around ``g`` surely blocked, ``-1``: none.
+
+    Inside a disc (``|D|^2 <= R^2``) the cone is the half-plane ``D . w < 0``, on the
+    circle of headings the arc within ``acos(-kappa)`` of the line of sight to the agent,
+    ``kappa = D . v_k / (v |D|)``; every heading within that less ``|g - psi|`` (psi:
+    the line of sight) and :data:`SKIP_MARGIN` of ``g`` is blocked. ``inf``: every
+    heading is blocked (``kappa > 1``, with margin) and closing on an agent in its disc.
+    """
+    width = -1.0
+    for k in range(len(X)):
+        o = X[k]
+        dx = s[A[0] + i] - s[o[0] + i]
+        dy = s[A[1] + i] - s[o[1] + i]
+        if dx * dx + dy * dy - radius * radius > 0.0:
+            continue
+        dist = math.sqrt(dx * dx + dy * dy)
+        if dist == 0.0 or v <= 0.0:
+            continue
+        ovx, ovy = obstacle_velocity(s, i, W, o)
+        kappa = (dx * ovx + dy * ovy) / (v * dist)
+        if kappa > 1.0 + 1e-9:
+            return math.inf
+        if kappa <= -1.0:
+            continue
+        # acos(-kappa) and the line of sight by the polynomial atan2 (a few ulps)
+        beta = atan2(math.sqrt(1.0 - kappa * kappa), -kappa) if kappa < 1.0 else math.pi
+        off = abs(wrap_near(g - atan2(-dy, -dx)))
+        w = beta - off - SKIP_MARGIN
+        width = w if w > width else width
+    return width
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _decide(s, i, W, A, P, X, T):  # type: ignore[no-untyped-def]
     """The search (:func:`choose` on one row), nearest the goal direction first.
 
-    The grid is walked outward from the goal direction in the order of :func:`choose`'s
-    ranking (score, then the lower index), so the first free heading is the one chosen;
-    the latest first contact is kept along the way for the case that none is.
+    The goal direction if it is free (its vector to the goal). Else the grid is walked
+    outward from it in the order of :func:`choose`'s ranking (score, then the lower
+    index), so the first free heading is the one chosen; the headings :func:`_skip`
+    finds surely blocked (the nearest the goal, on both sides) are stepped over. Only if
+    none is free, a second walk finds the latest first contact.
     """
+    gx = s[W[1] + i] - s[A[0] + i]
+    gy = s[W[2] + i] - s[A[1] + i]
     gd = s[W[3] + i]
-    ux = (s[W[1] + i] - s[A[0] + i]) / gd
-    uy = (s[W[2] + i] - s[A[1] + i]) / gd
+    ux = gx / gd
+    uy = gy / gd
     v = s[A[5] + i]
     radius = s[P[0] + i]
     horizon = s[P[1] + i]
+    if _free(s, i, W, A, X, v * ux, v * uy, radius, horizon):
+        return gx, gy
     gc = T[0]
     gs = T[1]
     n = gc.shape[0]
-    first = _first_row(s, i, W, A, X, v * ux, v * uy, radius)
-    if first > horizon:
-        return ux, uy, 0.0
-    late_c, late_s, late_t = ux, uy, first
-    a, b = walk_start(ux, uy, n)
+    a0, b0 = walk_start(ux, uy, n)
+    g = atan2(uy, ux)
+    g = g + 2.0 * math.pi if g < 0.0 else g
+    width = _skip(s, i, W, A, X, v, g, radius)
+    if width == math.inf:  # every first contact 0: the fallback keeps the goal direction
+        return ux, uy
+    below = 0
+    above = 0
+    f = g - 2.0 * math.pi * a0 / n  # from the grid heading below
+    if width > 0.0 and 0.0 <= f < 2.0 * math.pi / n:
+        x = (width - f) * n / (2.0 * math.pi)
+        below = int(x) if x > 0.0 else 0
+        x = (width + f) * n / (2.0 * math.pi) - 1.0
+        above = int(x) if x > 0.0 else 0
+    if below + above < n:
+        a = (a0 - below) % n
+        b = (b0 + above) % n
+        for _ in range(n - below - above):
+            j, _score, took_a = walk_next(gc[a], gs[a], gc[b], gs[b], a, b, ux, uy)
+            a, b = walk_step(a, b, took_a, n)
+            if _free(s, i, W, A, X, v * gc[j], v * gs[j], radius, horizon):
+                return gc[j], gs[j]
+    # none free: the latest first contact, the first in the walk's order among equals
+    # (a heading closing on an agent whose disc the evader is in has first contact 0:
+    # never later than the goal direction's, so not computed)
+    late_c, late_s = ux, uy
+    late_t = _first_row(s, i, W, A, X, v * ux, v * uy, radius)
+    a, b = a0, b0
     for _ in range(n):
         j, _score, took_a = walk_next(gc[a], gs[a], gc[b], gs[b], a, b, ux, uy)
-        if took_a:
-            a = (a - 1) % n
-        else:
-            b = (b + 1) % n
+        a, b = walk_step(a, b, took_a, n)
+        if _closing_inside(s, i, W, A, X, v * gc[j], v * gs[j], radius):
+            continue
         first = _first_row(s, i, W, A, X, v * gc[j], v * gs[j], radius)
-        if first > horizon:
-            return gc[j], gs[j], 0.0
         if first > late_t:
             late_c, late_s, late_t = gc[j], gs[j], first
-    return late_c, late_s, 0.0
+    return late_c, late_s
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _rare(s, ints, i, W, A, P, M, X, T):  # type: ignore[no-untyped-def]
+    """A decision (:func:`_decide`), kept in the memory with its clock."""
+    a, b = _decide(s, i, W, A, P, X, T)
+    s[M[0] + i] = s[W[0] + i]
+    s[M[1] + i] = a
+    s[M[2] + i] = b
+    return a, b, 0.0
 
 
 @register
@@ -251,16 +418,25 @@ class VelocityObstacleEvader(Evader):
     Config = VelocityObstacleEvaderConfig
     static_fields = frozenset({"candidates"})
     compiled = CompiledRule(
-        row=_row, params=("radius", "horizon"), rare=_rare, tables=("cos", "sin")
+        row=_row,
+        params=("radius", "horizon", "period"),
+        memory=(("t_decide", -math.inf), ("hx", 0.0), ("hy", 0.0)),
+        rare=_rare,
+        tables=("cos", "sin"),
     )
 
     def prepare(self, columns: Mapping[str, NDArray[Any]]) -> dict[str, Array]:
-        """``radius`` (m) and ``horizon`` (s; none: :data:`UNTRUNCATED`)."""
+        """``radius`` (m), ``horizon`` (s; none: :data:`UNTRUNCATED`), ``period`` (s)."""
         horizon = np.asarray(columns["horizon"], dtype=float)
         return {
             "radius": np.asarray(columns["radius"], dtype=float),
             "horizon": np.where(np.isnan(horizon), UNTRUNCATED, horizon),
+            "period": np.asarray(columns["period"], dtype=float),
         }
+
+    def memory(self, n: int, n_obstacles: int) -> Memory:
+        """No decision yet: made at ``-inf``."""
+        return {"t_decide": np.full(n, -np.inf), "heading": np.zeros(n)}
 
     def tables(self, static: Mapping[str, Any]) -> dict[str, NDArray[Any]]:
         """``cos`` and ``sin`` of the grid headings (:func:`grid`)."""
@@ -268,17 +444,21 @@ class VelocityObstacleEvader(Evader):
         return {"cos": c, "sin": s}
 
     def command(self, view: EvaderView, params: Params, memory: Memory) -> tuple[Array, Memory]:
-        """Desired heading (rad), see :func:`vo_heading`."""
-        return vo_heading(view, params), memory
+        """Desired heading (rad), see :func:`vo_heading`, decided every period (:func:`hold`)."""
+        return hold(view, params, memory, lambda v, p, m: (vo_heading(v, p), m))
 
 
 __all__ = [
+    "DEFAULT_PERIOD",
     "GOAL_SCORE",
+    "PERIOD_SLACK",
     "UNTRUNCATED",
     "VelocityObstacleEvader",
     "VelocityObstacleEvaderConfig",
     "choose",
+    "due",
     "first_contact",
     "grid",
+    "hold",
     "vo_heading",
 ]
