@@ -31,9 +31,10 @@ learning", ICRA). Every step of the game the rule
    ``w_j = exp(-(C_j - min C) / temperature)`` (MPPI's lambda), keeps the average as the
    new plan and flies its first turn rate (``steers = "turn_rate"``).
 
-With ``replan > 0`` it replans only once ``replan`` seconds have passed since the last
-plan (1e-9 s of slack) and flies the shifted plan in between: the compiled row pass
-holds, its ``rare`` pass replans.
+With ``replan > 0`` (default :data:`DEFAULT_REPLAN`, 0.1 s: once per default plan step,
+10 Hz) it replans only once ``replan`` seconds have passed since the last plan (1e-9 s
+of slack) and flies the shifted plan in between: the compiled row pass holds, its
+``rare`` pass replans. ``replan = 0`` replans every step of the game.
 
 There is no control-cost term (the information-theoretic ``gamma u^T Sigma^-1 eps``):
 the weights come from the state costs alone.
@@ -87,6 +88,9 @@ MAX_SAMPLES = 32
 MAX_HORIZON = 32
 #: The default turn-rate bound (rad/s): what gain 2 with a wrapped heading error allows.
 MPPI_U_MAX = 2.0 * math.pi
+#: The default replanning period (s): once per plan step (the default ``dt_plan``), as
+#: receding-horizon MPPI is run, the plan's first knot flown until the next.
+DEFAULT_REPLAN = 0.1
 
 
 class MppiConfig(EvaderConfig):
@@ -127,7 +131,7 @@ class MppiConfig(EvaderConfig):
     )
     r_safe: Positive = Field(6.0, description="separation below which the rollout pays (m)")
     replan: NonNegative = Field(
-        0.0,
+        DEFAULT_REPLAN,
         description="replan when at least this long since the last plan, flying the plan "
         "in between (s); 0: every step",
     )
@@ -463,4 +467,12 @@ class Mppi(Evader):
         return mppi_plan(view, params, memory)
 
 
-__all__ = ["MAX_HORIZON", "MAX_SAMPLES", "Mppi", "MppiConfig", "mppi_plan", "mppi_sequences"]
+__all__ = [
+    "DEFAULT_REPLAN",
+    "MAX_HORIZON",
+    "MAX_SAMPLES",
+    "Mppi",
+    "MppiConfig",
+    "mppi_plan",
+    "mppi_sequences",
+]
