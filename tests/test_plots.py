@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+from multiprocessing.connection import Connection
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -414,3 +416,26 @@ def test_sample_maps_have_a_key_end_ticks_and_mark_sparse_and_empty_bins() -> No
     plt.close(fig)
     with pytest.raises(ValueError, match="bins"):
         sample_map(ds, "pursuer_x", "pursuer_y", bins=0)
+
+
+def _deaf(conn: Connection, parent: int, figures: bool) -> None:
+    """An output process that ignores SIGTERM and waits on the pipe for ever."""
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    conn.recv()
+
+
+def test_closing_an_output_process_that_does_not_stop_kills_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Its inherited copy of the parent's pipe end hides the close: it must not hang."""
+    import time
+
+    from aacas.outputs import reproduce as module
+
+    monkeypatch.setattr(module, "_serve", _deaf)
+    proc = module.OutputProcess(figures=False)
+    time.sleep(0.5)  # past the child's start: SIGTERM is ignored from here
+    start = time.monotonic()
+    proc.close()
+    assert not proc._proc.is_alive()
+    assert time.monotonic() - start < 30.0

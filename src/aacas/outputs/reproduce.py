@@ -589,10 +589,18 @@ class OutputProcess:
         return value
 
     def close(self) -> None:
-        """End the process: it has ended by itself after its work, else it is stopped."""
+        """End the process: it has ended by itself after its work, else it is stopped.
+
+        A process stopped (SIGTERM) that has not ended within a few seconds is killed:
+        its inherited copy of this end of the pipe keeps it from seeing the pipe close,
+        so it must not be left waiting on it.
+        """
         self._conn.close()
         if not self._done:
             self._proc.terminate()
+            self._proc.join(timeout=5.0)
+            if self._proc.is_alive():
+                self._proc.kill()
         self._proc.join()
 
 
