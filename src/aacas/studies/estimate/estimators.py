@@ -306,7 +306,7 @@ def cross_entropy(
     max_levels: int = 30,
     confidence: float = 0.95,
     sigma_min: float = 0.75,
-    interval: str = "normal",
+    interval: str = "lognormal",
     progress: Progress = None,
 ) -> Estimate:
     """Adaptive importance sampling by the cross-entropy method (Rubinstein & Kroese).
@@ -317,16 +317,22 @@ def cross_entropy(
     likelihood ratio ``w = phi(z) / q_t(z)``: the CE update toward the optimal density
     ``phi(z) 1{margin <= 0} / P``. It stops when ``gamma_t`` reaches 0 (after that
     level's update) or after ``max_levels`` levels. If the first level already reaches
-    0 the event is not rare and the final proposal is the nominal (crude Monte Carlo).
+    0 the event is not rare and the final proposal is the nominal (crude Monte Carlo,
+    Wilson interval). Each fitted ``sigma`` is floored at ``sigma_min`` (0.75): the
+    weights ``phi / q`` have a finite variance on any failure set only where every
+    ``sigma^2 > 1/2``, and the floor stops the collapse of ``sigma`` that weighted
+    elite fits show from level to level (on the toy of the tests, without it the
+    levels stall short of 0 at ``P = 1e-5``).
 
     The final stage draws ``n_final`` (default ``n_level``) fresh samples from the last
     proposal: ``p = mean(w 1{margin <= 0})`` (unbiased), ``std_error`` the sample
     standard deviation of ``w 1{margin <= 0}`` over ``sqrt(n_final)``, the interval
-    normal on ``p`` (``interval="lognormal"``: normal on ``log p``, delta method),
-    clipped to [0, 1]; ``ess = (sum w I)^2 / sum (w I)^2`` over the final sample. With
-    no final failure, ``p = 0`` and ``high`` is a bound, not a calibrated interval: the
-    weighted estimate of ``P(margin <= last level)`` times the Wilson upper end of
-    ``0 / n_final`` (the Wilson interval of crude MC when the proposal is the nominal).
+    normal on ``log p`` (delta method: ``p exp(+-z std_error / p)``; ``interval="normal"``:
+    normal on ``p``, clipped to [0, 1]); ``ess = (sum w I)^2 / sum (w I)^2`` over the
+    final sample. With no final failure, ``p = 0`` and ``high`` is a bound, not a
+    calibrated interval: the weighted estimate of ``P(margin <= last level)`` (its
+    upper end) times the Wilson upper end of ``0 / n_final`` (the Wilson interval of
+    crude MC when the proposal is the nominal).
 
     Raises:
         ConfigError: a bad argument (named), or a margin that gives NaN or a wrong shape.
