@@ -117,6 +117,11 @@ def check_toml(path: Path) -> str:
     from aacas.sweeps.sweep import SweepConfig
 
     data = tomllib.loads(path.read_text(encoding="utf-8"))
+    if "estimate" in data:
+        from aacas.studies.estimate.run import load as load_estimate
+
+        load_estimate(path)
+        return "an estimate config"
     if "falsify" in data:
         load_config(path)
         if "axes" not in data:

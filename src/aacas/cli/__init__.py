@@ -17,7 +17,19 @@ from typing import Annotated
 
 import typer
 
-from aacas.cli import export, falsify, fields, plot, reach, report, run, study, summary, sweep
+from aacas.cli import (
+    estimate,
+    export,
+    falsify,
+    fields,
+    plot,
+    reach,
+    report,
+    run,
+    study,
+    summary,
+    sweep,
+)
 from aacas.cli.common import PlainCommand, PlainGroup, console
 
 app = typer.Typer(
@@ -66,6 +78,7 @@ app.command(cls=PlainCommand)(report.replay)
 app.command(cls=PlainCommand)(export.export)
 app.command(cls=PlainCommand)(export.trajectories)
 app.command(cls=PlainCommand)(reach.reach)
+app.command(cls=PlainCommand)(estimate.estimate)
 app.add_typer(study.study_app, name="study")
 
 

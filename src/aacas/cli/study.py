@@ -318,3 +318,69 @@ def study_compare(
         f"({table.seconds:.0f} s)",
         highlight=False,
     )
+
+
+@study_app.command("probability", cls=PlainCommand)
+@_guarded
+def study_probability(
+    config: Annotated[Path, typer.Argument(help="Scenario TOML with an [estimate] table.")],
+    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("probability"),
+    rows: Annotated[
+        str | None,
+        typer.Option(
+            help="Comma-separated rows: aacas, aacas+FILTER, planner names or evader kinds "
+            "(default: all; see the docs)."
+        ),
+    ] = None,
+    failures: Annotated[
+        str, typer.Option(help="Comma-separated failures: collision, loss_of_well_clear.")
+    ] = "collision,loss_of_well_clear",
+    method: Annotated[
+        str | None,
+        typer.Option(help="monte_carlo, cross_entropy or splitting (overrides the file)."),
+    ] = None,
+    workers: WorkersOption = None,
+    engine: EngineOption = "auto",
+) -> None:
+    """P(collision) and P(loss of well clear) of every planner under one encounter distribution.
+
+    Rows: AACAS (both) alone and behind each safety filter, and every other planner.
+    Writes OUT/probability.md and .csv and, per row and failure, a folder with its
+    estimate.json and its most likely failure (TOML to replay, PNG). The simulations
+    are logged under OUT/evaluations: rerun the same command to resume.
+    """
+    import time
+
+    from aacas.studies.estimate import table
+    from aacas.studies.estimate.run import load
+
+    _check_engine(engine)
+    scenario, cfg = load(config, {"method": method} if method else None)
+    chosen = (
+        list(table.ROWS)
+        if rows is None
+        else [table.row(s.strip()) for s in rows.split(",") if s.strip()]
+    )
+    kinds = [f.strip() for f in failures.split(",") if f.strip()]
+    if "loss_of_well_clear" in kinds and scenario.well_clear is None:
+        raise ConfigError(
+            "--failures loss_of_well_clear needs the DAA metrics: add [well_clear] to the config"
+        )
+    check_output_folder(out)
+    t0 = time.perf_counter()
+    entries = table.probability_table(
+        scenario,
+        cfg,
+        chosen,
+        kinds,
+        out=out,
+        engine=engine,
+        workers=_study_workers(workers),
+        log=lambda line: console.print(line, highlight=False, soft_wrap=True),
+    )
+    seconds = time.perf_counter() - t0
+    files = table.write_tables(entries, cfg, seconds, out)
+    console.print(
+        f"wrote {', '.join(str(p) for p in files[:2])} and each failure's replay ({seconds:.0f} s)",
+        highlight=False,
+    )

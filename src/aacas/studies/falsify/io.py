@@ -113,6 +113,9 @@ def _toml_value(value: Any) -> str:
         return json.dumps(value)
     if isinstance(value, list | tuple):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):  # a nested table (a sensor, a filter) inline
+        pairs = ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items() if v is not None)
+        return "{ " + pairs + " }" if pairs else "{}"
     raise AacasError(f"cannot write {value!r} as TOML")
 
 
