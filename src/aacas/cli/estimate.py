@@ -23,7 +23,11 @@ from aacas.core.atomic import check_output_folder
 
 
 class _Ticker:
-    """Progress on stderr: a line of simulations done every few seconds (no total is known)."""
+    """Progress on stderr: a line of simulations done every few seconds (no total is known).
+
+    Each estimator calls it with its own running count; a count that falls starts the
+    next search (the most likely failure's), whose count adds to the earlier ones.
+    """
 
     def __init__(self) -> None:
         from aacas.core.progress import interval
@@ -31,12 +35,17 @@ class _Ticker:
         self.t0 = time.monotonic()
         self.last = self.t0
         self.every = interval()
+        self.base = 0
+        self.count = 0
         self.done = 0
 
-    def __call__(self, k: int) -> None:
+    def __call__(self, done: int) -> None:
         from aacas.core.progress import duration
 
-        self.done += int(k)
+        if done < self.count:
+            self.base += self.count
+        self.count = int(done)
+        self.done = self.base + self.count
         now = time.monotonic()
         if now - self.last >= self.every:
             self.last = now
