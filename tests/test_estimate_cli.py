@@ -218,3 +218,14 @@ def test_the_probability_study_writes_its_table(tmp_path: Path) -> None:
     )
     assert bad.exit_code == 2 and "nope" in bad.output
     assert not (tmp_path / "x").exists()
+
+
+def test_the_report_of_an_estimate_shows_the_table_and_the_failure(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    assert runner.invoke(app, ["estimate", str(_toy(tmp_path)), "--out", str(out)]).exit_code == 0
+    p = json.loads((out / "estimate.json").read_text())["estimate"]["p"]
+    res = runner.invoke(app, ["report", str(out), "--out", str(tmp_path / "r.html")])
+    assert res.exit_code == 0, res.output
+    page = (tmp_path / "r.html").read_text()
+    assert f"<td>{p:.4g}</td>" in page
+    assert "data:image/png;base64," in page and "most_likely.toml" in page

@@ -16,7 +16,9 @@ from aacas.core.errors import ConfigError
 def report(
     results: Annotated[
         Path,
-        typer.Argument(help="An 'aacas reproduce' folder, a sweep store (.zarr) or a .nc file."),
+        typer.Argument(
+            help="An 'aacas reproduce' or 'aacas estimate' folder, a sweep store (.zarr) or a .nc file."
+        ),
     ],
     out: Annotated[Path, typer.Option(help="HTML file to write.")] = Path("report.html"),
 ) -> None:

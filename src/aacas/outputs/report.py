@@ -638,23 +638,116 @@ def _definitions(items: Sequence[tuple[str, str]]) -> str:
     return "<dl>" + "".join(f"<dt>{_e(k)}</dt><dd>{_e(v)}</dd>" for k, v in items) + "</dl>"
 
 
+# ---- failure probability (aacas estimate, aacas study probability) ---------------------------
+
+
+def is_estimate(path: Path) -> bool:
+    """An ``aacas estimate`` folder (``estimate.json``) or a ``study probability`` one."""
+    return path.is_dir() and (
+        (path / "estimate.json").is_file() or (path / "probability.csv").is_file()
+    )
+
+
+def _estimate_rows(folder: Path) -> list[tuple[str, dict[str, Any], Path]]:
+    """``(row name, estimate.json's record, its folder)`` of each estimate under ``folder``."""
+    found = []
+    for path in [folder / "estimate.json", *sorted(folder.glob("*/estimate.json"))]:
+        if path.is_file():
+            try:
+                rec = json.loads(path.read_text(encoding="utf-8"))
+                rec["estimate"]["p"]
+            except (ValueError, KeyError, TypeError) as exc:
+                raise ConfigError(f"{path}: not an estimate written by aacas ({exc})") from None
+            name = "" if path.parent == folder else path.parent.name
+            found.append((name, rec, path.parent))
+    return found
+
+
+def estimate_page(folder: Path, source: str | None = None) -> Page:
+    """The report of failure-probability estimates: the table, each most likely failure."""
+    rows = _estimate_rows(folder)
+    page = Page(
+        "Failure probability",
+        meta=[f"source: {source or folder}", f"aacas {_version()}", f"{len(rows)} estimates"],
+    )
+    body = []
+    for name, rec, _ in rows:
+        est, cfg = rec["estimate"], rec["config"]
+        pct = round(100 * est["confidence"])
+        ml = rec.get("most_likely") or {}
+        body.append(
+            (
+                name or "this estimate",
+                cfg["failure"].replace("_", " "),
+                est["method"].replace("_", " "),
+                f"{est['p']:.4g}",
+                f"{est['low']:.3g} to {est['high']:.3g} ({pct} %)",
+                f"{est['rel_error']:.3g}",
+                f"{est['n_sims']:,}",
+                f"{est['ess']:,.0f}",
+                f"{ml['log_likelihood']:.3f}" if ml.get("found") else "none found",
+            )
+        )
+    page.add(
+        "Estimates",
+        table(
+            [
+                "estimate",
+                "failure",
+                "method",
+                "P",
+                "interval",
+                "rel. error",
+                "simulations",
+                "ESS",
+                "most likely: log-lik.",
+            ],
+            body,
+            left=3,
+        )
+        + "<p>Each interval is the estimator's own (docs/probability.md); the most likely "
+        "failure's log-likelihood is that of its latent normals, log N(z; 0, I).</p>",
+    )
+    figures = []
+    for name, _rec, where in rows:
+        png = where / "most_likely.png"
+        if png.is_file():
+            toml = where / "most_likely.toml"
+            cap = f"{name or 'most likely failure'}: replay with aacas simulate {toml}"
+            figures.append(image(png.read_bytes(), f"most likely failure {name}", cap))
+    if figures:
+        page.add("The most likely failures", "\n".join(figures))
+    configs = {json.dumps(rec["config"], sort_keys=True): rec["config"] for _, rec, _ in rows}
+    page.add(
+        "Configuration",
+        "".join(
+            f"<details><summary>estimate config</summary>{_pretty_json(c)}</details>"
+            for c in configs.values()
+        ),
+    )
+    return page
+
+
 # ---- entry points ---------------------------------------------------------------------------
 
 
 def build(source: Path, display: str | None = None) -> str:
-    """The report's HTML for a reproduce folder, a sweep store, a ``.nc`` file or a map.
+    """The report's HTML for a reproduce folder, an estimate, a sweep store, a ``.nc`` or a map.
 
     A worst-case map is a ``falsify --grid`` store.
     """
     if is_reproduction(source):
         return reproduction_page(source).html()
+    if is_estimate(source):
+        return estimate_page(source, display).html()
     if source.suffix == ".nc" or (source.is_dir() and (source / "zarr.json").exists()):
         return store_page(source, display).html()
     if not source.exists():
         raise ConfigError(f"no such folder, store or file: {source}")
     raise ConfigError(
-        f"{source} is neither an 'aacas reproduce' folder (no table1.csv), a sweep store "
-        "(or a falsify --grid map) nor a .nc file"
+        f"{source} is neither an 'aacas reproduce' folder (no table1.csv), an 'aacas "
+        "estimate' folder (no estimate.json), a sweep store (or a falsify --grid map) nor "
+        "a .nc file"
     )
 
 
