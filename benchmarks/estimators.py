@@ -19,6 +19,12 @@ from the measured spread (CE: the adaptive stage plus ``n_final`` scaled by
 the proposal; splitting: all simulations scaled so, the AMS variance being ``1 / N``
 asymptotically), against naive Monte Carlo's ``(1 - p) / (p 0.01)``; then a check run
 of ``--repeats`` seeds at the scaled size, and its measured spread.
+``--engine``: the same toy as a game on the compiled engine (``aacas.studies.estimate``'s
+encounter problem): a straight evader and a straight intruder crossing at right angles,
+``miss_distance ~ N(mu, sigma^2)``, collision radius ``r``, the swept check (so the
+episode's least separation is the exact miss), and three inert latent fields (the
+straight evader's gain and turn bound, the goal radius). Every margin then comes from a
+simulated episode.
 Not part of the test suite.
 """
 
@@ -66,14 +72,49 @@ def _lognormal_cover(es: list[Estimate], p: float, key: str) -> float:
     return float(np.mean(hits))
 
 
+def _engine_margin(toy: Miss) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """The toy as a game: its margins from compiled-engine episodes."""
+    from aacas.scenario.models import Scenario
+    from aacas.studies.estimate.encounter import Encounter
+    from aacas.studies.estimate.problem import EncounterProblem
+
+    scenario = Scenario.from_dict(
+        {
+            "collision_check": "swept",
+            "t_max": 3.0,
+            "collision_radius": toy.r,
+            "evader": {"kind": "straight"},
+            "pursuers": [{"kind": "turn_sequence", "rates": [0.0]}],
+        }
+    )
+    enc = Encounter.from_table(
+        {
+            "variables": {
+                "t_cpa": 2.0,
+                "relative_heading": math.pi / 2,
+                "intruder_speed": 4.0,
+                "miss_distance": {"dist": "normal", "mean": toy.mu, "std": toy.sigma},
+                "evader.gain": {"dist": "lognormal", "median": 2.0, "sigma": 0.1},
+                "evader.u_max": {"dist": "lognormal", "median": 6.0, "sigma": 0.1},
+                "goal_radius": {"dist": "uniform", "low": 0.5, "high": 1.0},
+            }
+        }
+    )
+    return EncounterProblem(scenario, enc, engine="numba", workers=1).margin
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=200, help="independent seeds per cell")
     ap.add_argument("--seed0", type=int, default=0, help="first seed")
     ap.add_argument("--mc-n", type=int, default=100_000, help="Monte Carlo samples at 1e-3")
+    ap.add_argument("--engine", action="store_true", help="the toy as a game on the engine")
     a = ap.parse_args()
     t_start = time.perf_counter()
     toys = {p: miss_toy(p) for p in (1e-3, 1e-5, 1e-7)}
+    margins = {p: (_engine_margin(t) if a.engine else t.margin) for p, t in toys.items()}
+    if a.engine:
+        print("the toy as a game on the compiled engine\n")
     print("(a) coverage of the 95 % intervals, exact P known\n")
     print(
         "| P | method | repeats | coverage | mean p / P | measured rel. spread "
@@ -90,7 +131,7 @@ def main() -> None:
         cells.append(("splitting (defaults)", splitting, {}))
         for name, fn, kw in cells:
             t0 = time.perf_counter()
-            es = [fn(toy.margin, 4, seed=a.seed0 + k, **kw) for k in range(a.repeats)]
+            es = [fn(margins[p], 4, seed=a.seed0 + k, **kw) for k in range(a.repeats)]
             print(_row(name, toy, es, time.perf_counter() - t0), flush=True)
             if name.startswith("splitting"):
                 split_runs[p] = es
@@ -130,7 +171,9 @@ def main() -> None:
     adapt = float(np.mean([e.n_sims for e in es])) - n_final
     n_need = max(2, math.ceil(n_final * (spread / 0.1) ** 2))
     need = adapt + n_need
-    check = _runs(lambda s: cross_entropy(toy.margin, 4, seed=s, n_final=n_need), a.repeats, 10_000)
+    check = _runs(
+        lambda s: cross_entropy(margins[1e-5], 4, seed=s, n_final=n_need), a.repeats, 10_000
+    )
     c_spread = np.std([e.p for e in check], ddof=1) / toy.p
     c_sims = np.mean([e.n_sims for e in check])
     print(
@@ -142,7 +185,9 @@ def main() -> None:
     sims = float(np.mean([e.n_sims for e in es]))
     need = sims * (spread / 0.1) ** 2
     n_part = max(2, math.ceil(1000 * (spread / 0.1) ** 2))
-    check = _runs(lambda s: splitting(toy.margin, 4, seed=s, n_particles=n_part), a.repeats, 10_000)
+    check = _runs(
+        lambda s: splitting(margins[1e-5], 4, seed=s, n_particles=n_part), a.repeats, 10_000
+    )
     c_spread = np.std([e.p for e in check], ddof=1) / toy.p
     c_sims = np.mean([e.n_sims for e in check])
     print(
