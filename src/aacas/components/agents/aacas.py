@@ -27,6 +27,7 @@ from typing import Any, Literal
 
 import numba as nb
 import numpy as np
+from numba.extending import overload
 from numpy.typing import NDArray
 from pydantic import Field, field_validator, model_validator
 
@@ -309,9 +310,31 @@ def _row_one(s, ints, i, W, A, P, M, X):  # type: ignore[no-untyped-def]
     return (fx if close else gx), (fy if close else gy), (1.0 if decide else 0.0)
 
 
-@nb.njit(inline="always", error_model="numpy")
-def _row(s, ints, i, W, A, P, M, X):  # type: ignore[no-untyped-def]
-    """Vector pass: orbit tests, memory and the target vector; flags rows that must decide."""
+def _obstacles(s, i, W, A, P, M, X):  # type: ignore[no-untyped-def]
+    """``(tx, ty, any close, any decides)``: the weighted sum of the close obstacles' fields.
+
+    Compiled only (:func:`_obstacles_unrolled`): written out term by term for the
+    game's number of obstacles.
+    """
+    raise NotImplementedError("compiled only")
+
+
+#: One obstacle's term of :func:`_obstacles`, in the order of the sum (obstacle 0 first).
+_TERM = """
+    close, decide, fx, fy = _memory(s, i, W, A, P, M[{k}], X[{k}])
+    wgt = 1.0 / (math.sqrt(fx * fx + fy * fy) * s[X[{k}][5] + i]) if close else 0.0
+    tx += fx * wgt
+    ty += fy * wgt
+    anyc = anyc | close
+    anyd = anyd | decide"""
+
+
+#: Most obstacles for which :func:`_obstacles` is written out term by term.
+UNROLL_MAX = 8
+
+
+def _obstacles_loop(s, i, W, A, P, M, X):  # type: ignore[no-untyped-def]
+    """:func:`_obstacles` as a loop (more than :data:`UNROLL_MAX` obstacles)."""
     tx = 0.0
     ty = 0.0
     anyc = False
@@ -323,6 +346,36 @@ def _row(s, ints, i, W, A, P, M, X):  # type: ignore[no-untyped-def]
         ty += fy * wgt
         anyc = anyc | close
         anyd = anyd | decide
+    return tx, ty, anyc, anyd
+
+
+@overload(_obstacles, inline="always")
+def _obstacles_unrolled(s, i, W, A, P, M, X):  # type: ignore[no-untyped-def]
+    """The sum over the obstacles written out term by term for ``len(X)`` obstacles.
+
+    A loop ``for k in range(len(X))`` reads ``M[k]`` and ``X[k]`` by a run-time index;
+    LLVM unrolls it (and then vectorises the kernel's loop over rows) only while its
+    body is small: with 4 obstacles it did not, and the planner's pass over the rows
+    ran scalar, a switch on ``k`` for every offset. Written out, every offset is a
+    constant. The terms are added in the loop's order, so the sums are the same bits.
+    Beyond :data:`UNROLL_MAX` obstacles the loop is kept: LLVM's time to compile the
+    written-out sum grows faster than its length (about 30 s for 8 obstacles, 4 min
+    for 16, in a test's small function on the loaded 2-core machine).
+    """
+    if len(X) > UNROLL_MAX:
+        return _obstacles_loop
+    src = "def impl(s, i, W, A, P, M, X):\n    tx = 0.0\n    ty = 0.0\n    anyc = False\n"
+    src += "    anyd = False" + "".join(_TERM.format(k=k) for k in range(len(X)))
+    src += "\n    return tx, ty, anyc, anyd\n"
+    scope = {"_memory": _memory, "math": math}
+    exec(compile(src, f"<aacas._obstacles, {len(X)} obstacles>", "exec"), scope)
+    return scope["impl"]
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _row(s, ints, i, W, A, P, M, X):  # type: ignore[no-untyped-def]
+    """Vector pass: orbit tests, memory and the target vector; flags rows that must decide."""
+    tx, ty, anyc, anyd = _obstacles(s, i, W, A, P, M, X)
     gx = s[W[1] + i] - s[A[0] + i]
     gy = s[W[2] + i] - s[A[1] + i]
     return (tx if anyc else gx), (ty if anyc else gy), (1.0 if anyd else 0.0)
