@@ -20,7 +20,7 @@ import pytest
 
 from aacas.components.agents import aacas as planner
 
-ROWS = 16
+ROWS = 64
 
 
 def _layout(k: int) -> tuple[tuple[int, ...], ...]:
