@@ -19,9 +19,10 @@ from hypothesis import strategies as st
 
 import aacas
 from aacas.components.agents.daidalus_bands import DaidalusBands, bands, daidalus_heading
-from aacas.components.agents.velocity_obstacle import grid
+from aacas.components.agents.velocity_obstacle import grid, walk_order
 from aacas.components.base import EvaderView, Goal, Obstacles
 from aacas.core.kinematics import Unicycle
+from aacas.scenario.build import build_setup
 
 N = 72  # 5-degree tracks
 
@@ -255,3 +256,34 @@ def test_a_period_holds_the_track_between_decisions() -> None:
 def test_both_engines_agree_at_other_periods(period: float) -> None:
     report = aacas.check_component(DaidalusBands, episodes=64, overrides={"evader.period": period})
     assert report.engines == ["numpy", "numba"] and not report.problems
+
+
+# ---- the compiled fallback within DTHR ----------------------------------------------------
+def test_walk_order_is_by_score_then_index() -> None:
+    # the compiled scans in index order rely on it: the walk visits the grid by score
+    # (cos . u, the higher first), then the lower index (an oracle by sorting)
+    rng = np.random.default_rng(3)
+    for n in (4, 5, 37, 72, 3600):
+        c, s = grid(n)
+        exact = [2.0 * math.pi * (k + h) / n for k in range(min(n, 40)) for h in (0.0, 0.5)]
+        for g in [*rng.uniform(-math.pi, math.pi, 60), *exact]:
+            ux, uy = math.cos(g), math.sin(g)
+            want = np.lexsort((np.arange(n), -(c * ux + s * uy)))
+            assert np.array_equal(walk_order(c, s, ux, uy), want)
+
+
+def test_compiled_choice_within_dthr_is_the_numpy_rule() -> None:
+    # a lead-point pursuer starting within DTHR (5 m) of the ownship: every decision
+    # falls back (all tracks banded), mostly within DTHR, where the compiled rule picks
+    # the still track nearest the goal without the approaches; the numpy rule takes the
+    # argmax of every track's key. Every step decides; 2 s, so that rounding stays small.
+    sc = aacas.Scenario.from_dict(
+        {"t_max": 2.0, "evader": {"kind": "daidalus_bands", "period": 0.0}}
+    )
+    b = np.linspace(-math.pi, math.pi, 24, endpoint=False)
+    over = {"pursuer.x": 3.5 * np.cos(b), "pursuer.y": 3.5 * np.sin(b)}
+    setup = build_setup(sc, over)
+    a, n = aacas.simulate(setup, engine="numba"), aacas.simulate(setup, engine="numpy")
+    assert np.array_equal(a.outcome, n.outcome) and np.array_equal(a.steps, n.steps)
+    for f in ("x", "y", "heading"):
+        assert np.allclose(getattr(a.evader, f), getattr(n.evader, f), rtol=0.0, atol=1e-6), f

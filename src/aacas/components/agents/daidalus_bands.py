@@ -346,6 +346,50 @@ def _near(s, i, W, A, X, v, c, sn, look, exact):  # type: ignore[no-untyped-def]
     return near, still
 
 
+#: Relative size (of ``|s|^2``) by which a closing track surely approaches the one agent
+#: closer than now: ten times NEAR_MARGIN, far above the rounding of the squares.
+FAR_MARGIN = 1e-11
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _still_one(s, i, W, A, X, v, ux, uy, look, gc, gs):  # type: ignore[no-untyped-def]
+    """The fallback's choice within DTHR of the one agent, without the closest approaches.
+
+    Every entry is 0, so the choice is the largest approach, first in the walk's order.
+    A track that does not close on the agent (``s . w >= 0``, :func:`_near`'s ``still``)
+    has the present distance as its approach, bit for bit; one that closes approaches
+    closer by ``tc |s . w| = min((s . w)^2 / |w|^2, look |s . w|)`` at least, which
+    where it exceeds FAR_MARGIN ``|s|^2`` makes its approach surely the smaller. So where
+    every closing track does and some track is still, the choice is the goal direction if
+    it is still, else the still track of the highest score (then the lower index: the
+    walk's order, :func:`walk_order`): ``late_j`` (0 the goal direction, ``j + 1`` track
+    ``j``). Else -1: the scan decides. The same arithmetic as :func:`_near`.
+    """
+    o = X[0]
+    ovx, ovy = obstacle_velocity(s, i, W, o)
+    sx = s[A[0] + i] - s[o[0] + i]
+    sy = s[A[1] + i] - s[o[1] + i]
+    tiny = FAR_MARGIN * (sx * sx + sy * sy)
+    best = -1
+    best_score = -math.inf
+    for j in range(-1, gc.shape[0]):
+        c = ux if j < 0 else gc[j]
+        sn = uy if j < 0 else gs[j]
+        wx = v * c - ovx
+        wy = v * sn - ovy
+        sv = sx * wx + sy * wy
+        vv = wx * wx + wy * wy
+        if sv < 0.0 and vv > 0.0:
+            if sv * sv <= tiny * vv or -sv * look <= tiny:
+                return -1
+        else:
+            score = GOAL_SCORE if j < 0 else c * ux + sn * uy
+            if score > best_score:
+                best = j + 1
+                best_score = score
+    return best
+
+
 @nb.njit(inline="always", error_model="numpy")
 def _off_row(c, sn, ux, uy):  # type: ignore[no-untyped-def]
     return math.atan2(abs(c * uy - sn * ux), c * ux + sn * uy)
@@ -388,9 +432,8 @@ def _decide(s, i, W, A, P, M, X, T):  # type: ignore[no-untyped-def]
         return ux, uy
     n = gc.shape[0]
     best = -1
-    a0, b0 = walk_start(ux, uy, n)
     if not inside:  # within DTHR of an agent every track is banded
-        a, b = a0, b0
+        a, b = walk_start(ux, uy, n)
         for _ in range(n):
             j, _score, took_a = walk_next(gc[a], gs[a], gc[b], gs[b], a, b, ux, uy)
             a, b = walk_step(a, b, took_a, n)
@@ -398,32 +441,50 @@ def _decide(s, i, W, A, P, M, X, T):  # type: ignore[no-untyped-def]
                 best = j
                 break
     if best < 0:
-        # every track banded: the latest entry, then the largest closest approach (the
-        # approach only where the entry ties, and only where it may beat the best so far;
-        # within DTHR every entry is 0)
+        # every track banded: the latest entry, then the largest closest approach, then
+        # the walk's order (the goal direction first, then the score, then the lower
+        # index: :func:`walk_order`), as the largest key of a scan in index order (no
+        # walk: its branches are unpredictable). The approach only where the entry ties,
+        # and only where it may beat the best so far; within DTHR every entry is 0.
         # The approaches are compared by their squares where these differ by more than
         # NEAR_MARGIN (then so surely do the hypots), else by the hypots themselves.
+        late_j = (
+            _still_one(s, i, W, A, X, v, ux, uy, look, gc, gs) if inside and len(X) == 1 else -1
+        )
+        if late_j >= 0:
+            s[M[0] + i] = float(late_j)
+            return (ux, uy) if late_j == 0 else (gc[late_j - 1], gs[late_j - 1])
         late_j = 0
         late_t = 0.0 if inside else _entry(s, i, W, A, X, v, ux, uy, dthr, tthr)
         late_q, late_still = _near(s, i, W, A, X, v, ux, uy, look, False)
         late_ca = -1.0  # the exact approach of late_j, once needed
-        a, b = a0, b0
-        for _ in range(n):
-            j, _score, took_a = walk_next(gc[a], gs[a], gc[b], gs[b], a, b, ux, uy)
-            a, b = walk_step(a, b, took_a, n)
-            t = 0.0 if inside else _entry(s, i, W, A, X, v, gc[j], gs[j], dthr, tthr)
+        late_score = GOAL_SCORE
+        for j in range(n):
+            c = gc[j]
+            sn = gs[j]
+            t = 0.0 if inside else _entry(s, i, W, A, X, v, c, sn, dthr, tthr)
             if t < late_t:
                 continue
-            q, still = _near(s, i, W, A, X, v, gc[j], gs[j], look, False)
-            if t > late_t or q > late_q * (1.0 + NEAR_MARGIN):
-                late_j, late_t, late_q, late_still, late_ca = j + 1, t, q, still, -1.0
-            elif q >= late_q * (1.0 - NEAR_MARGIN) and not (still and late_still):
-                if late_ca < 0.0:
-                    lc, ls = (ux, uy) if late_j == 0 else (gc[late_j - 1], gs[late_j - 1])
-                    late_ca, _ = _near(s, i, W, A, X, v, lc, ls, look, True)
-                ca, _ = _near(s, i, W, A, X, v, gc[j], gs[j], look, True)
-                if ca > late_ca:
-                    late_j, late_q, late_still, late_ca = j + 1, q, still, ca
+            q, still = _near(s, i, W, A, X, v, c, sn, look, False)
+            ca = -1.0
+            if not (t > late_t or q > late_q * (1.0 + NEAR_MARGIN)):
+                if q < late_q * (1.0 - NEAR_MARGIN):
+                    continue
+                if not (still and late_still):
+                    if late_ca < 0.0:
+                        lc, ls = (ux, uy) if late_j == 0 else (gc[late_j - 1], gs[late_j - 1])
+                        late_ca, _ = _near(s, i, W, A, X, v, lc, ls, look, True)
+                    ca, _ = _near(s, i, W, A, X, v, c, sn, look, True)
+                    if ca < late_ca:
+                        continue
+                if ca < 0.0 or ca == late_ca:  # the same key: the walk's order decides
+                    score = c * ux + sn * uy
+                    if not (score > late_score):
+                        continue
+                    late_j, late_q, late_still, late_score = j + 1, q, still, score
+                    continue
+            late_j, late_t, late_q, late_still, late_ca = j + 1, t, q, still, ca
+            late_score = c * ux + sn * uy
         s[M[0] + i] = float(late_j)
         if late_j == 0:
             return ux, uy

@@ -299,6 +299,25 @@ def walk_step(a, b, took_a, n):  # type: ignore[no-untyped-def]
     return a, (b + 1 if b < n - 1 else 0)
 
 
+@nb.njit(error_model="numpy")
+def walk_order(gc, gs, ux, uy):  # type: ignore[no-untyped-def]
+    """The indices of the grid ``(gc, gs)`` in the walk's order (goal direction ``(ux, uy)``).
+
+    The walk merges the two runs down and up from the goal direction by score
+    (``cos . ux + sin . uy``, the higher first, a tie the lower index), so it visits
+    the grid by score, the higher first, then the lower index; scans in index order rely
+    on that (tested).
+    """
+    n = gc.shape[0]
+    out = np.empty(n, dtype=np.int64)
+    a, b = walk_start(ux, uy, n)
+    for k in range(n):
+        j, _score, took_a = walk_next(gc[a], gs[a], gc[b], gs[b], a, b, ux, uy)
+        a, b = walk_step(a, b, took_a, n)
+        out[k] = j
+    return out
+
+
 #: Angular margin (rad) of the walk's skip: a heading skipped is this far inside a
 #: half-plane (cos changes by ~EPS^2 / 2 = 5e-13 of |D| v, far above rounding).
 SKIP_MARGIN = 1e-6
@@ -461,4 +480,5 @@ __all__ = [
     "grid",
     "hold",
     "vo_heading",
+    "walk_order",
 ]
