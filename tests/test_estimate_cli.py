@@ -229,3 +229,27 @@ def test_the_report_of_an_estimate_shows_the_table_and_the_failure(tmp_path: Pat
     page = (tmp_path / "r.html").read_text()
     assert f"<td>{p:.4g}</td>" in page
     assert "data:image/png;base64," in page and "most_likely.toml" in page
+
+
+def test_a_stalled_cross_entropy_says_so() -> None:
+    """Levels that never reached 0 get a note; reached ones and other methods do not."""
+    from aacas.studies.estimate import Estimate
+    from aacas.studies.estimate.run import stall_note
+
+    base = {
+        "p": 0.03,
+        "low": 0.02,
+        "high": 0.04,
+        "confidence": 0.95,
+        "std_error": 0.005,
+        "n_sims": 1000,
+        "ess": 100.0,
+        "failures": 30,
+    }
+    stalled = Estimate(
+        "cross_entropy", **base, detail={"reached": False, "levels": [{"level": 0.7}]}
+    )
+    assert "stopped at margin 0.7 after 1 levels" in stall_note(stalled)
+    done = Estimate("cross_entropy", **base, detail={"reached": True, "levels": [{"level": 0.0}]})
+    assert stall_note(done) == ""
+    assert stall_note(Estimate("splitting", **base, detail={"reached": False})) == ""

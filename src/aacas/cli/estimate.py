@@ -84,7 +84,7 @@ def estimate(
     resume an interrupted estimate.
     """
     from aacas.studies.estimate.run import estimate as run_estimate
-    from aacas.studies.estimate.run import load, write_outputs
+    from aacas.studies.estimate.run import load, stall_note, write_outputs
 
     _check_engine(engine)
     overrides: dict[str, Any] = {
@@ -108,6 +108,9 @@ def estimate(
         highlight=False,
         soft_wrap=True,
     )
+    note = stall_note(est)
+    if note:
+        err_console.print(f"note: {note}", highlight=False, soft_wrap=True)
     if run.most_likely is not None:
         f = run.most_likely
         line = (

@@ -154,6 +154,24 @@ class EstimateRun:
         return out
 
 
+def stall_note(est: estimators.Estimate) -> str:
+    """What to say of an estimate whose adaptive levels stopped short of failure, else ``""``.
+
+    Cross-entropy's final estimate is unbiased for any proposal, but a proposal whose
+    levels never reached 0 is not focused on the failures: its error is larger than it
+    need be, and where the failure is not rare (a percent or more) Monte Carlo is as good.
+    """
+    levels = est.detail.get("levels") or []
+    if est.method != "cross_entropy" or est.detail.get("reached", True) or not levels:
+        return ""
+    last = levels[-1].get("level")
+    return (
+        f"the cross-entropy levels stopped at margin {last:.3g} after {len(levels)} levels, "
+        "short of 0: the estimate is unbiased but its proposal is not focused on the "
+        "failures (for a failure of a percent or more, --method monte_carlo is as good)"
+    )
+
+
 class EvaluationLog:
     """A margin function that logs each call's margins under a folder, and reads them back.
 

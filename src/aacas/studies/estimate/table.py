@@ -19,7 +19,7 @@ from pathlib import Path
 from aacas.core.errors import ConfigError
 from aacas.scenario.models import Scenario
 from aacas.studies.compare import PLANNERS, Case, planner, with_planner
-from aacas.studies.estimate.run import EstimateConfig, EstimateRun, estimate
+from aacas.studies.estimate.run import EstimateConfig, EstimateRun, estimate, stall_note
 
 FAILURES: tuple[str, ...] = ("collision", "loss_of_well_clear")
 
@@ -122,11 +122,18 @@ def markdown(entries: Sequence[Entry], cfg: EstimateConfig, seconds: float) -> s
         for f in failures:
             e = by[(name, f)]
             est, ml = e.run.estimate, e.run.most_likely
-            cells.append(f"{est.p:.3g} [{est.low:.3g}, {est.high:.3g}]")
+            stalled = "*" if stall_note(est) else ""
+            cells.append(f"{est.p:.3g} [{est.low:.3g}, {est.high:.3g}]{stalled}")
             cells.append(f"{est.n_sims:,}")
             cells.append("none found" if ml is None or not ml.found else f"{ml.log_likelihood:.2f}")
         lines.append("| " + " | ".join(cells) + " |")
     sims = sum(e.run.simulations for e in entries)
+    if any(stall_note(e.run.estimate) for e in entries):
+        lines += [
+            "",
+            "\\* the cross-entropy levels stopped short of margin 0: unbiased, but the "
+            "proposal is not focused on the failures.",
+        ]
     lines += ["", f"{sims:,} simulations in {seconds:.0f} s."]
     return "\n".join(lines) + "\n"
 
