@@ -17,7 +17,8 @@ def report(
     results: Annotated[
         Path,
         typer.Argument(
-            help="An 'aacas reproduce' or 'aacas estimate' folder, a sweep store (.zarr) or a .nc file."
+            help="An 'aacas reproduce' or 'aacas estimate' folder, a sweep store (.zarr) "
+            "or a .nc file."
         ),
     ],
     out: Annotated[Path, typer.Option(help="HTML file to write.")] = Path("report.html"),
