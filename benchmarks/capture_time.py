@@ -49,6 +49,15 @@ def main() -> None:
     ap.add_argument("--horizons", default="4.75,15", help="T (s), comma-separated")
     ap.add_argument("--skip-hj", default="", help="sizes to solve without hj_reachability")
     ap.add_argument("--n", type=int, default=50, help="the position grid's points per axis")
+    ap.add_argument(
+        "--accuracy", default="medium", choices=hj.ACCURACIES, help="hj_reachability's accuracy"
+    )
+    ap.add_argument(
+        "--cache-hj",
+        action="store_true",
+        help="read and write hj_reachability's tables in the disk cache (its time is then "
+        "a solve's only on a first run)",
+    )
     args = ap.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     horizons = [float(t) for t in args.horizons.split(",")]
@@ -60,7 +69,9 @@ def main() -> None:
     print(f"kernels compiled or loaded in {time.perf_counter() - t0:.1f} s")
     for n in sizes:
         for horizon in horizons:
-            key = hj.game_key(4.0, 4.0, TWO_PI, TWO_PI, nodes=n, horizon=horizon)
+            key = hj.game_key(
+                4.0, 4.0, TWO_PI, TWO_PI, nodes=n, horizon=horizon, accuracy=args.accuracy
+            )
             ckey = capture.CaptureKey.from_reach_key(key)
             t0 = time.perf_counter()
             table = capture.capture_table(key=ckey, cache=False)
@@ -79,8 +90,10 @@ def main() -> None:
                 print("    hj_reachability: skipped", flush=True)
                 continue
             t0 = time.perf_counter()
-            ref = hj.unavoidable_set(key=key, cache=False)
+            ref = hj.unavoidable_set(key=key, cache=args.cache_hj)
             hj_s = time.perf_counter() - t0
+            if ref.cached:
+                print(f"    hj_reachability ({args.accuracy}): read from the cache", flush=True)
             theirs = ref.unavoidable
             differ = ours != theirs
             cell = max(ref.grid.spacing[:2])
@@ -88,7 +101,7 @@ def main() -> None:
             v, inside = ref.lookup("value", px, py, ppsi)
             theirs_pos = inside & (v <= 0.0)
             print(
-                f"    hj_reachability {hj_s:.1f} s ({key.steps_estimate()} steps, "
+                f"    hj_reachability ({args.accuracy}) {hj_s:.1f} s ({key.steps_estimate()} steps, "
                 f"{hj_s / ours_s:.0f} x the capture solver's time); "
                 f"U: {theirs.sum():,} nodes; differ at {differ.sum():,} of {differ.size:,} "
                 f"({100 * differ.mean():.3f} %: {(ours & ~theirs).sum()} only here, "
