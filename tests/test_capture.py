@@ -218,7 +218,9 @@ def test_unavoidable_set_takes_the_capture_solver_by_name(
     direct = capture.capture_table(key=capture.CaptureKey.from_reach_key(key), cache=False)
     np.testing.assert_array_equal(table.unavoidable, direct.unavoidable())
     assert table.s_e.shape == table.dv_dpsi.shape == key.shape
-    assert hj.cache_path(key).is_file()
+    # the capture table is the one cached on disk (the switching functions are derived)
+    assert capture.cache_path(capture.CaptureKey.from_reach_key(key)).is_file()
+    assert not hj.cache_path(key).is_file()
     with pytest.raises(ConfigError, match="solver"):
         hj.game_key(4.0, 4.0, solver="fast")
     with pytest.raises(ConfigError, match="closed-loop"):
@@ -275,4 +277,4 @@ def test_the_hj_filter_and_pursuer_on_capture_tables_keep_aacas_outside_the_tube
     b = aacas.run_sweep(small, engine="numba")
     assert np.array_equal(a["outcome"].values, b["outcome"].values)
     assert np.array_equal(a["steps"].values, b["steps"].values)
-    assert list(tmp_path.glob("reach/unavoidable-*.npz"))  # cached under the solver's key
+    assert list(tmp_path.glob("reach/capture-*.npz"))  # cached under the solver's key

@@ -49,7 +49,10 @@ def reach(
     ] = "hj_reachability",
     domain: Annotated[
         str | None,
-        typer.Option(help="X_MIN,X_MAX,Y_MIN,Y_MAX of the relative positions (m)."),
+        typer.Option(
+            help="X_MIN,X_MAX,Y_MIN,Y_MAX of the relative positions (m), or 'auto': one "
+            "square domain for all the sweep's games and starts."
+        ),
     ] = None,
     evader_u_max: Annotated[
         float | None,
@@ -60,8 +63,13 @@ def reach(
         typer.Option(help="The pursuer's turn bound (rad/s; default: its u_max, or gain * pi)."),
     ] = None,
     max_tables: Annotated[
-        int, typer.Option(min=1, help="Refuse sweeps that need more value tables.")
-    ] = 8,
+        int | None,
+        typer.Option(
+            min=1,
+            help="Refuse sweeps that need more value tables (default: 8 for "
+            "hj_reachability, no limit for capture).",
+        ),
+    ] = None,
     evader_policy: Annotated[
         str | None,
         typer.Option(
@@ -75,9 +83,12 @@ def reach(
 
     Computes (or loads from the cache) the air3d backward reachable tube for the
     sweep's speeds and turn bounds, reads it at every start state and writes the map
-    (value, unavoidable) as netCDF. With --evader-policy, the tube of that fixed
-    evader instead (where the optimal pursuer catches it within T). Needs the reach
-    extra (JAX, hj-reachability), except with --solver capture.
+    (value, unavoidable) as netCDF. With --solver capture, also the capture time
+    at each start and whether the table's domain judges it; any number of games, each
+    table cached as soon as it is solved (an interrupted run, run again, solves only
+    the rest). With --evader-policy, the tube of that fixed evader instead (where the
+    optimal pursuer catches it within T). Needs the reach extra (JAX, hj-reachability),
+    except with --solver capture.
     """
     from aacas.studies import reach as hj_reach
 
@@ -94,7 +105,7 @@ def reach(
         cfg,
         horizon=horizon,
         nodes=nodes,
-        domain=_parse_domain(domain) or hj_reach.DEFAULT_DOMAIN,
+        domain="auto" if domain == "auto" else (_parse_domain(domain) or hj_reach.DEFAULT_DOMAIN),
         accuracy=accuracy,
         solver=solver,
         evader_u_max=evader_u_max,
@@ -125,11 +136,16 @@ def reach(
     write_netcdf(out, ds, "--out")
     count = int(ds["unavoidable"].sum())
     outside = int((~ds["inside"]).sum())
-    tables = json.loads(ds.attrs["reach_tables"])
+    tables = int(ds.attrs.get("reach_table_count", len(json.loads(ds.attrs["reach_tables"]))))
+    domain_note = ""
+    if domain == "auto":
+        domain_note = " on the domain " + ",".join(f"{v:g}" for v in ds.attrs["reach_domain"])
+    unjudged = int((ds["inside"] & ~ds["judged"]).sum()) if "judged" in ds else 0
     console.print(
         f"{cfg.name}: {count:,} of {cfg.size:,} start states in {label}"
         + (f" ({outside:,} outside the table's domain)" if outside else "")
-        + f"; {len(tables)} table(s), {nodes}^3 nodes, {seconds:.2f} s",
+        + (f" ({unjudged:,} not judged: the domain is too small for them)" if unjudged else "")
+        + f"; {tables:,} table(s), {nodes}^3 nodes{domain_note}, {seconds:.2f} s",
         highlight=False,
     )
     console.print(f"wrote {out}", highlight=False)

@@ -86,11 +86,12 @@ from aacas.core.reach_tables import (
     SCHEME_VERSION,
     TWO_PI,
     ReachKey,
+    TableMemory,
     cache_dir,
     load_npz,
     save_npz,
 )
-from aacas.core.tables import Grid3, interpolate
+from aacas.core.tables import Grid3, interp3, interpolate
 
 #: The most evader turns tried per step.
 MAX_EVADER_LEVELS = 17
@@ -208,6 +209,7 @@ class CaptureKey:
         out["domain"] = list(self.domain)
         out["pursuer_u_max"] = str(self.pursuer_u_max)  # JSON has no inf
         out["scheme"] = f"semi-lagrangian-{SCHEME_VERSION}"
+        out["format"] = 2  # the file holds the horizon of convergence
         return out
 
     def digest(self) -> str:
@@ -227,6 +229,9 @@ class CaptureTable:
             within ``key.horizon``; 0 inside the collision disc.
         value: ``V`` at the horizon (m, like ``|(x, y)| - R``), float32:
             ``{value <= 0} = {capture_time <= horizon}``.
+        converged: the horizon (s) from which the march no longer changed any node:
+            the tables are then those of every longer horizon too (``U(inf) = U(T)``,
+            the infinite-horizon set); ``inf`` where it still changed at the horizon.
         seconds: wall time to compute it (s), or to load it from the cache.
         cached: whether it came from the cache.
     """
@@ -235,6 +240,7 @@ class CaptureTable:
     grid: Grid3
     capture_time: NDArray[np.float32]
     value: NDArray[np.float32]
+    converged: float = math.inf
     seconds: float = field(default=0.0, compare=False)
     cached: bool = field(default=False, compare=False)
 
@@ -393,8 +399,10 @@ def _pursuer_pass(v, out, active, st, ist, radius, win, frac, x0, y0, hx, hy):  
 
 
 @nb.njit(parallel=True, error_model="numpy", cache=True)
-def _evader_pass(v, out, active, first, nlev, cs, sn, shift, wpsi, x0, y0, hx, hy):  # type: ignore[no-untyped-def]
+def _evader_pass(v, out, active, first, changed, nlev, cs, sn, shift, wpsi, x0, y0, hx, hy):  # type: ignore[no-untyped-def]
     """``out = min(out, E[v])`` (``first``: ``out = E[v]``): the evader's best turn ``d``.
+
+    ``changed[g]`` is set to 1 where a node of game ``g`` decreased (else left as it is).
 
     The turn rotates the frame by ``-d``. Per game ``g`` and level ``l < nlev[g]``:
     ``cs, sn = cos, sin(d)``; the heading ``psi - d`` lies ``shift[g, l] + wpsi[g, l]``
@@ -463,9 +471,13 @@ def _evader_pass(v, out, active, first, nlev, cs, sn, shift, wpsi, x0, y0, hx, h
                 if val > best[m]:
                     best[m] = val
                 m0 = m1
+        moved = False
         for m in range(npsi):
             if first or best[m] < out[g, i, j, m]:
                 out[g, i, j, m] = best[m]
+                moved = True
+        if moved:
+            changed[g] = 1
 
 
 @nb.njit(parallel=True, error_model="numpy", cache=True)
@@ -535,12 +547,20 @@ def _windows(
 
 
 def _solve_batch(
-    keys: Sequence[CaptureKey], progress: Callable[[float], None] | None = None
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """March every game of ``keys`` (one grid) to its horizon: ``(T*, V)``, ``(G, ...)``.
+    keys: Sequence[CaptureKey],
+    progress: Callable[[float], None] | None = None,
+    stop: bool = True,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """March every game of ``keys`` (one grid) to its horizon: ``T*``, ``V``, convergence.
 
-    ``progress(fraction)``, if given, is called after each step with the fraction of
-    the march done (0 to 1).
+    ``T*`` and ``V`` are ``(G, ...)``; the third is the horizon from which each game's
+    tables stop changing (``inf``: not before its own horizon).
+
+    A game whose march leaves every node as it was (bit for bit) has reached its fixed
+    point: every later step would do the same, so it stops there, with the tables of the
+    whole march (``stop=False`` marches on: the same tables, a test's reference).
+    ``progress(fraction)``, if given, is called after each step with the
+    fraction of the march done (0 to 1).
     """
     grid = keys[0].grid
     nx, ny, npsi = grid.shape
@@ -576,17 +596,273 @@ def _solve_batch(
     # one straight-flight interpolation per step; V_k, only read out, is not fed back
     w = np.empty_like(v)
     a = np.empty_like(v)
+    converged = np.full(ng, np.inf)
+    done = np.zeros(ng, dtype=bool)
+    changed = np.zeros(ng, dtype=np.int64)
     for step in range(int(steps.max())):
-        active = steps > step
+        active = (steps > step) & ~done
+        if not active.any():
+            break
+        changed[:] = 0
         if step == 0:
             _pursuer_pass(v, a, active, half, ihalf, radius, win, frac, x0, y0, hx, hy)
         else:
             _pursuer_pass(w, a, active, full, ifull, radius, win, frac, x0, y0, hx, hy)
-        _evader_pass(a, w, active, step == 0, nlev, cs, sn, shift, wpsi, x0, y0, hx, hy)
+        _evader_pass(a, w, active, step == 0, changed, nlev, cs, sn, shift, wpsi, x0, y0, hx, hy)
+        if step > 0:
+            # W unchanged: V = min(V, M' S W) is too, now and at every later step
+            fixed = active & (changed == 0) & np.isinf(converged)
+            converged[fixed] = step * dt[fixed]
+            if stop:
+                done |= fixed
+                active = active & ~fixed
         _final_pass(v, w, ttc, active, step, dt, half, ihalf, radius, win0, frac0, x0, y0, hx, hy)
         if progress is not None:
             progress((step + 1) / int(steps.max()))
-    return ttc, v
+    if progress is not None:
+        progress(1.0)
+    return ttc, v, converged
+
+
+# ---- optimal play and the domain ---------------------------------------------------------
+#: :func:`play`'s outcomes: caught; clear at the horizon; escaped for good (a
+#: certificate, outside the trusted part of the domain); left the trusted part undecided.
+CAUGHT, CLEAR, ESCAPED, LEFT = 0, 1, 2, 3
+OUTCOMES: tuple[str, ...] = ("caught", "clear", "escaped", "left")
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _flee_certificate(x, y, r, ve, vp, ue, radius):  # type: ignore[no-untyped-def]
+    """Whether the evader can keep the pursuer behind it for ever (``v_e >= v_p``).
+
+    The bearing ``b`` of the pursuer off dead astern closes at ``ue - (ve + vp) / d``
+    at least while the range is ``d``, which falls at ``ve + vp`` at most; once astern
+    the evader flies straight away (the line of sight turns at ``vp / d <= ue``) and the
+    range never falls again. Tried with the range's floor at 0.5, 0.75 and 0.9 of it.
+    """
+    if ve < vp or ue <= 0.0:
+        return False
+    b = abs(math.atan2(y, x))
+    b = math.pi - b
+    for part in (0.5, 0.75, 0.9):
+        floor = part * r
+        if floor <= radius or floor * ue < vp:
+            continue
+        rate = ue - (ve + vp) / floor
+        if rate <= 0.0:
+            continue
+        if r - (ve + vp) * b / rate >= floor:
+            return True
+    return False
+
+
+@nb.njit(error_model="numpy", cache=True)
+def _play(v, lo, h, n, per, game, xs, ys, ps, horizon, dt, trust, code, when, closest):  # type: ignore[no-untyped-def]
+    """Both players steer by the switching functions of ``v`` from each start (Euler).
+
+    ``game = (ve, vp, ue, up, R)`` (``up`` may be ``inf``: the pursuer takes the
+    heading of least value at once); ``trust = (x_min, x_max, y_min, y_max)`` the part
+    of the domain whose values are trusted. Writes the outcome, its time and the least
+    range to ``code``, ``when`` and ``closest``.
+    """
+    ve, vp, ue, up, radius = game[0], game[1], game[2], game[3], game[4]
+    hx, hy, hp = 0.5 * h[0], 0.5 * h[1], 0.5 * h[2]
+    steps = int(math.ceil(horizon / dt - 1e-9))
+    for k in range(xs.shape[0]):
+        x, y, psi = xs[k], ys[k], ps[k]
+        c = CLEAR
+        t = 0.0
+        best = math.sqrt(x * x + y * y)
+        for _s in range(steps + 1):
+            r = math.sqrt(x * x + y * y)
+            best = min(best, r)
+            if r <= radius:
+                c = CAUGHT
+                break
+            if t >= horizon - 1e-12:
+                break
+            if x < trust[0] or x > trust[1] or y < trust[2] or y > trust[3]:
+                if r - radius > (ve + vp) * (horizon - t) or _flee_certificate(
+                    x, y, r, ve, vp, ue, radius
+                ):
+                    c = ESCAPED
+                else:
+                    c = LEFT
+                break
+            if math.isinf(up):
+                # any heading at once: the node of least value at this position
+                lowest = math.inf
+                for m in range(n[2]):
+                    q = lo[2] + m * 2.0 * hp
+                    val, _ = interp3(v, lo, h, n, per, x, y, q)
+                    if val < lowest:
+                        lowest = val
+                        psi = q
+                u_p = 0.0
+            else:
+                vp_plus, _ = interp3(v, lo, h, n, per, x, y, psi + hp)
+                vp_minus, _ = interp3(v, lo, h, n, per, x, y, psi - hp)
+                v_psi = (vp_plus - vp_minus) / (2.0 * hp)
+                u_p = -up if v_psi > 0.0 else up
+            vx1, _ = interp3(v, lo, h, n, per, x + hx, y, psi)
+            vx0, _ = interp3(v, lo, h, n, per, x - hx, y, psi)
+            vy1, _ = interp3(v, lo, h, n, per, x, y + hy, psi)
+            vy0, _ = interp3(v, lo, h, n, per, x, y - hy, psi)
+            a1, _ = interp3(v, lo, h, n, per, x, y, psi + hp)
+            a0, _ = interp3(v, lo, h, n, per, x, y, psi - hp)
+            s_e = (
+                y * (vx1 - vx0) / (2.0 * hx) - x * (vy1 - vy0) / (2.0 * hy) - (a1 - a0) / (2.0 * hp)
+            )
+            u_e = ue if s_e >= 0.0 else -ue
+            # straight flight for dt, capture on the way (the segment's closest approach)
+            wx = dt * (-ve + vp * math.cos(psi))
+            wy = dt * vp * math.sin(psi)
+            ww = wx * wx + wy * wy
+            if ww > 0.0:
+                f = -(x * wx + y * wy) / ww
+                if 0.0 < f < 1.0:
+                    cx, cy = x + f * wx, y + f * wy
+                    if math.sqrt(cx * cx + cy * cy) <= radius:
+                        best = min(best, math.sqrt(cx * cx + cy * cy))
+                        t += f * dt
+                        c = CAUGHT
+                        break
+            x, y = x + wx, y + wy
+            # then the turns: the evader's rotates the frame by -u_e dt exactly (an Euler
+            # step of the rotation would add range r u_e^2 dt / 2 per second)
+            d = u_e * dt
+            cd, sd = math.cos(d), math.sin(d)
+            x, y = x * cd + y * sd, -x * sd + y * cd
+            psi = psi + dt * (u_p - u_e)
+            psi = (psi + math.pi) % (2.0 * math.pi) - math.pi
+            t += dt
+        code[k] = c
+        when[k] = min(t, horizon)
+        closest[k] = best
+
+
+@dataclass(frozen=True)
+class Play:
+    """Optimal play from start states on one table (:func:`play`).
+
+    Attributes:
+        outcome: per start, an index of :data:`OUTCOMES`.
+        time: when it was decided (s): capture, the horizon, or leaving the trusted part.
+        closest: the least range (m).
+        judged: the table can be trusted at the start: the play stayed in the trusted
+            part of the domain, or left it with the evader safe for good (``escaped``).
+    """
+
+    outcome: NDArray[np.int8]
+    time: NDArray[np.float64]
+    closest: NDArray[np.float64]
+
+    @property
+    def judged(self) -> NDArray[np.bool_]:
+        """Starts whose outcome the table can be trusted with (not ``left``)."""
+        return np.asarray(self.outcome != LEFT)
+
+
+def trusted_part(key: CaptureKey, edge_cells: float = 2.0) -> tuple[float, float, float, float]:
+    """The domain less ``edge_cells`` cells on every side: where values are trusted."""
+    x0, x1, y0, y1 = key.domain
+    hx, hy, _ = key.grid.spacing
+    return (x0 + edge_cells * hx, x1 - edge_cells * hx, y0 + edge_cells * hy, y1 - edge_cells * hy)
+
+
+def play(
+    table: CaptureTable,
+    x: Array,
+    y: Array,
+    psi: Array,
+    *,
+    horizon: float | None = None,
+    dt: float | None = None,
+    edge_cells: float = 2.0,
+) -> Play:
+    """Play the game from relative states with both players optimal on ``table``.
+
+    Both steer by :func:`guide` ``F`` (``T*`` in ``U``, ``horizon + V`` outside): the
+    pursuer turns by ``-up_max sign(dF/dpsi)``, the evader by ``+ue_max`` where
+    ``S_e = y F_x - x F_y - F_psi >= 0`` (central differences of the trilinear ``F``,
+    half a cell each way), steps of ``dt`` (straight flight, then the turns, the
+    evader's as an exact rotation of the frame) (default: a quarter of the table's step,
+    at most 0.01 s), until capture, the horizon (default: the table's) or the play
+    leaving :func:`trusted_part`. Leaving it is harmless where the evader is safe for
+    good there: farther than ``R + (v_e + v_p)`` times the time left, or (``v_e >= v_p``)
+    able to turn the pursuer astern and outrun it (a closed-form certificate). Else the
+    start is not judged: the domain is too small for it.
+    """
+    key = table.key
+    t = key.horizon if horizon is None else float(horizon)
+    if not 0.0 < t <= key.horizon * (1.0 + 1e-12):
+        raise ConfigError(f"horizon = {horizon!r}: must be in (0, {key.horizon:g}] s")
+    step = min(0.25 * key.dt, 0.01) if dt is None else float(dt)
+    xs, ys, ps = (
+        np.ascontiguousarray(np.ravel(a), dtype=np.float64) for a in np.broadcast_arrays(x, y, psi)
+    )
+    lo, h, n, per = key.grid.arrays()
+    game = np.array(
+        [key.evader_speed, key.pursuer_speed, key.evader_u_max, key.pursuer_u_max, key.radius]
+    )
+    code = np.empty(xs.size, dtype=np.int8)
+    when = np.empty(xs.size)
+    closest = np.empty(xs.size)
+    trust = np.array(trusted_part(key, edge_cells))
+    values = guide(table)
+    _play(values, lo, h, n, per, game, xs, ys, ps, t, step, trust, code, when, closest)
+    return Play(code, when, closest)
+
+
+def guide(table: CaptureTable) -> NDArray[np.float64]:
+    """The function both players steer by: ``T*`` in ``U(T)``, ``T + V`` outside it.
+
+    ``V`` alone is flat inside the tube (``-R`` wherever the pursuer can pass through
+    the evader), so its gradient cannot steer there; ``T*`` falls toward capture. The
+    two meet at ``U``'s edge, where ``T* = T`` and ``V = 0``, and outside ``F`` has
+    ``V``'s gradient.
+    """
+    t = np.float64(table.key.horizon)
+    v = table.value.astype(np.float64)
+    return np.ascontiguousarray(
+        np.where(v <= 0.0, np.minimum(table.capture_time.astype(np.float64), t), t + v)
+    )
+
+
+def start_capture_time(table: CaptureTable, x: Array, y: Array, psi: Array) -> NDArray[np.float64]:
+    """``T*`` at relative states: trilinear in ``min(T*, horizon)``, ``inf`` where ``V > 0``."""
+    ttc = np.minimum(table.capture_time, np.float32(table.key.horizon))
+    t, _ = interpolate(table.grid, ttc, x, y, psi)
+    v, _ = table.lookup(x, y, psi)
+    return np.asarray(np.where(np.asarray(v) <= 0.0, np.minimum(t, table.key.horizon), np.inf))
+
+
+def auto_domain(
+    x: Array,
+    y: Array,
+    games: Sequence[tuple[float, float, float, float, float]],
+    horizon: float,
+    nodes: int | tuple[int, int, int],
+) -> tuple[float, float, float, float]:
+    """A square domain about the evader for every game of a sweep and its start states.
+
+    Half-width: the farthest start's range, plus ``R``, plus each player's turning room
+    (a half turn, ``2 v / u``, or ``v T`` where that is less), plus two cells of the
+    resulting grid (the trusted part's edge). Square and centred, because the evader's
+    turns rotate the frame: a pursuer ahead is astern once the evader has turned about.
+    ``games``: ``(v_e, v_p, ue_max, up_max, R)`` per game.
+    """
+    r = float(np.max(np.hypot(np.asarray(x, float), np.asarray(y, float)), initial=0.0))
+    need = 0.0
+    for ve, vp, ue, up, radius in games:
+        room = 0.0
+        for v, u in ((ve, ue), (vp, up)):
+            room += min(2.0 * v / u if u > 0.0 else math.inf, v * horizon)
+        need = max(need, r + radius + room)
+    cells = nodes if isinstance(nodes, int) else min(nodes[0], nodes[1])
+    half = need * (cells - 1) / (cells - 1 - 4.0) if cells > 6 else 2.0 * need
+    half = math.ceil(half * 100.0) / 100.0
+    return (-half, half, -half, half)
 
 
 # ---- cache -----------------------------------------------------------------------------
@@ -595,12 +871,12 @@ def cache_path(key: CaptureKey) -> Path:
     return cache_dir() / f"capture-{key.digest()}.npz"
 
 
-_MEMORY: dict[CaptureKey, CaptureTable] = {}
+_MEMORY: dict[CaptureKey, CaptureTable] = TableMemory()
 _ARRAYS = ("capture_time", "value")
 
 
 def _load(key: CaptureKey) -> CaptureTable | None:
-    got = load_npz(cache_path(key), key.describe(), _ARRAYS, key.shape)
+    got = load_npz(cache_path(key), key.describe(), _ARRAYS, key.shape, ("converged",))
     if got is None:
         return None
     arrays, seconds = got
@@ -608,7 +884,8 @@ def _load(key: CaptureKey) -> CaptureTable | None:
 
 
 def _save(table: CaptureTable) -> Path:
-    arrays = {k: getattr(table, k) for k in _ARRAYS}
+    arrays: dict[str, Any] = {k: getattr(table, k) for k in _ARRAYS}
+    arrays["converged"] = np.float64(table.converged)
     return save_npz(cache_path(table.key), table.key.describe(), arrays)
 
 
@@ -658,7 +935,7 @@ def capture_tables(
         report = None
         if progress is not None:
             report = _scaled(progress, done, len(groups))
-        ttc, v = _solve_batch(unique, report)
+        ttc, v, converged = _solve_batch(unique, report)
         seconds = time.perf_counter() - t0
         for g, key in enumerate(unique):
             table = CaptureTable(
@@ -666,6 +943,7 @@ def capture_tables(
                 key.grid,
                 ttc[g].astype(np.float32),
                 v[g].astype(np.float32),
+                float(converged[g]),
                 seconds=seconds,
             )
             if cache:
@@ -715,7 +993,18 @@ def capture_table(
 
 
 __all__ = [
+    "CAUGHT",
+    "CLEAR",
+    "ESCAPED",
+    "LEFT",
     "MAX_EVADER_LEVELS",
+    "OUTCOMES",
+    "Play",
+    "auto_domain",
+    "guide",
+    "play",
+    "start_capture_time",
+    "trusted_part",
     "SCHEME_VERSION",
     "CaptureKey",
     "CaptureTable",

@@ -35,6 +35,7 @@ import numpy as np
 
 from aacas.core.errors import ConfigError
 from aacas.core.reach_tables import (
+    _MEMORY,
     ACCURACIES,
     DEFAULT_DOMAIN,
     INSTALL_HINT,
@@ -172,9 +173,16 @@ def unavoidable_set(
     if key.policy:
         raise ConfigError(f"policy = {key.policy!r}: U(T) has no evader policy")
 
+    if key.solver == "capture":
+        # derived from the capture table, which has its own disk cache: kept in memory only
+        if cache and key in _MEMORY:
+            return _MEMORY[key]
+        derived = _capture_solve(key, progress, cache)
+        if cache:
+            _MEMORY[key] = derived
+        return derived
+
     def compute() -> ValueTable:
-        if key.solver == "capture":
-            return _capture_solve(key, progress)
         hj, _ = _import_hj()
         dynamics = hj.systems.Air3d(
             key.evader_speed, key.pursuer_speed, key.evader_u_max, key.pursuer_u_max
@@ -184,25 +192,39 @@ def unavoidable_set(
     return _cached(key, compute, cache)
 
 
-def _capture_solve(key: ReachKey, progress: Callable[[float], None] | None = None) -> ValueTable:
-    """``U(T)`` by the capture-time solver; the switching functions by central differences."""
+def _capture_solve(
+    key: ReachKey, progress: Callable[[float], None] | None = None, cache: bool = True
+) -> ValueTable:
+    """``U(T)`` by the capture-time solver (its own disk cache).
+
+    The switching functions are central differences of ``V``, except the pursuer's
+    inside ``U(T)``: there ``V`` is flat (``-R`` wherever the pursuer can pass through
+    the evader), and ``S_p`` is ``dT*/dpsi`` instead (the turn that hastens capture).
+    """
     from aacas.core.capture import CaptureKey, capture_table
 
     t0 = time.perf_counter()
-    table = capture_table(key=CaptureKey.from_reach_key(key), cache=False, progress=progress)
+    table = capture_table(key=CaptureKey.from_reach_key(key), cache=cache, progress=progress)
     v = table.value.astype(np.float64)
     hx, hy, hpsi = key.grid.spacing
+
+    def d_psi(a: np.ndarray) -> np.ndarray:
+        return np.asarray((np.roll(a, -1, axis=2) - np.roll(a, 1, axis=2)) / (2.0 * hpsi))
+
     v_x, v_y = np.gradient(v, hx, hy, axis=(0, 1))
-    v_psi = (np.roll(v, -1, axis=2) - np.roll(v, 1, axis=2)) / (2.0 * hpsi)
+    v_psi = d_psi(v)
+    t_star = np.minimum(table.capture_time.astype(np.float64), key.horizon)
+    s_p = np.where(v <= 0.0, d_psi(t_star), v_psi)
     x = key.grid.axis(0)[:, None, None]
     y = key.grid.axis(1)[None, :, None]
     return ValueTable(
         key,
         key.grid,
         table.value,
-        v_psi.astype(np.float32),
+        s_p.astype(np.float32),
         (y * v_x - x * v_y - v_psi).astype(np.float32),
         seconds=time.perf_counter() - t0,
+        cached=table.cached,
     )
 
 

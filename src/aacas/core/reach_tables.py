@@ -16,6 +16,7 @@ import json
 import math
 import os
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -192,7 +193,9 @@ class ValueTable:
         key: the parameters it was computed for.
         grid: its grid (psi periodic).
         value: ``V(x, y, psi)`` at ``-T`` (m-like units of ``|(x, y)| - R``), float32.
-        dv_dpsi: ``dV/dpsi``, the pursuer's switching function ``S_p``:
+        dv_dpsi: ``dV/dpsi``, the pursuer's switching function ``S_p`` (for the
+            capture-time solver's tables, ``dT*/dpsi`` inside ``U(T)``, where ``V`` is
+            flat):
             ``u_p = -up_max sign(S_p)`` (``+up_max`` on a tie).
         s_e: ``y V_x - x V_y - V_psi``, the evader's: ``u_e = +ue_max`` iff ``s_e >= 0``.
         seconds: wall time to compute it (s), or to load it from the cache.
@@ -266,13 +269,58 @@ def cache_path(key: ReachKey) -> Path:
     return cache_dir() / f"{kind}-{key.digest()}.npz"
 
 
-_MEMORY: dict[ReachKey, ValueTable] = {}
+class TableMemory(OrderedDict[Any, Any]):
+    """A process's memory of the tables it used: a dict that forgets the least recent.
+
+    Tables are kept while their arrays fit ``max_bytes`` (``$AACAS_TABLE_MEMORY_MB``,
+    default 1024 MB); a study of thousands of games then reads each from the disk
+    cache again rather than holding them all.
+    """
+
+    def __init__(self, max_bytes: int | None = None) -> None:
+        super().__init__()
+        if max_bytes is None:
+            try:
+                max_bytes = int(float(os.environ.get("AACAS_TABLE_MEMORY_MB", "1024")) * 2**20)
+            except ValueError:
+                max_bytes = 2**30
+        self.max_bytes = max_bytes
+
+    @staticmethod
+    def _size(table: Any) -> int:
+        return sum(
+            int(getattr(v, "nbytes", 0)) for v in vars(table).values() if isinstance(v, np.ndarray)
+        )
+
+    def __getitem__(self, key: Any) -> Any:
+        value = super().__getitem__(key)
+        self.move_to_end(key)
+        return value
+
+    def get(self, key: Any, default: Any = None) -> Any:
+        """The table of ``key`` (now the most recent), else ``default``."""
+        return self[key] if key in self else default
+
+    def __setitem__(self, key: Any, value: Any) -> None:
+        super().__setitem__(key, value)
+        self.move_to_end(key)
+        total = sum(self._size(t) for t in self.values())
+        while len(self) > 1 and total > self.max_bytes:
+            _, old = self.popitem(last=False)
+            total -= self._size(old)
+
+
+_MEMORY: dict[ReachKey, ValueTable] = TableMemory()
 
 
 def load_npz(
-    path: Path, describe: dict[str, Any], names: tuple[str, ...], shape: tuple[int, ...]
-) -> tuple[dict[str, NDArray[np.float32]], float] | None:
-    """A table cache file's float32 arrays ``names`` and the seconds to load them.
+    path: Path,
+    describe: dict[str, Any],
+    names: tuple[str, ...],
+    shape: tuple[int, ...],
+    scalars: tuple[str, ...] = (),
+) -> tuple[dict[str, Any], float] | None:
+    """A table cache file's float32 arrays ``names``, float ``scalars``, and load time.
 
     ``None`` where there is no file, or it is damaged or foreign: written for another
     key than ``describe``, or an array of another shape (the caller recomputes it).
@@ -283,12 +331,15 @@ def load_npz(
     try:
         with np.load(path, allow_pickle=False) as data:
             stored = json.loads(str(data["key"]))
-            arrays = {k: np.ascontiguousarray(data[k], dtype=np.float32) for k in names}
-    except (OSError, ValueError, KeyError):
+            arrays: dict[str, Any] = {
+                k: np.ascontiguousarray(data[k], dtype=np.float32) for k in names
+            }
+            numbers = {k: float(data[k]) for k in scalars}
+    except (OSError, ValueError, KeyError, TypeError):
         return None
     if stored != describe or any(a.shape != shape for a in arrays.values()):
         return None
-    return arrays, time.perf_counter() - t0
+    return {**arrays, **numbers}, time.perf_counter() - t0
 
 
 def save_npz(path: Path, describe: dict[str, Any], arrays: dict[str, Any]) -> Path:
@@ -354,6 +405,7 @@ __all__ = [
     "MAX_NODES",
     "TWO_PI",
     "SCHEME_VERSION",
+    "TableMemory",
     "SOLVERS",
     "ReachKey",
     "ValueTable",

@@ -114,20 +114,27 @@ def start_states(config: Any) -> dict[str, Array]:
     return out
 
 
+#: Tables listed one by one in a read-out's attributes (beyond: a count).
+LISTED_TABLES = 8
+#: Games solved together by the capture-time solver in a read-out.
+CAPTURE_CHUNK = 16
+
+
 def readout(
     config: Any,
     *,
     horizon: float = 4.75,
     nodes: int | tuple[int, int, int] = 51,
-    domain: tuple[float, float, float, float] = DEFAULT_DOMAIN,
+    domain: tuple[float, float, float, float] | str = DEFAULT_DOMAIN,
     accuracy: str = "medium",
     solver: str = "hj_reachability",
     evader_u_max: float | None = None,
     pursuer_u_max: float | None = None,
-    max_tables: int = 8,
+    max_tables: int | None = None,
     cache: bool = True,
     table: ValueTable | None = None,
     progress: Callable[[int], AbstractContextManager[Callable[[float], None]]] | None = None,
+    cells: NDArray[np.int64] | None = None,
 ) -> Any:
     """``U(T)`` read at every start state of a sweep: an ``xarray.Dataset`` on its dims.
 
@@ -137,7 +144,18 @@ def readout(
     per table (a table read from the cache: one call with 1).
 
     One table per distinct (speeds, turn bounds, collision radius) among the cells;
-    the turn bounds are the agents' (:func:`turn_bound`) unless given.
+    the turn bounds are the agents' (:func:`turn_bound`) unless given. ``domain =
+    "auto"`` picks one square domain for all of them from their games and start states
+    (:func:`aacas.core.capture.auto_domain`).
+
+    With the capture-time solver the read-out also holds the capture time at the start
+    (``capture_time``, s; ``inf`` outside ``U(T)``) and ``judged``: whether optimal
+    play from the start stays where the table is trusted (:func:`aacas.core.capture.play`;
+    a start that is not judged needs a larger domain). Its games are solved
+    :data:`CAPTURE_CHUNK` at a time, any number of them.
+
+    ``cells`` (flat indices in C order) reads only those cells and returns their flat
+    arrays (a dict, for a store's tile) instead of a dataset.
 
     Returns:
         ``value`` (``V`` at the start, NaN outside the table's domain), ``inside``
@@ -145,25 +163,66 @@ def readout(
         the attributes.
 
     Raises:
-        ConfigError: more than ``max_tables`` tables needed, a bad parameter, an
+        ConfigError: more than ``max_tables`` tables needed (default: 8 for
+            ``hj_reachability``, no limit for ``capture``), a bad parameter, an
             unbounded turn rate, or the ``[reach]`` extra missing; with ``table``
             given (read it instead of computing one), cells whose game differs.
     """
     from aacas.sweeps.sweep import empty_dataset
 
     st = start_states(config)
-    ue = st["evader_u_bound"] if evader_u_max is None else np.full(config.size, evader_u_max)
-    up = st["pursuer_u_bound"] if pursuer_u_max is None else np.full(config.size, pursuer_u_max)
+    if cells is not None:
+        st = {k: v[cells] for k, v in st.items()}
+    size = len(st["evader_x"])
+    ue = st["evader_u_bound"] if evader_u_max is None else np.full(size, evader_u_max)
+    up = st["pursuer_u_bound"] if pursuer_u_max is None else np.full(size, pursuer_u_max)
     keys = np.stack(
         [st["evader_speed"], st["pursuer_speed"], ue, up, st["collision_radius"]], axis=1
     )
     unique, inverse = np.unique(keys, axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
-    if len(unique) > max_tables:
+    limit = max_tables if max_tables is not None else (None if solver == "capture" else 8)
+    if limit is not None and len(unique) > limit:
         raise ConfigError(
             f"this sweep needs {len(unique)} value tables (one per speed, turn-bound and "
-            f"collision-radius combination); at most {max_tables} (max_tables)"
+            f"collision-radius combination); at most {limit} (max_tables)"
         )
+    x, y, psi = to_relative(
+        st["evader_x"],
+        st["evader_y"],
+        st["evader_heading"],
+        st["pursuer_x"],
+        st["pursuer_y"],
+        st["pursuer_heading"],
+    )
+    if isinstance(domain, str):
+        if domain != "auto":
+            raise ConfigError(f"domain = {domain!r}: give four numbers or 'auto'")
+        from aacas.core.capture import auto_domain
+
+        # from every cell of the sweep, so that a store's tiles share one domain
+        full = start_states(config) if cells is not None else st
+        fx, fy, _ = to_relative(
+            full["evader_x"],
+            full["evader_y"],
+            full["evader_heading"],
+            full["pursuer_x"],
+            full["pursuer_y"],
+            full["pursuer_heading"],
+        )
+        n_all = len(full["evader_x"])
+        every = np.stack(
+            [
+                full["evader_speed"],
+                full["pursuer_speed"],
+                full["evader_u_bound"] if evader_u_max is None else np.full(n_all, evader_u_max),
+                full["pursuer_u_bound"] if pursuer_u_max is None else np.full(n_all, pursuer_u_max),
+                full["collision_radius"],
+            ],
+            axis=1,
+        )
+        games = [tuple(float(v) for v in row) for row in np.unique(every, axis=0)]
+        domain = auto_domain(fx, fy, games, horizon, nodes)  # type: ignore[arg-type]
 
     def _read_key(row: NDArray[np.float64]) -> ReachKey:
         ve, vp, ue_, up_, radius = (float(v) for v in row)
@@ -180,47 +239,54 @@ def readout(
             solver=solver,
         )
 
-    x, y, psi = to_relative(
-        st["evader_x"],
-        st["evader_y"],
-        st["evader_heading"],
-        st["pursuer_x"],
-        st["pursuer_y"],
-        st["pursuer_heading"],
-    )
-    value = np.full(config.size, np.nan)
-    inside = np.zeros(config.size, dtype=bool)
-    tables = []
+    value = np.full(size, np.nan)
+    inside = np.zeros(size, dtype=bool)
+    extra: dict[str, NDArray[Any]] = {}
+    described: list[dict[str, Any]] = []
     table_keys = [_read_key(row) for row in unique]  # bad parameters: refused before any solve
     with progress(len(unique)) if progress else nullcontext(None) as advance:
-        for g, row in enumerate(unique):
-            done = [0.0]
+        if solver == "capture" and table is None:
+            extra = _capture_readout(table_keys, inverse, x, y, psi, value, inside, cache, advance)
+            described = [k.describe() for k in table_keys[:LISTED_TABLES]]
+        else:
+            for g, row in enumerate(unique):
+                done = [0.0]
 
-            def solved(fraction: float, done: list[float] = done) -> None:
-                if advance is not None and fraction > done[0]:
-                    advance(fraction - done[0])
-                    done[0] = fraction
+                def solved(fraction: float, done: list[float] = done) -> None:
+                    if advance is not None and fraction > done[0]:
+                        advance(fraction - done[0])
+                        done[0] = fraction
 
-            found = (
-                table
-                if table is not None
-                else unavoidable_set(key=table_keys[g], cache=cache, progress=solved)
-            )
-            if table is not None:
-                k = table.key
-                game = (k.evader_speed, k.pursuer_speed, k.evader_u_max, k.pursuer_u_max, k.radius)
-                if not np.allclose(row, game, rtol=1e-9, atol=0.0):
-                    names = ("v_e", "v_p", "ue_max", "up_max", "R")
-                    pairs = ", ".join(f"{n} {a:g}" for n, a in zip(names, row, strict=True))
-                    raise ConfigError(
-                        f"table: computed for another game than these cells' ({pairs})"
+                found = (
+                    table
+                    if table is not None
+                    else unavoidable_set(key=table_keys[g], cache=cache, progress=solved)
+                )
+                if table is not None:
+                    k = table.key
+                    game = (
+                        k.evader_speed,
+                        k.pursuer_speed,
+                        k.evader_u_max,
+                        k.pursuer_u_max,
+                        k.radius,
                     )
-            tables.append(found)
-            rows = np.flatnonzero(inverse == g)
-            v, ins = found.lookup("value", x[rows], y[rows], psi[rows])
-            value[rows] = np.where(ins, v, np.nan)
-            inside[rows] = ins
-            solved(1.0)
+                    if not np.allclose(row, game, rtol=1e-9, atol=0.0):
+                        names = ("v_e", "v_p", "ue_max", "up_max", "R")
+                        pairs = ", ".join(f"{n} {a:g}" for n, a in zip(names, row, strict=True))
+                        raise ConfigError(
+                            f"table: computed for another game than these cells' ({pairs})"
+                        )
+                if len(described) < LISTED_TABLES:
+                    described.append(found.key.describe())
+                rows = np.flatnonzero(inverse == g)
+                v, ins = found.lookup("value", x[rows], y[rows], psi[rows])
+                value[rows] = np.where(ins, v, np.nan)
+                inside[rows] = ins
+                solved(1.0)
+    unavoidable = inside & (value <= 0.0)
+    if cells is not None:
+        return {"value": value, "inside": inside, "unavoidable": unavoidable, **extra}
     ds = empty_dataset(config)
     dims = list(config.dims)
     shape = config.shape
@@ -230,9 +296,12 @@ def readout(
     )
     ds["inside"] = (dims, inside.reshape(shape))
     ds["inside"].attrs["long_name"] = "start state inside the table's domain"
-    ds["unavoidable"] = (dims, (inside & (value <= 0.0)).reshape(shape))
+    ds["unavoidable"] = (dims, unavoidable.reshape(shape))
     ds["unavoidable"].attrs["long_name"] = "start state in U(T): capture within T unavoidable"
-    first = tables[0].key
+    for name, arr in extra.items():
+        ds[name] = (dims, arr.reshape(shape))
+        ds[name].attrs.update(EXTRA_ATTRS[name])
+    first = table_keys[0] if table is None else table.key
     ds.attrs.update(
         {
             "reach_horizon": first.horizon,
@@ -241,10 +310,64 @@ def readout(
             "reach_accuracy": first.accuracy,
             "reach_solver": first.solver,
             "reach_hj_reachability": hj_version(),
-            "reach_tables": json.dumps([t.key.describe() for t in tables]),
+            "reach_tables": json.dumps(described),
+            "reach_table_count": len(unique),
         }
     )
     return ds
+
+
+#: Attributes of the capture-time solver's read-out variables.
+EXTRA_ATTRS: dict[str, dict[str, str]] = {
+    "capture_time": {
+        "long_name": "capture time T* at the start (inf: not within the horizon)",
+        "units": "s",
+    },
+    "judged": {
+        "long_name": "optimal play from the start stays where the table is trusted "
+        "(else the domain is too small to judge it)"
+    },
+}
+
+
+def _capture_readout(
+    keys: list[ReachKey],
+    inverse: NDArray[np.int64],
+    x: Array,
+    y: Array,
+    psi: Array,
+    value: NDArray[np.float64],
+    inside: NDArray[np.bool_],
+    cache: bool,
+    advance: Callable[[float], None] | None,
+) -> dict[str, NDArray[Any]]:
+    """The capture-time solver's read-out, :data:`CAPTURE_CHUNK` games per batch."""
+    from aacas.core import capture
+
+    ttc = np.full(len(x), np.inf)
+    judged = np.zeros(len(x), dtype=bool)
+    ckeys = [capture.CaptureKey.from_reach_key(k) for k in keys]
+    for lo in range(0, len(ckeys), CAPTURE_CHUNK):
+        chunk = ckeys[lo : lo + CAPTURE_CHUNK]
+        done = [0.0]
+
+        def solved(fraction: float, done: list[float] = done, n: int = len(chunk)) -> None:
+            if advance is not None and fraction > done[0]:
+                advance(n * (fraction - done[0]))
+                done[0] = fraction
+
+        tables = capture.capture_tables(chunk, cache=cache, progress=solved)
+        for g, found in enumerate(tables, start=lo):
+            rows = np.flatnonzero(inverse == g)
+            v, ins = found.lookup(x[rows], y[rows], psi[rows])
+            value[rows] = np.where(ins, v, np.nan)
+            inside[rows] = ins
+            ttc[rows] = np.where(
+                ins, capture.start_capture_time(found, x[rows], y[rows], psi[rows]), np.nan
+            )
+            judged[rows] = ins & capture.play(found, x[rows], y[rows], psi[rows]).judged
+        solved(1.0)
+    return {"capture_time": ttc, "judged": judged}
 
 
 def closed_loop_readout(
@@ -329,6 +452,9 @@ def closed_loop_readout(
 
 __all__ = [
     "ACCURACIES",
+    "CAPTURE_CHUNK",
+    "EXTRA_ATTRS",
+    "LISTED_TABLES",
     "MAX_NODES",
     "TWO_PI",
     "DEFAULT_DOMAIN",
