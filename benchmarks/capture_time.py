@@ -1,7 +1,9 @@
 """Capture-time tables against hj_reachability: solve times and agreement of U(T).
 
 Run: ``.venv/bin/python benchmarks/capture_time.py [--sizes 51,91] [--horizons 4.75,15]
-[--skip-hj 91]``
+[--skip-hj 91]``, or ``--velocity N [--sizes 51]``: the velocity test's ``N x N`` speed
+pairs (``U(15 s)``, one capture table per pair on the automatic domain), solved into an
+empty cache and then read back from it, with the read-out's counts.
 
 The paper-v1 position test's game (``v_e = v_p = 4`` m/s, both turn bounds ``2 pi``,
 ``R = 2`` m, the default domain). For each grid size and horizon it solves one table with
@@ -20,6 +22,7 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -58,7 +61,11 @@ def main() -> None:
         help="read and write hj_reachability's tables in the disk cache (its time is then "
         "a solve's only on a first run)",
     )
+    ap.add_argument("--velocity", type=int, default=0, help="the velocity test's N x N pairs")
     args = ap.parse_args()
+    if args.velocity:
+        velocity(args.velocity, [int(s) for s in args.sizes.split(",")])
+        return
     sizes = [int(s) for s in args.sizes.split(",")]
     horizons = [float(t) for t in args.horizons.split(",")]
     skip = {int(s) for s in args.skip_hj.split(",") if s}
@@ -101,15 +108,72 @@ def main() -> None:
             v, inside = ref.lookup("value", px, py, ppsi)
             theirs_pos = inside & (v <= 0.0)
             print(
-                f"    hj_reachability ({args.accuracy}) {hj_s:.1f} s ({key.steps_estimate()} steps, "
+                f"    hj_reachability ({args.accuracy}) {hj_s:.1f} s "
+                f"({key.steps_estimate()} steps, "
                 f"{hj_s / ours_s:.0f} x the capture solver's time); "
                 f"U: {theirs.sum():,} nodes; differ at {differ.sum():,} of {differ.size:,} "
                 f"({100 * differ.mean():.3f} %: {(ours & ~theirs).sum()} only here, "
                 f"{(theirs & ~ours).sum()} only there), max |V| there {far:.3f} m "
                 f"(a cell: {cell:.2f} m); starts {theirs_pos.sum()}, "
-                f"differ at {(ours_pos != theirs_pos).sum()}",
+                f"differ at {(ours_pos != theirs_pos).sum()} "
+                f"({(np.abs(v[ours_pos != theirs_pos]) <= cell).sum()} of them with "
+                f"|V_hj| within a cell)",
                 flush=True,
             )
+
+
+def velocity(n: int, sizes: list[int]) -> None:
+    """The velocity test's read-out: solve every speed pair's table, then read it back."""
+    import os
+    import tempfile
+
+    from aacas.studies import worst_case
+
+    capture.capture_table(4.0, 4.0, nodes=11, horizon=0.5, cache=False)
+    cfg = worst_case.test_sweep("velocity", n, ("both",))
+    horizon = float(cfg.scenario.t_max)
+    for nodes in sizes:
+        with tempfile.TemporaryDirectory() as tmp:
+            os.environ["AACAS_CACHE_DIR"] = tmp
+            capture._MEMORY.clear()
+            t0 = time.perf_counter()
+            ds = reach.readout(cfg, solver="capture", domain="auto", horizon=horizon, nodes=nodes)
+            solve_s = time.perf_counter() - t0
+            files = list(Path(tmp).glob("reach/capture-*.npz"))
+            disk = sum(f.stat().st_size for f in files)
+            capture._MEMORY.clear()
+            t0 = time.perf_counter()
+            again = reach.readout(
+                cfg, solver="capture", domain="auto", horizon=horizon, nodes=nodes
+            )
+            read_s = time.perf_counter() - t0
+            same = bool((again["unavoidable"] == ds["unavoidable"]).all())
+            keys = [
+                capture.CaptureKey.from_reach_key(
+                    hj.game_key(
+                        ve,
+                        vp,
+                        TWO_PI,
+                        TWO_PI,
+                        horizon=horizon,
+                        nodes=nodes,
+                        domain=tuple(ds.attrs["reach_domain"]),
+                    )
+                )
+                for ve in (1.0, 11.0)
+                for vp in (1.0, 11.0)
+            ]
+            one = min(capture._load(k).seconds for k in keys if capture._load(k) is not None)
+        tables = int(ds.attrs["reach_table_count"])
+        u = int(ds["unavoidable"].sum())
+        print(
+            f"velocity {n} x {n}, {nodes}^3, T = {horizon:g} s, domain {ds.attrs['reach_domain']}: "
+            f"{tables} tables solved in {solve_s:.1f} s ({solve_s / tables:.2f} s each); "
+            f"U: {u} of {ds['unavoidable'].size} cells, not judged "
+            f"{int((~ds['judged']).sum())}; cache {disk / 2**20:.0f} MB in {len(files)} files; "
+            f"read back in {read_s:.1f} s (one table: {one * 1e3:.0f} ms), same U: {same}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

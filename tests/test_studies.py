@@ -72,26 +72,31 @@ def test_the_study_writes_its_tables_data_and_maps(tmp_path: Path) -> None:
         tests=["position", "velocity"],
         variants=("original", "both"),
         adversaries=picked,
+        velocity_nodes=21,
         **SMALL,
     )
     names = {p.name for p in s.files}
     assert {"worst-case.md", "worst-case.csv", "worst-case-position.nc"} <= names
     assert "worst-case-velocity-both.png" in names
-    # the HJ pursuer and U(T) are left out of the velocity test (a table per speed pair)
-    assert [c.adversary.name for c in s.columns["velocity"]] == ["lead_point", "ce", "any"]
-    assert [c.adversary.name for c in s.columns["position"]] == [
-        "lead_point",
-        "hj_optimal",
-        "ce",
-        "any",
-    ]
+    # the velocity test reads one capture-time table per speed pair, over its 15 s
+    for test in ("position", "velocity"):
+        assert [c.adversary.name for c in s.columns[test]] == [
+            "lead_point",
+            "hj_optimal",
+            "ce",
+            "any",
+        ]
+    assert s.horizons == {"position": studies.HORIZON, "velocity": 15.0}
+    u = s.unavoidable["velocity"].values
+    assert 0 < u.sum() < u.size and s.unjudged.get("velocity", 0) == 0
+    hj = s.columns["velocity"][1]
+    assert hj.failed.values[:, u].all()  # the HJ-optimal pursuer catches every cell of U
     rows = list(csv.DictReader((tmp_path / "worst-case.csv").open()))
-    assert len(rows) == 2 * 4 + 2 * 3
+    assert len(rows) == 2 * 4 + 2 * 4
     for r in rows:
-        if r["test"] == "position":
-            counts = [int(r[k]) for k in studies.CLASS_COLUMNS]
-            assert sum(counts) == int(r["cells"]) == 36
-            assert counts[0] + counts[1] == int(r["failed_cells"])
+        counts = [int(r[k]) for k in studies.CLASS_COLUMNS]
+        assert sum(counts) == int(r["cells"]) == 36
+        assert counts[0] + counts[1] == int(r["failed_cells"])
         assert float(r["success_%"]) == pytest.approx(
             100 * (1 - int(r["failed_cells"]) / 36), abs=0.01
         )
@@ -99,7 +104,7 @@ def test_the_study_writes_its_tables_data_and_maps(tmp_path: Path) -> None:
     assert ds["failed"].dims == ("adversary", "variant", "pursuer_x", "pursuer_y")
     assert int(ds["unavoidable"].sum()) == int(s.unavoidable["position"].sum())
     md = (tmp_path / "worst-case.md").read_text()
-    assert "| original | 7.44 |" in md and "U(4.75 s)" in md
+    assert "| original | 7.44 |" in md and "U(4.75 s)" in md and "U(15 s)" in md
 
 
 def test_the_hj_pursuer_catches_every_start_in_u() -> None:

@@ -43,6 +43,15 @@ def study_worst_case(
     nodes: Annotated[
         int, typer.Option(min=5, max=301, help="U(T)'s and the HJ pursuer's nodes per axis.")
     ] = 91,
+    velocity_nodes: Annotated[
+        int,
+        typer.Option(
+            min=5,
+            max=301,
+            help="The velocity test's tables' nodes per axis (capture-time solver, one "
+            "table per speed pair, U(15 s)).",
+        ),
+    ] = 51,
     evaders: Annotated[
         str | None,
         typer.Option(
@@ -57,7 +66,8 @@ def study_worst_case(
 
     Writes OUT/worst-case.md and .csv (success rates; cells per class against U(T)),
     OUT/worst-case-TEST.nc (per-cell failures) and a PNG per test and variant. The
-    HJ-optimal pursuer and U(T) need the [reach] extra.
+    position test's HJ-optimal pursuer and U(T) need the [reach] extra; the velocity
+    test's read one capture-time table per speed pair (no JAX).
     """
     from aacas.studies import worst_case as studies
 
@@ -98,6 +108,7 @@ def study_worst_case(
         planners=planners,
         adversaries=picked,
         nodes=nodes,
+        velocity_nodes=velocity_nodes,
         engine=engine,
         workers=_study_workers(workers),
         log=lambda line: console.print(line, highlight=False),

@@ -14,10 +14,11 @@ next to the unavoidable set ``U(T)`` of the same grid:
 - ``any``: the cells that at least one of them catches.
 
 A cell inside ``U(T)`` is lost whatever the evader does; a cell a strong adversary
-catches outside ``U(T)`` is the evader's weakness. ``U(T)`` and the HJ-optimal
-pursuer need the ``[reach]`` extra and one value table per speed pair: the study
-computes them for the position test (one pair) and leaves them out of the velocity
-test (2,500 pairs).
+catches outside ``U(T)`` is the evader's weakness. The position test's ``U(4.75 s)``
+and HJ-optimal pursuer read one ``hj_reachability`` table (the ``[reach]`` extra); the
+velocity test's read one capture-time table per speed pair (2,500 on the full grid,
+:mod:`aacas.core.capture`, no JAX), over the episode's 15 s, on one domain chosen for
+all of them, with the cells whose optimal play leaves it counted apart.
 
 :func:`ground_truth` checks the searches against a second ground truth: for a
 relative-state evader (the HJ-optimal one) every falsified cell must lie in its
@@ -56,6 +57,9 @@ from aacas.sweeps.sweep import Axis, SweepConfig, run_sweep
 PAPER_TURN_BOUND = 2.0 * math.pi
 #: The horizon of ``U(T)``: no evader at 4 m/s ends the position test at its goal sooner (s).
 HORIZON = 4.75
+#: The velocity test's ``U(T)`` and HJ-optimal tables: the capture-time solver on this
+#: many nodes per axis, over the episode's whole length, one table per speed pair.
+VELOCITY_NODES = 51
 
 
 @dataclass(frozen=True)
@@ -173,6 +177,8 @@ class Study:
     variants: tuple[str, ...]
     columns: dict[str, list[Column]] = field(default_factory=dict)
     unavoidable: dict[str, xr.DataArray] = field(default_factory=dict)
+    horizons: dict[str, float] = field(default_factory=dict)
+    unjudged: dict[str, int] = field(default_factory=dict)
     files: list[Path] = field(default_factory=list)
 
     def classes(self, test: str, column: Column, variant: str) -> dict[str, int] | None:
@@ -194,13 +200,23 @@ def run_law(
     workers: int = 1,
     reach: Mapping[str, Any] | None = None,
     name: str | None = None,
+    also: Mapping[str, Sequence[str]] | None = None,
 ) -> Column:
     """Sweep ``base`` against a pursuit law; a cell fails if it ends in a collision.
 
-    ``name``: the row's label in the ``variant`` dim, for a planner's grid.
+    ``name``: the row's label in the ``variant`` dim, for a planner's grid; ``also``:
+    per axis field, further fields the law's pursuer takes the same value in (the
+    velocity test's HJ-optimal pursuer reads the evader's speed from its own table's
+    ``evader_speed``).
     """
     start = time.perf_counter()
-    ds = run_sweep(adversary_sweep(base, adversary, reach), engine=engine, workers=workers)
+    sweep = adversary_sweep(base, adversary, reach)
+    if also:
+        axes = [
+            a.model_copy(update={"also": [*a.also, *also.get(a.field, ())]}) for a in sweep.axes
+        ]
+        sweep = SweepConfig.model_validate({**sweep.model_dump(), "axes": axes})
+    ds = run_sweep(sweep, engine=engine, workers=workers)
     failed = _with_variant(ds["collided"], base, name)
     return Column(adversary, failed, time.perf_counter() - start)
 
@@ -247,6 +263,7 @@ def worst_case(
     workers: int = 1,
     log: Callable[[str], None] = lambda line: None,
     planners: Sequence[Any] = (),
+    velocity_nodes: int = VELOCITY_NODES,
 ) -> Study:
     """Run the study; with ``out``, write its tables, maps and data there.
 
@@ -263,6 +280,8 @@ def worst_case(
         log: called with a line per finished column.
         planners: more rows: other evaders (:func:`aacas.studies.compare.planner`),
             each run on the same grid and labelled by its name.
+        velocity_nodes: the velocity test's tables' nodes per axis (the capture-time
+            solver, one table per speed pair, over the episode: ``U(15 s)``).
 
     Raises:
         ConfigError: a bad argument, or ``out`` cannot be written (checked before any
@@ -277,31 +296,64 @@ def worst_case(
         for row in planners:  # so does a planner whose scenario cannot be built
             planner_sweep(test, 2, row)
     study = Study(tuple(variants) + tuple(row.name for row in planners))
-    reach = {"nodes": nodes, "horizon": HORIZON}
     for test in tests:
         grids = [(None, test_sweep(test, n, variants))] if variants else []
         grids += [(row.name, planner_sweep(test, n, row)) for row in planners]
         base = grids[0][1]
-        with_reach = test == "position"
-        if with_reach and any(a.reach for a in adversaries):
+        reach: dict[str, Any] = {"nodes": nodes, "horizon": HORIZON}
+        also: dict[str, list[str]] = {}
+        if any(a.reach for a in adversaries):
             from aacas.studies.reach import readout
 
             start = time.perf_counter()
-            u = readout(base, horizon=HORIZON, nodes=nodes)["unavoidable"]
+            if test == "position":
+                ds = readout(base, horizon=HORIZON, nodes=nodes)
+            else:
+                # one capture-time table per speed pair, over the whole episode, on one
+                # domain chosen for all of them; the HJ-optimal pursuer reads the same
+                horizon = float(base.scenario.t_max)
+                ds = readout(
+                    base, horizon=horizon, nodes=velocity_nodes, domain="auto", solver="capture"
+                )
+                x0, x1, y0, y1 = ds.attrs["reach_domain"]
+                reach = {
+                    "nodes": velocity_nodes,
+                    "horizon": horizon,
+                    "solver": "capture",
+                    "table_x_min": x0,
+                    "table_x_max": x1,
+                    "table_y_min": y0,
+                    "table_y_max": y1,
+                }
+                also = {"evader.speed": ["pursuer.evader_speed"]}
+            u = ds["unavoidable"]
+            if "judged" in ds:
+                u = u & ds["judged"]
+                study.unjudged[test] = int((~ds["judged"]).sum() // max(1, len(variants)))
             study.unavoidable[test] = u.isel(variant=0, drop=True) if "variant" in u.dims else u
+            study.horizons[test] = float(ds.attrs["reach_horizon"])
             took = time.perf_counter() - start
             size = int(study.unavoidable[test].sum())
-            log(f"{test}: U({HORIZON:g} s) on {nodes}^3: {size} cells ({took:.1f} s)")
+            log(
+                f"{test}: U({study.horizons[test]:g} s) on {ds.attrs['reach_nodes'][0]}^3 "
+                f"({ds.attrs['reach_solver']}, {ds.attrs['reach_table_count']} tables): "
+                f"{size} cells ({took:.1f} s)"
+            )
         cols = []
         for adv in adversaries:
-            if adv.reach and not with_reach:
-                log(f"{test}: {adv.label}: not computed (one value table per speed pair)")
-                continue
             parts = []
             for name, grid in grids:
                 if adv.pursuer is not None:
                     parts.append(
-                        run_law(grid, adv, engine=engine, workers=workers, reach=reach, name=name)
+                        run_law(
+                            grid,
+                            adv,
+                            engine=engine,
+                            workers=workers,
+                            reach=reach,
+                            name=name,
+                            also=also if adv.reach else None,
+                        )
                     )
                 else:
                     parts.append(run_search(grid, adv, engine=engine, workers=workers, name=name))
@@ -362,10 +414,17 @@ def write_tables(study: Study, out: Path) -> list[Path]:
         u = study.unavoidable.get(test)
         if u is not None:
             size = int(u.sum())
+            horizon = study.horizons.get(test, HORIZON)
             md += [
-                f"U({HORIZON:g} s), where capture is unavoidable: {size} of {u.size} cells "
+                f"U({horizon:g} s), where capture is unavoidable: {size} of {u.size} cells "
                 f"({100.0 * size / u.size:.2f} %); the best any evader can do is "
-                f"{100.0 * (1 - size / u.size):.2f} %.",
+                f"{100.0 * (1 - size / u.size):.2f} %."
+                + (
+                    f" {study.unjudged[test]} cells are not judged (the table's domain is "
+                    "too small for their optimal play) and count as outside U."
+                    if study.unjudged.get(test)
+                    else ""
+                ),
                 "",
             ]
         md.append("| variant | paper | " + " | ".join(c.adversary.label for c in cols) + " |")
@@ -410,7 +469,8 @@ def write_data(study: Study, out: Path) -> list[Path]:
         ds["failed"].attrs["long_name"] = "a collision found (a law's sweep, or a search)"
         if test in study.unavoidable:
             ds["unavoidable"] = study.unavoidable[test]
-            ds["unavoidable"].attrs["long_name"] = f"start state in U({HORIZON:g} s)"
+            horizon = study.horizons.get(test, HORIZON)
+            ds["unavoidable"].attrs["long_name"] = f"start state in U({horizon:g} s)"
         ds.attrs["title"] = f"{test} test against each adversary"
         path = out / f"worst-case-{test}.nc"
         write_netcdf(path, ds)
