@@ -34,15 +34,7 @@ TWO_PI = 2.0 * math.pi
 
 def position_states(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The position test's n x n starts as air3d states ``(x, y, psi)``."""
-    st = reach.start_states(reach.position_geometry(n))
-    return hj.to_relative(
-        st["evader_x"],
-        st["evader_y"],
-        st["evader_heading"],
-        st["pursuer_x"],
-        st["pursuer_y"],
-        st["pursuer_heading"],
-    )
+    return reach.relative_starts(reach.start_states(reach.position_geometry(n)))
 
 
 def main() -> None:

@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from aacas.core import capture, hj, reach_tables
+from aacas.core import capture, reach_tables
 from aacas.studies import reach, worst_case
 
 TWO_PI = 2.0 * math.pi
@@ -106,11 +106,7 @@ def paper_table() -> capture.CaptureTable:
 def test_optimal_play_on_the_paper_table_catches_u_and_spares_the_rest_beyond_a_band(
     paper_table: capture.CaptureTable,
 ) -> None:
-    states = reach.start_states(reach.position_geometry(20))
-    x, y, psi = hj.to_relative(
-        *(states[f"evader_{k}"] for k in ("x", "y", "heading")),
-        *(states[f"pursuer_{k}"] for k in ("x", "y", "heading")),
-    )
+    x, y, psi = reach.relative_starts(reach.start_states(reach.position_geometry(20)))
     played = capture.play(paper_table, x, y, psi)
     v, _ = paper_table.lookup(x, y, psi)
     caught = played.outcome == capture.CAUGHT

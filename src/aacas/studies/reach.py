@@ -120,6 +120,26 @@ LISTED_TABLES = 8
 CAPTURE_CHUNK = 16
 
 
+def relative_starts(st: dict[str, Array]) -> tuple[Array, Array, Array]:
+    """:func:`start_states` as air3d states ``(x, y, psi)`` (:func:`to_relative`)."""
+    return to_relative(
+        *(st[f"evader_{k}"] for k in ("x", "y", "heading")),
+        *(st[f"pursuer_{k}"] for k in ("x", "y", "heading")),
+    )
+
+
+def _games(
+    st: dict[str, Array], evader_u_max: float | None, pursuer_u_max: float | None
+) -> NDArray[np.float64]:
+    """Per start, its game ``(v_e, v_p, ue_max, up_max, R)``: the agents' bounds unless given."""
+    n = len(st["evader_x"])
+    ue = st["evader_u_bound"] if evader_u_max is None else np.full(n, evader_u_max)
+    up = st["pursuer_u_bound"] if pursuer_u_max is None else np.full(n, pursuer_u_max)
+    return np.stack(
+        [st["evader_speed"], st["pursuer_speed"], ue, up, st["collision_radius"]], axis=1
+    )
+
+
 def readout(
     config: Any,
     *,
@@ -174,12 +194,9 @@ def readout(
     if cells is not None:
         st = {k: v[cells] for k, v in st.items()}
     size = len(st["evader_x"])
-    ue = st["evader_u_bound"] if evader_u_max is None else np.full(size, evader_u_max)
-    up = st["pursuer_u_bound"] if pursuer_u_max is None else np.full(size, pursuer_u_max)
-    keys = np.stack(
-        [st["evader_speed"], st["pursuer_speed"], ue, up, st["collision_radius"]], axis=1
+    unique, inverse = np.unique(
+        _games(st, evader_u_max, pursuer_u_max), axis=0, return_inverse=True
     )
-    unique, inverse = np.unique(keys, axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
     limit = max_tables if max_tables is not None else (None if solver == "capture" else 8)
     if limit is not None and len(unique) > limit:
@@ -187,14 +204,7 @@ def readout(
             f"this sweep needs {len(unique)} value tables (one per speed, turn-bound and "
             f"collision-radius combination); at most {limit} (max_tables)"
         )
-    x, y, psi = to_relative(
-        st["evader_x"],
-        st["evader_y"],
-        st["evader_heading"],
-        st["pursuer_x"],
-        st["pursuer_y"],
-        st["pursuer_heading"],
-    )
+    x, y, psi = relative_starts(st)
     if isinstance(domain, str):
         if domain != "auto":
             raise ConfigError(f"domain = {domain!r}: give four numbers or 'auto'")
@@ -202,25 +212,8 @@ def readout(
 
         # from every cell of the sweep, so that a store's tiles share one domain
         full = start_states(config) if cells is not None else st
-        fx, fy, _ = to_relative(
-            full["evader_x"],
-            full["evader_y"],
-            full["evader_heading"],
-            full["pursuer_x"],
-            full["pursuer_y"],
-            full["pursuer_heading"],
-        )
-        n_all = len(full["evader_x"])
-        every = np.stack(
-            [
-                full["evader_speed"],
-                full["pursuer_speed"],
-                full["evader_u_bound"] if evader_u_max is None else np.full(n_all, evader_u_max),
-                full["pursuer_u_bound"] if pursuer_u_max is None else np.full(n_all, pursuer_u_max),
-                full["collision_radius"],
-            ],
-            axis=1,
-        )
+        fx, fy, _ = relative_starts(full)
+        every = _games(full, evader_u_max, pursuer_u_max)
         games = [tuple(float(v) for v in row) for row in np.unique(every, axis=0)]
         domain = auto_domain(fx, fy, games, horizon, nodes)  # type: ignore[arg-type]
 
@@ -469,6 +462,7 @@ __all__ = [
     "hj_version",
     "position_geometry",
     "readout",
+    "relative_starts",
     "start_states",
     "turn_bound",
     "table_policy",
