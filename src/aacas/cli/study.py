@@ -117,6 +117,16 @@ def study_ground_truth(
         float,
         typer.Option(min=0.0, help="Grid-error band (m): cells with |V| <= band are not judged."),
     ] = 0.25,
+    solver: Annotated[
+        str,
+        typer.Option(
+            help="Tables: hj_reachability (JAX, the closed-loop set B, T = 4.75 s) or "
+            "capture (compiled; judged against U(T), any horizon)."
+        ),
+    ] = "hj_reachability",
+    horizon: Annotated[
+        float, typer.Option(min=0.0, help="T (s): the tables' horizon and the episodes' length.")
+    ] = 4.75,
     workers: WorkersOption = None,
     engine: EngineOption = "auto",
 ) -> None:
@@ -125,18 +135,60 @@ def study_ground_truth(
     Against the HJ-optimal evader, every falsified cell should lie in the evader's
     closed-loop reachable set B (soundness), and the search should find the cells
     inside B (recall); every cell in U(T) should be caught by the HJ-optimal pursuer.
+    With --solver capture every law and two searches (cross-entropy, uniform random)
+    are held against U(T) itself, at any --horizon.
     """
     from aacas.studies import worst_case as studies
 
     _check_engine(engine)
     g = studies.ground_truth(
-        n=n, nodes=nodes, budget=budget, band=band, engine=engine, workers=_study_workers(workers)
+        n=n,
+        nodes=nodes,
+        budget=budget,
+        band=band,
+        engine=engine,
+        workers=_study_workers(workers),
+        solver=solver,
+        horizon=horizon,
+        log=lambda line: console.print(line, highlight=False),
+    )
+    if g.solver != "capture":
+        console.print(
+            f"falsified outside B (beyond {g.band:g} m): {g.sound}; falsified inside B: "
+            f"{100 * g.recall:.2f} % of {g.inside} cells; U(T) cells the HJ-optimal pursuer "
+            f"catches: {100 * g.caught_in_u:.2f} %; search {g.seconds:.1f} s",
+            highlight=False,
+        )
+        return
+    _print_capture_ground_truth(g)
+
+
+def _print_capture_ground_truth(g: Any) -> None:
+    """The capture-solver ground truth: a row per adversary and band, the shares of U(T)."""
+    shares = ", ".join(f"{k} {100 * v:.2f} %" for k, v in g.caught.items())
+    console.print(
+        f"U({g.horizon:g} s): {int((g.value.values <= 0).sum())} cells; the HJ-optimal "
+        f"pursuer catches of them: {shares}",
+        highlight=False,
+    )
+    bands = sorted({0.0, 0.25, 0.5, g.band})
+    judged = {b: g.judge(b) for b in bands}
+    head = " | ".join(f"band {b:g} m: found / inside, outside" for b in bands)
+    console.print(f"| adversary | {head} |", highlight=False)
+    console.print("|---|" + "---|" * len(bands), highlight=False)
+    for name in judged[bands[0]]:
+        cells = [
+            f"{j[name]['found']} / {j[name]['inside']}, {j[name]['outside']}"
+            for j in (judged[b] for b in bands)
+        ]
+        console.print(f"| {name} | " + " | ".join(cells) + " |", highlight=False)
+    console.print(
+        f"caught outside U(T) beyond {g.band:g} m by any adversary: {g.sound}; the "
+        f"cross-entropy search finds {100 * g.recall:.2f} % of {g.inside} cells inside",
+        highlight=False,
     )
     console.print(
-        f"falsified outside B (beyond {g.band:g} m): {g.sound}; falsified inside B: "
-        f"{100 * g.recall:.2f} % of {g.inside} cells; U(T) cells the HJ-optimal pursuer "
-        f"catches: {100 * g.caught_in_u:.2f} %; search {g.seconds:.1f} s",
-        highlight=False,
+        "wall time: " + ", ".join(f"{k} {v:.1f} s" for k, v in g.times.items()), highlight=False
     )
 
 

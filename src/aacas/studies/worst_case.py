@@ -455,9 +455,24 @@ def write_figures(study: Study, out: Path) -> list[Path]:
 
 
 # ---- a second ground truth: the closed-loop set of a relative-state evader ----------------
+#: The ground truth's solvers: ``hj_reachability`` (JAX; the closed-loop set ``B``) and
+#: ``capture`` (:mod:`aacas.core.capture`, compiled; judged against ``U(T)`` itself).
+GROUND_TRUTH_SOLVERS = ("hj_reachability", "capture")
+#: The evaders the HJ-optimal pursuer must catch from every cell of ``U(T)``.
+GROUND_TRUTH_EVADERS = ("both", "original", "hj_optimal")
+
+
 @dataclass
 class GroundTruth:
     """Falsification held against the closed-loop set ``B`` of the HJ-optimal evader.
+
+    With ``solver = "capture"`` the set is ``U(T)`` itself (no closed-loop set):
+    ``value`` is ``U(T)``'s, ``sound`` counts the cells that any adversary (the laws and
+    the searches) catches outside ``U(T)`` beyond the band, ``recall`` is the
+    cross-entropy search's share of the cells inside it, ``caught_in_u`` the least share
+    of ``U(T)`` the HJ-optimal pursuer catches over :data:`GROUND_TRUTH_EVADERS`, and
+    ``failed``, ``caught`` and ``times`` hold every adversary's map, each evader's share
+    and the wall times (:meth:`judge` counts the classes for any band).
 
     Attributes:
         value: ``B``'s value at each start (``<= 0``: in ``B``).
@@ -467,6 +482,12 @@ class GroundTruth:
         recall: falsified share of the cells inside ``B`` beyond the band.
         caught_in_u: share of ``U(T)``'s cells the HJ-optimal pursuer catches.
         seconds: wall time of the search (s).
+        solver: the tables' solver.
+        horizon: ``T`` (s): the tables' horizon and the episodes' length.
+        failed: ``capture``: per adversary (dim ``adversary``) the cells it catches
+            against the HJ-optimal evader.
+        caught: ``capture``: per evader, the share of ``U(T)`` the HJ-optimal pursuer catches.
+        times: wall time per adversary and part (s).
     """
 
     value: xr.DataArray
@@ -477,6 +498,48 @@ class GroundTruth:
     inside: int
     caught_in_u: float
     seconds: float
+    solver: str = "hj_reachability"
+    horizon: float = HORIZON
+    failed: xr.DataArray | None = None
+    caught: dict[str, float] = field(default_factory=dict)
+    times: dict[str, float] = field(default_factory=dict)
+
+    def judge(self, band: float | None = None) -> dict[str, dict[str, int]]:
+        """Per adversary (and ``any``): cells judged inside, caught there, caught outside.
+
+        Cells with ``|value| <= band`` are not judged; ``inside`` counts those judged
+        inside, ``found`` those caught there and ``outside`` the cells caught outside
+        beyond the band. ``band``: this result's by default.
+        """
+        if self.failed is None:
+            raise ValueError("judge: only a capture-solver result keeps every adversary's map")
+        b = self.band if band is None else band
+        v = self.value.values
+        judged_in, judged_out = v < -b, v > b
+        maps = {
+            str(a): self.failed.sel(adversary=a).values.astype(bool)
+            for a in self.failed["adversary"].values
+        }
+        maps["any"] = functools.reduce(lambda a, c: a | c, maps.values())
+        return {
+            name: {
+                "inside": int(judged_in.sum()),
+                "found": int((f & judged_in).sum()),
+                "outside": int((f & judged_out).sum()),
+            }
+            for name, f in maps.items()
+        }
+
+
+def search_turns(horizon: float) -> dict[str, Any]:
+    """The searched turns over episodes of ``horizon``: :data:`TURNS`, over at most 5 s.
+
+    20 rates of 0.25 s over the first 5 s (over all of a shorter episode), the last
+    held: the resolution at which the search finds every cell of ``U(T)``. Capture in
+    this game is decided in about the first second (``U(T)`` stops growing after it), so
+    longer episodes gain no search dimension; the laws chase for the whole episode.
+    """
+    return {**TURNS, "duration": min(float(TURNS["duration"]), horizon)}
 
 
 def ground_truth(
@@ -487,13 +550,48 @@ def ground_truth(
     band: float = 0.25,
     engine: str = "auto",
     workers: int = 1,
+    solver: str = "hj_reachability",
+    horizon: float = HORIZON,
+    log: Callable[[str], None] = lambda line: None,
 ) -> GroundTruth:
     """The position grid, the HJ-optimal evader (goal far away) and episodes of ``T``.
 
     ``B`` is the set from which the optimal pursuer catches that evader within ``T``;
     a search over the pursuer's turns (:data:`TURNS`, over ``T``) that collides from
     outside ``B`` is unsound, and one that misses cells inside it lacks recall.
+
+    ``solver = "capture"`` (:mod:`aacas.core.capture`, no JAX; any ``horizon``) has no
+    closed-loop set: soundness and recall are judged against ``U(T)`` itself. Since
+    ``U(T) ⊆ B`` for any evader, "no catch outside ``U(T)`` beyond the band" is the
+    stronger soundness statement (it also says that the HJ-optimal evader does as well
+    as the optimal one). The tables are of horizon ``T`` and so are the episodes; the
+    adversaries against the HJ-optimal evader are every law of :data:`LAWS` and two
+    searches over the pursuer's turns (:func:`search_turns`; cross-entropy and uniform
+    random, ``budget`` simulations per cell); the HJ-optimal pursuer must catch every
+    cell of ``U(T)`` against AACAS ``both``, ``original`` and the HJ-optimal evader.
+    ``hj_reachability`` works at ``T = 4.75 s`` only.
+
+    Raises:
+        ConfigError: an unknown solver, or ``hj_reachability`` at another horizon.
     """
+    if solver not in GROUND_TRUTH_SOLVERS:
+        raise ConfigError(f"solver {solver!r}: choose from {', '.join(GROUND_TRUTH_SOLVERS)}")
+    if solver == "capture":
+        return _capture_ground_truth(
+            n=n,
+            nodes=nodes,
+            budget=budget,
+            band=band,
+            engine=engine,
+            workers=workers,
+            horizon=horizon,
+            log=log,
+        )
+    if horizon != HORIZON:
+        raise ConfigError(
+            f"horizon {horizon:g} s: the hj_reachability ground truth works at "
+            f"{HORIZON:g} s only (solver = 'capture' takes any)"
+        )
     from aacas.studies import reach
     from aacas.studies.falsify import FalsifyConfig, FalsifySweep, falsify_grid
 
@@ -501,22 +599,7 @@ def ground_truth(
     key = reach.game_key(4.0, 4.0, PAPER_TURN_BOUND, PAPER_TURN_BOUND, **table)
     u = reach.unavoidable_set(key=key)
     closed = reach.closed_loop_set(reach.table_policy(u), key, name="hj_optimal-evader")
-    scenario = Scenario.from_dict(
-        {
-            "t_max": HORIZON,
-            "evader": {"kind": "hj_optimal", "goal_x": 1000.0, **table},
-            "pursuers": [{"kind": "lead_point", "u_max": PAPER_TURN_BOUND}],
-        },
-        base=preset("paper-v1"),
-    )
-    base = SweepConfig(
-        name="ground truth",
-        scenario=scenario,
-        axes=[
-            Axis(field="pursuer.x", linspace=(0.0, 20.0, n)),
-            Axis(field="pursuer.y", linspace=(-10.0, 10.0, n)),
-        ],
-    )
+    base = _ground_truth_grid(n, HORIZON, table)
     value = reach.readout(base, table=closed, horizon=HORIZON, nodes=nodes)["value"]
     turns = {**TURNS, "duration": HORIZON}
     config = FalsifySweep.model_validate(
@@ -541,6 +624,113 @@ def ground_truth(
     return GroundTruth(value, falsified, band, sound, recall, int(judged_in.sum()), share, seconds)
 
 
+def _ground_truth_grid(n: int, horizon: float, table: Mapping[str, Any]) -> SweepConfig:
+    """The position grid flown by the HJ-optimal evader (goal 1 km away) for ``horizon`` s."""
+    scenario = Scenario.from_dict(
+        {
+            "t_max": horizon,
+            "evader": {"kind": "hj_optimal", "goal_x": 1000.0, **table},
+            "pursuers": [{"kind": "lead_point", "u_max": PAPER_TURN_BOUND}],
+        },
+        base=preset("paper-v1"),
+    )
+    return SweepConfig(
+        name="ground truth",
+        scenario=scenario,
+        axes=[
+            Axis(field="pursuer.x", linspace=(0.0, 20.0, n)),
+            Axis(field="pursuer.y", linspace=(-10.0, 10.0, n)),
+        ],
+    )
+
+
+def _share(caught: Any, in_u: Any) -> float:
+    return float(caught[in_u].mean()) if in_u.any() else math.nan
+
+
+def _capture_ground_truth(
+    *,
+    n: int,
+    nodes: int,
+    budget: int,
+    band: float,
+    engine: str,
+    workers: int,
+    horizon: float,
+    log: Callable[[str], None],
+) -> GroundTruth:
+    """:func:`ground_truth` with capture-solver tables, judged against ``U(T)``."""
+    from aacas.studies import reach
+    from aacas.studies.falsify import FalsifyConfig, FalsifySweep, falsify_grid
+
+    table = {"nodes": nodes, "horizon": horizon, "solver": "capture"}
+    times: dict[str, float] = {}
+    start = time.perf_counter()
+    base = _ground_truth_grid(n, horizon, table)
+    u = reach.readout(base, horizon=horizon, nodes=nodes, solver="capture")
+    value, in_u = u["value"], u["unavoidable"].values.astype(bool)
+    times["table"] = time.perf_counter() - start
+    log(
+        f"U({horizon:g} s) on {nodes}^3 (capture): {int(in_u.sum())} cells ({times['table']:.1f} s)"
+    )
+    maps: dict[str, xr.DataArray] = {}
+    for adv in LAWS:
+        start = time.perf_counter()
+        ds = run_sweep(adversary_sweep(base, adv, table), engine=engine, workers=workers)
+        maps[adv.name] = ds["collided"].astype(bool)
+        times[adv.name] = time.perf_counter() - start
+        log(f"{adv.label}: {int(maps[adv.name].sum())} caught ({times[adv.name]:.1f} s)")
+    turns = search_turns(horizon)
+    for name, method in ((f"ce{budget}", "ce"), (f"random{budget}", "random")):
+        config = FalsifySweep.model_validate(
+            {
+                **base.model_dump(),
+                "falsify": FalsifyConfig(method=method, budget=budget, turns=turns).model_dump(),
+            }
+        )
+        start = time.perf_counter()
+        maps[name] = falsify_grid(config, engine=engine, workers=workers)["falsified"].astype(bool)
+        times[name] = time.perf_counter() - start
+        log(f"search {name}: {int(maps[name].sum())} caught ({times[name]:.1f} s)")
+    failed = xr.concat(list(maps.values()), dim=xr.DataArray(list(maps), dims="adversary"))
+    caught = {"hj_optimal": _share(maps["hj_optimal"].values, in_u)}
+    # the AACAS evaders, on the same grid and episodes
+    start = time.perf_counter()
+    aacas = test_sweep("position", n, ("both", "original"))
+    aacas = aacas.model_copy(update={"scenario": aacas.scenario.with_values({"t_max": horizon})})
+    hj = adversary_sweep(aacas, LAWS[-1], table)
+    hit = run_sweep(hj, engine=engine, workers=workers)["collided"]
+    u_aacas = reach.readout(hj, horizon=horizon, nodes=nodes, solver="capture")["unavoidable"]
+    for variant in ("both", "original"):
+        caught[variant] = _share(
+            hit.sel(variant=variant).values.astype(bool),
+            u_aacas.sel(variant=variant).values.astype(bool),
+        )
+    times["hj_optimal vs AACAS"] = time.perf_counter() - start
+    log(f"HJ-optimal pursuer vs AACAS: {times['hj_optimal vs AACAS']:.1f} s")
+    ce = f"ce{budget}"
+    g = GroundTruth(
+        value,
+        maps[ce],
+        band,
+        0,
+        math.nan,
+        0,
+        min(caught.values()),
+        times[ce],
+        solver="capture",
+        horizon=horizon,
+        failed=failed,
+        caught=caught,
+        times=times,
+    )
+    judged = g.judge()
+    g.sound = judged["any"]["outside"]
+    g.inside = judged[ce]["inside"]
+    g.recall = judged[ce]["found"] / g.inside if g.inside else math.nan
+    return g
+
+
 __all__ = [
     "ADVERSARIES",
     "LAWS",
@@ -548,9 +738,12 @@ __all__ = [
     "TURNS",
     "Adversary",
     "Column",
+    "GROUND_TRUTH_EVADERS",
+    "GROUND_TRUTH_SOLVERS",
     "GroundTruth",
     "Study",
     "adversary_sweep",
     "ground_truth",
+    "search_turns",
     "worst_case",
 ]
