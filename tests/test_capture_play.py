@@ -179,3 +179,37 @@ def test_table_memory_forgets_the_least_recent_beyond_its_budget() -> None:
     memory.get(0)  # now the most recent
     memory[3] = Table()
     assert list(memory) == [2, 0, 3]
+
+
+def test_an_interrupted_read_out_run_again_solves_only_the_rest(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: object
+) -> None:
+    monkeypatch.setenv("AACAS_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(reach, "CAPTURE_CHUNK", 4)
+    cfg = worst_case.test_sweep("velocity", 4, ("both",))  # 16 games, 4 batches
+    solved: list[int] = []
+    stop_at = [3]
+    march = capture._solve_batch
+
+    def counting(keys, progress=None, stop=True):  # type: ignore[no-untyped-def]
+        solved.append(len(keys))
+        if len(solved) == stop_at[0]:
+            raise KeyboardInterrupt  # this batch never finishes
+        return march(keys, progress, stop)
+
+    monkeypatch.setattr(capture, "_solve_batch", counting)
+    options = {"solver": "capture", "domain": "auto", "horizon": 6.0, "nodes": 15}
+    monkeypatch.setattr(capture, "_MEMORY", {})
+    with pytest.raises(KeyboardInterrupt):
+        reach.readout(cfg, **options)
+    assert solved == [4, 4, 4]
+    # run again (a new process: only the disk cache): the two finished batches are read
+    monkeypatch.setattr(capture, "_MEMORY", {})
+    solved.clear()
+    stop_at[0] = 0
+    again = reach.readout(cfg, **options)
+    assert solved == [4, 4]
+    monkeypatch.setattr(capture, "_solve_batch", march)
+    fresh = reach.readout(cfg, cache=False, **options)
+    for name in ("value", "capture_time", "judged", "unavoidable"):
+        np.testing.assert_array_equal(again[name].values, fresh[name].values)
