@@ -6,6 +6,7 @@ Small grids (21^3 to 41^3) keep this file to seconds once the kernels are compil
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -213,3 +214,21 @@ def test_an_interrupted_read_out_run_again_solves_only_the_rest(
     fresh = reach.readout(cfg, cache=False, **options)
     for name in ("value", "capture_time", "judged", "unavoidable"):
         np.testing.assert_array_equal(again[name].values, fresh[name].values)
+    # the finished map itself is cached: the same read-out again opens one file
+    monkeypatch.setattr(capture, "_MEMORY", {})
+    stop_at[0] = 1  # any solve, or a table read, would now fail
+    monkeypatch.setattr(capture, "_solve_batch", counting)
+    monkeypatch.setattr(capture, "_load", None)
+    solved.clear()
+    hit = reach.readout(cfg, **options)
+    assert solved == []
+    for name in ("value", "capture_time", "judged", "unavoidable"):
+        np.testing.assert_array_equal(hit[name].values, fresh[name].values)
+    maps = list(Path(str(tmp_path)).glob("reach/readout-*.nc"))
+    assert len(maps) == 1
+    maps[0].write_bytes(b"damaged")  # a damaged map is made again
+    monkeypatch.undo()
+    monkeypatch.setenv("AACAS_CACHE_DIR", str(tmp_path))
+    again = reach.readout(cfg, **options)
+    np.testing.assert_array_equal(again["value"].values, fresh["value"].values)
+    assert maps[0].read_bytes()[:4] != b"dama"

@@ -9,12 +9,14 @@ transforms) are :mod:`aacas.core.hj`; this module re-exports them.
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import json
 import math
 from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -172,7 +174,10 @@ def readout(
     (``capture_time``, s; ``inf`` outside ``U(T)``) and ``judged``: whether optimal
     play from the start stays where the table is trusted (:func:`aacas.core.capture.play`;
     a start that is not judged needs a larger domain). Its games are solved
-    :data:`CAPTURE_CHUNK` at a time, any number of them.
+    :data:`CAPTURE_CHUNK` at a time, any number of them, each table cached as soon as
+    its batch is solved; with ``cache``, the finished map is cached too
+    (``readout-HASH.nc`` beside the tables, by a hash of its tables and start states),
+    so that the same read-out again is one file's read.
 
     ``cells`` (flat indices in C order) reads only those cells and returns their flat
     arrays (a dict, for a store's tile) instead of a dataset.
@@ -237,6 +242,12 @@ def readout(
     extra: dict[str, NDArray[Any]] = {}
     described: list[dict[str, Any]] = []
     table_keys = [_read_key(row) for row in unique]  # bad parameters: refused before any solve
+    saved = None
+    if solver == "capture" and table is None and cells is None and cache:
+        saved = _map_path(table_keys, inverse, x, y, psi)
+        found_map = _load_map(saved, config)
+        if found_map is not None:
+            return found_map
     with progress(len(unique)) if progress else nullcontext(None) as advance:
         if solver == "capture" and table is None:
             extra = _capture_readout(table_keys, inverse, x, y, psi, value, inside, cache, advance)
@@ -307,6 +318,36 @@ def readout(
             "reach_table_count": len(unique),
         }
     )
+    if saved is not None:
+        from aacas.core.atomic import write_netcdf
+
+        write_netcdf(saved, ds, parents=True)
+    return ds
+
+
+def _map_path(
+    keys: list[ReachKey], inverse: NDArray[np.int64], x: Array, y: Array, psi: Array
+) -> Path:
+    """Where a capture read-out's map is cached: a hash of its tables and start states."""
+    h = hashlib.sha256(json.dumps([k.describe() for k in keys], sort_keys=True).encode())
+    for a in (inverse, x, y, psi):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return cache_dir() / f"readout-{h.hexdigest()[:20]}.nc"
+
+
+def _load_map(path: Path, config: Any) -> Any:
+    """The cached map of ``config``, or None (no file, or a damaged or foreign one)."""
+    if not path.is_file():
+        return None
+    import xarray as xr
+
+    try:
+        with xr.open_dataset(path, engine="h5netcdf") as f:
+            ds = f.load()
+    except (OSError, ValueError):
+        return None
+    if tuple(ds["unavoidable"].shape) != tuple(config.shape):
+        return None
     return ds
 
 
