@@ -176,7 +176,8 @@ def readout(
     a start that is not judged needs a larger domain). Its games are solved
     :data:`CAPTURE_CHUNK` at a time, any number of them, each table cached as soon as
     its batch is solved; with ``cache``, the finished map is cached too
-    (``readout-HASH.nc`` beside the tables, by a hash of its tables and start states),
+    (``readout-HASH.nc`` beside the tables, by a hash of the sweep, its tables and its
+    start states),
     so that the same read-out again is one file's read.
 
     ``cells`` (flat indices in C order) reads only those cells and returns their flat
@@ -244,7 +245,7 @@ def readout(
     table_keys = [_read_key(row) for row in unique]  # bad parameters: refused before any solve
     saved = None
     if solver == "capture" and table is None and cells is None and cache:
-        saved = _map_path(table_keys, inverse, x, y, psi)
+        saved = _map_path(config, table_keys, inverse, x, y, psi)
         found_map = _load_map(saved, config)
         if found_map is not None:
             return found_map
@@ -326,10 +327,11 @@ def readout(
 
 
 def _map_path(
-    keys: list[ReachKey], inverse: NDArray[np.int64], x: Array, y: Array, psi: Array
+    config: Any, keys: list[ReachKey], inverse: NDArray[np.int64], x: Array, y: Array, psi: Array
 ) -> Path:
-    """Where a capture read-out's map is cached: a hash of its tables and start states."""
-    h = hashlib.sha256(json.dumps([k.describe() for k in keys], sort_keys=True).encode())
+    """Where a capture read-out's map is cached: a hash of the sweep, its tables and starts."""
+    h = hashlib.sha256(config.model_dump_json().encode())
+    h.update(json.dumps([k.describe() for k in keys], sort_keys=True).encode())
     for a in (inverse, x, y, psi):
         h.update(np.ascontiguousarray(a).tobytes())
     return cache_dir() / f"readout-{h.hexdigest()[:20]}.nc"
