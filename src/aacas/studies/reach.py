@@ -177,11 +177,11 @@ def readout(
     :data:`CAPTURE_CHUNK` at a time, any number of them, each table cached as soon as
     its batch is solved; with ``cache``, the finished map is cached too
     (``readout-HASH.nc`` beside the tables, by a hash of the sweep, its tables and its
-    start states),
-    so that the same read-out again is one file's read.
+    start states), so that the same read-out again is one file's read.
 
-    ``cells`` (flat indices in C order) reads only those cells and returns their flat
-    arrays (a dict, for a store's tile) instead of a dataset.
+    ``cells`` (flat indices in C order) reads only those cells (a part of a large sweep,
+    on the domain of the whole) and returns their flat arrays in a dict instead of a
+    dataset; it is not cached as a map.
 
     Returns:
         ``value`` (``V`` at the start, NaN outside the table's domain), ``inside``
